@@ -1,0 +1,30 @@
+"""rodbot: statics of multi-module rod-driven continuum robots.
+
+Cosserat rods discretised by Gauss-Legendre collocation, disk equilibria and
+rod-through-disk conditions as equality constraints, one NLP solved by Ipopt.
+
+>>> from rodbot import load_problem, ForwardSolver
+>>> problem = load_problem("problems/paper_robot.toml")   # doctest: +SKIP
+>>> result = ForwardSolver(problem).solve()               # doctest: +SKIP
+>>> print(result.summary())                                # doctest: +SKIP
+"""
+
+import os as _os
+
+# The casadi wheel's OpenBLAS starts worker threads that only spin on the small
+# dense fronts of MUMPS: on a 2-core machine they doubled solve times (docs/benchmarks.md).
+# It reads this variable when Ipopt's plugin is loaded, i.e. after this import.
+_os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from rodbot.description.errors import ProblemError  # noqa: E402
+from rodbot.description.problem import DiskLoad, Discretization, Problem  # noqa: E402
+from rodbot.description.problem_file import load_problem, problem_from_dict  # noqa: E402
+from rodbot.description.robot import ActuationRods, Material, Module, Robot, RodSection  # noqa: E402
+from rodbot.model.constant_curvature import configuration_to_rod_lengths  # noqa: E402
+from rodbot.results.result import RodResult, StaticsResult  # noqa: E402
+from rodbot.tasks.forward import ForwardSolver, SolverOptions  # noqa: E402
+
+__all__ = ["ActuationRods", "DiskLoad", "Discretization", "ForwardSolver", "Material", "Module", "Problem",
+           "ProblemError", "Robot", "RodResult", "RodSection", "SolverOptions", "StaticsResult",
+           "configuration_to_rod_lengths", "load_problem", "problem_from_dict"]
+__version__ = "0.1.0"

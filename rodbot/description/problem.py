@@ -1,0 +1,172 @@
+"""A statics problem: a robot, its actuation, gravity, loads and model options."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import numpy as np
+
+from rodbot.description.errors import ProblemError
+from rodbot.description.robot import Robot
+
+StrainModel = Literal["cosserat", "kirchhoff"]
+STANDARD_GRAVITY = 9.80665  # m/s^2
+
+
+@dataclass(frozen=True)
+class DiskLoad:
+    """An external wrench on a disk, applied at the disk centre, world frame.
+
+    Parameters
+    ----------
+    disk : int
+        Global disk index (0 is the base, ``Robot.disk_count - 1`` the tip).
+    force : numpy.ndarray
+        Force [N], shape (3,).
+    moment : numpy.ndarray
+        Moment [N m], shape (3,).
+    """
+
+    disk: int
+    force: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    moment: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self) -> None:
+        for name in ("force", "moment"):
+            value = np.asarray(getattr(self, name), dtype=float)
+            if value.shape != (3,) or not np.all(np.isfinite(value)):
+                raise ProblemError(name, f"must be 3 finite numbers, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, value)
+
+
+@dataclass(frozen=True)
+class Discretization:
+    """How every rod segment is discretised by Gauss-Legendre collocation.
+
+    Parameters
+    ----------
+    degree : int
+        Collocation points per element (the polynomial degree of the state).
+        Gauss-Legendre collocation of degree d is of order 2 d at element ends.
+    elements_per_length : int
+        Elements per robot length: a segment of reference length l gets
+        ``max(1, ceil(elements_per_length * l / robot_length))`` elements.
+    samples_per_element : int
+        Points per element in the dense centrelines of the result.
+    """
+
+    degree: int = 4
+    elements_per_length: int = 16
+    samples_per_element: int = 8
+
+    def __post_init__(self) -> None:
+        for name in ("degree", "elements_per_length", "samples_per_element"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ProblemError(name, f"must be an integer >= 1, got {value!r}")
+        if self.degree > 9:
+            raise ProblemError("degree", f"must be at most 9, got {self.degree}")
+
+    def elements_for(self, segment_length: float, robot_length: float) -> int:
+        """Number of elements of a segment of reference length `segment_length` [m]."""
+        return max(1, math.ceil(self.elements_per_length * segment_length / robot_length - 1e-9))
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A forward statics problem.
+
+    Parameters
+    ----------
+    robot : Robot
+        The robot.
+    rod_lengths : numpy.ndarray
+        Length of every actuation rod from its base hole to its end disk,
+        shape (robot.rod_count,) [m].
+    gravity : numpy.ndarray
+        Gravitational acceleration, world frame, shape (3,) [m/s^2].
+    loads : tuple of DiskLoad
+        External wrenches on disks.
+    strain_model : {"cosserat", "kirchhoff"}
+        ``"cosserat"``: shear and extension by K_se (the paper's Eq. 3).
+        ``"kirchhoff"``: unshearable, inextensible actuation rods; the
+        backbone keeps its axial compliance, which removes the otherwise
+        undetermined prestress of the straight robot (see docs/model.md).
+    discretization : Discretization
+        Collocation settings.
+    name : str
+        Label.
+    """
+
+    robot: Robot
+    rod_lengths: np.ndarray
+    gravity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    loads: tuple[DiskLoad, ...] = ()
+    strain_model: StrainModel = "cosserat"
+    discretization: Discretization = field(default_factory=Discretization)
+    name: str = "problem"
+
+    def __post_init__(self) -> None:
+        lengths = np.asarray(self.rod_lengths, dtype=float).reshape(-1)
+        if lengths.shape != (self.robot.rod_count,):
+            raise ProblemError("actuation", f"needs {self.robot.rod_count} rod lengths, got {lengths.size}")
+        check_rod_lengths(self.robot, lengths)
+        object.__setattr__(self, "rod_lengths", lengths)
+        gravity = np.asarray(self.gravity, dtype=float)
+        if gravity.shape != (3,) or not np.all(np.isfinite(gravity)):
+            raise ProblemError("gravity", f"must be 3 finite numbers, got {self.gravity!r}")
+        object.__setattr__(self, "gravity", gravity)
+        for k, load in enumerate(self.loads):
+            if not 0 < load.disk < self.robot.disk_count:
+                raise ProblemError(f"loads[{k}].disk", f"must be a disk index in 1..{self.robot.disk_count - 1}, "
+                                   f"got {load.disk}")
+        if self.strain_model not in ("cosserat", "kirchhoff"):
+            raise ProblemError("model.strain", f"must be 'cosserat' or 'kirchhoff', got {self.strain_model!r}")
+        object.__setattr__(self, "loads", tuple(self.loads))
+
+    def disk_wrenches(self) -> np.ndarray:
+        """External force and moment on every disk, shape (6, disk_count) [N, N m]."""
+        wrenches = np.zeros((6, self.robot.disk_count))
+        for load in self.loads:
+            wrenches[:3, load.disk] += load.force
+            wrenches[3:, load.disk] += load.moment
+        return wrenches
+
+    def with_rod_lengths(self, rod_lengths: np.ndarray) -> "Problem":
+        """The same problem with other rod lengths [m]."""
+        return replace(self, rod_lengths=np.asarray(rod_lengths, dtype=float))
+
+    def with_loads(self, loads: tuple[DiskLoad, ...]) -> "Problem":
+        """The same problem with other disk loads."""
+        return replace(self, loads=tuple(loads))
+
+
+def check_rod_lengths(robot: Robot, lengths: np.ndarray) -> None:
+    """Reject rod lengths no deformed shape can reach.
+
+    A rod crossing k modules at hole radius r changes length by at most
+    ``pi * r * k`` when every module bends by half a turn (constant curvature);
+    a length outside ``reference +- pi r k`` (or a non-positive one) cannot
+    reach its end disk, or buckles every segment, and is rejected.
+    """
+    reference = robot.reference_rod_lengths()
+    index = 0
+    for w, module in enumerate(robot.modules):
+        for j in range(module.rods.count):
+            value = lengths[index]
+            radius = max(np.hypot(*module.rods.holes_base[:, j]), np.hypot(*module.rods.holes_end[:, j]))
+            slack = math.pi * radius * (w + 1)
+            where = f"actuation.rod_lengths[{index}] (module {w + 1}, rod {j + 1})"
+            if not math.isfinite(value) or value <= 0.0:
+                raise ProblemError(where, f"must be a positive length, got {value!r}")
+            if value < reference[index] - slack:
+                raise ProblemError(where, f"{value:.6g} m is too short to reach its end disk "
+                                   f"(straight length {reference[index]:.6g} m, shortest reachable "
+                                   f"{reference[index] - slack:.6g} m)")
+            if value > reference[index] + slack:
+                raise ProblemError(where, f"{value:.6g} m is longer than any shape can take up "
+                                   f"(straight length {reference[index]:.6g} m, longest "
+                                   f"{reference[index] + slack:.6g} m)")
+            index += 1

@@ -1,0 +1,388 @@
+"""TOML problem files (docs/problem-format.md) -> validated :class:`Problem` objects.
+
+Every field is checked for its type, range and spelling; an error names the
+field by its path in the file (``modules[2].rods.pitch_radius``) and says why.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rodbot.description.errors import ProblemError
+from rodbot.description.problem import STANDARD_GRAVITY, DiskLoad, Discretization, Problem
+from rodbot.description.robot import (ActuationRods, Material, Module, Robot, RodSection, holes_on_circle,
+                                      paper_hole_angles)
+from rodbot.model.constant_curvature import configuration_to_rod_lengths
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+_TOP_LEVEL = {"name", "description", "materials", "backbone", "modules", "gravity", "loads", "actuation",
+              "model", "discretization"}
+
+
+# ---------------------------------------------------------------------------- small readers
+class _Table:
+    """A TOML table with its path, that hands out typed fields and rejects unknown keys."""
+
+    def __init__(self, data: Any, path: str) -> None:
+        if not isinstance(data, dict):
+            raise ProblemError(path, f"must be a table, got {type(data).__name__}")
+        self.data, self.path = data, path
+        self.used: set[str] = set()
+
+    def where(self, key: str) -> str:
+        return f"{self.path}.{key}" if self.path else key
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def raw(self, key: str, default: Any = ...) -> Any:
+        self.used.add(key)
+        if key not in self.data:
+            if default is ...:
+                raise ProblemError(self.where(key), "is required")
+            return default
+        return self.data[key]
+
+    def number(self, key: str, default: Any = ...) -> float:
+        value = self.raw(key, default)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ProblemError(self.where(key), f"must be a number, got {value!r}")
+        return float(value)
+
+    def positive(self, key: str, default: Any = ...) -> float:
+        value = self.number(key, default)
+        if value <= 0:
+            raise ProblemError(self.where(key), f"must be positive, got {value!r}")
+        return value
+
+    def non_negative(self, key: str, default: Any = ...) -> float:
+        value = self.number(key, default)
+        if value < 0:
+            raise ProblemError(self.where(key), f"must be zero or positive, got {value!r}")
+        return value
+
+    def integer(self, key: str, default: Any = ..., minimum: int = 1) -> int:
+        value = self.raw(key, default)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ProblemError(self.where(key), f"must be an integer, got {value!r}")
+        if value < minimum:
+            raise ProblemError(self.where(key), f"must be at least {minimum}, got {value}")
+        return value
+
+    def string(self, key: str, default: Any = ..., choices: tuple[str, ...] | None = None) -> str:
+        value = self.raw(key, default)
+        if not isinstance(value, str):
+            raise ProblemError(self.where(key), f"must be a string, got {value!r}")
+        if choices is not None and value not in choices:
+            raise ProblemError(self.where(key), f"must be one of {', '.join(repr(c) for c in choices)}, "
+                               f"got {value!r}")
+        return value
+
+    def boolean(self, key: str, default: Any = ...) -> bool:
+        value = self.raw(key, default)
+        if not isinstance(value, bool):
+            raise ProblemError(self.where(key), f"must be true or false, got {value!r}")
+        return value
+
+    def array(self, key: str, shape: tuple[int | None, ...], default: Any = ...) -> np.ndarray:
+        value = self.raw(key, default)
+        try:
+            array = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ProblemError(self.where(key), f"must be an array of numbers, got {value!r}") from None
+        if array.ndim != len(shape) or any(n is not None and n != m for n, m in zip(shape, array.shape)):
+            wanted = " x ".join("n" if n is None else str(n) for n in shape)
+            raise ProblemError(self.where(key), f"must be an array of shape {wanted}, got shape {array.shape}")
+        if not np.all(np.isfinite(array)):
+            raise ProblemError(self.where(key), "must contain finite numbers only")
+        return array
+
+    def table(self, key: str, default: Any = ...) -> "_Table":
+        return _Table(self.raw(key, default), self.where(key))
+
+    def tables(self, key: str) -> list["_Table"]:
+        value = self.raw(key, [])
+        if not isinstance(value, list):
+            raise ProblemError(self.where(key), "must be an array of tables ([[...]])")
+        return [_Table(item, f"{self.where(key)}[{i}]") for i, item in enumerate(value)]
+
+    def finish(self) -> None:
+        unknown = sorted(set(self.data) - self.used)
+        if unknown:
+            raise ProblemError(self.where(unknown[0]), "unknown field" + (
+                f" (valid fields here: {', '.join(sorted(self.used))})" if self.used else ""))
+
+
+# ---------------------------------------------------------------------------- sections
+def _materials(table: _Table) -> dict[str, Material]:
+    materials = {}
+    for name in table.data:
+        entry = table.table(name)
+        youngs = entry.positive("youngs_modulus")
+        density = entry.non_negative("density")
+        if entry.has("shear_modulus") and entry.has("poisson_ratio"):
+            raise ProblemError(entry.where("shear_modulus"), "give either shear_modulus or poisson_ratio, not both")
+        try:
+            if entry.has("shear_modulus"):
+                material = Material(name, youngs, entry.positive("shear_modulus"), density)
+            else:
+                material = Material.from_poisson_ratio(name, youngs, entry.number("poisson_ratio"), density)
+        except ProblemError as error:
+            raise error.within(entry.path) from None
+        entry.finish()
+        materials[name] = material
+    if not materials:
+        raise ProblemError("materials", "define at least one material")
+    return materials
+
+
+def _section(table: _Table, materials: dict[str, Material]) -> RodSection:
+    name = table.string("material")
+    if name not in materials:
+        raise ProblemError(table.where("material"), f"unknown material {name!r}; defined: {', '.join(materials)}")
+    return RodSection(table.positive("diameter"), materials[name])
+
+
+def _rods(table: _Table, w: int, module_count: int, materials: dict[str, Material]) -> ActuationRods:
+    if table.has("count") and table.integer("count", minimum=0) == 0:
+        table.finish()
+        return ActuationRods(None, np.zeros((2, 0)), np.zeros((2, 0)))
+    section = _section(table, materials)
+    twist = table.string("base_twist", "free", ("free", "clamped"))
+    explicit = [k for k in ("holes", "holes_base", "holes_end") if table.has(k)]
+    if explicit:
+        if table.has("pitch_radius") or table.has("angles"):
+            raise ProblemError(table.where(explicit[0]), "give hole positions or pitch_radius/angles, not both")
+        if "holes" in explicit:
+            if len(explicit) > 1:
+                raise ProblemError(table.where("holes"), "give holes, or holes_base with holes_end, not both")
+            base = end = table.array("holes", (None, 2)).T
+        else:
+            base = table.array("holes_base", (None, 2)).T
+            end = table.array("holes_end", (None, 2)).T
+            if base.shape != end.shape:
+                raise ProblemError(table.where("holes_end"), f"has {end.shape[1]} holes, holes_base has "
+                                   f"{base.shape[1]}")
+        if table.has("count") and table.integer("count") != base.shape[1]:
+            raise ProblemError(table.where("count"), f"is {table.data['count']} but {base.shape[1]} holes are given")
+    else:
+        count = table.integer("count", 3, minimum=0)
+        radius = table.positive("pitch_radius")
+        if table.has("angles"):
+            angles = table.array("angles", (count,))
+        else:
+            angles = paper_hole_angles(w, module_count, count)
+        base = end = holes_on_circle(radius, angles)
+    table.finish()
+    return ActuationRods(section, base, end, twist)
+
+
+def _robot(root: _Table, materials: dict[str, Material]) -> Robot:
+    backbone = None
+    if root.has("backbone"):
+        table = root.table("backbone")
+        backbone = _section(table, materials)
+        table.finish()
+    modules = []
+    entries = root.tables("modules")
+    if not entries:
+        raise ProblemError("modules", "define at least one module ([[modules]])")
+    for w, table in enumerate(entries):
+        rods = _rods(table.table("rods"), w, len(entries), materials)
+        has_backbone = table.boolean("backbone", backbone is not None)
+        if has_backbone and backbone is None:
+            raise ProblemError(table.where("backbone"), "is true but there is no [backbone] section")
+        try:
+            module = Module(table.positive("length"), table.integer("disks"), table.non_negative("disk_mass", 0.0),
+                            table.positive("disk_radius"), rods, has_backbone)
+        except ProblemError as error:
+            raise error.within(table.path) from None
+        table.finish()
+        modules.append(module)
+    return Robot(tuple(modules), backbone, str(root.data.get("name", "robot")))
+
+
+def _disk_index(table: _Table, robot: Robot) -> int:
+    value = table.raw("disk")
+    if value == "tip":
+        return robot.disk_count - 1
+    if isinstance(value, str) and value.startswith("end:"):
+        try:
+            module = int(value[4:])
+        except ValueError:
+            module = 0
+        if not 1 <= module <= len(robot.modules):
+            raise ProblemError(table.where("disk"), f"'end:<module>' needs a module number in "
+                               f"1..{len(robot.modules)}, got {value!r}")
+        return robot.end_disk(module - 1)
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value < robot.disk_count:
+        raise ProblemError(table.where("disk"), f"must be 'tip', 'end:<module>' or a disk index in "
+                           f"1..{robot.disk_count - 1}, got {value!r}")
+    return value
+
+
+def _gravity(root: _Table) -> np.ndarray:
+    if not root.has("gravity"):
+        return np.zeros(3)
+    table = root.table("gravity")
+    vector = table.array("vector", (3,))
+    table.finish()
+    return vector
+
+
+def _loads(root: _Table, robot: Robot, gravity: np.ndarray) -> tuple[DiskLoad, ...]:
+    loads = []
+    for table in root.tables("loads"):
+        disk = _disk_index(table, robot)
+        force = table.array("force", (3,), [0.0, 0.0, 0.0])
+        moment = table.array("moment", (3,), [0.0, 0.0, 0.0])
+        if table.has("mass"):
+            mass = table.number("mass")  # negative masses pull the other way, as in the paper's -150 g
+            if table.has("direction"):
+                direction = table.array("direction", (3,))
+            elif np.linalg.norm(gravity) > 0:
+                direction = gravity
+            else:
+                raise ProblemError(table.where("mass"), "a weight needs a direction: give 'direction' or set "
+                                   "[gravity] vector")
+            if np.linalg.norm(direction) == 0:
+                raise ProblemError(table.where("direction"), "must not be the zero vector")
+            force = force + mass * STANDARD_GRAVITY * direction / np.linalg.norm(direction)
+        table.finish()
+        loads.append(DiskLoad(disk, force, moment))
+    return tuple(loads)
+
+
+def _actuation(root: _Table, robot: Robot) -> np.ndarray:
+    if not root.has("actuation"):
+        return robot.reference_rod_lengths()
+    table = root.table("actuation")
+    given = [k for k in ("rod_lengths", "length_changes", "configuration") if table.has(k)]
+    if len(given) > 1:
+        raise ProblemError(table.where(given[1]), f"give only one of rod_lengths, length_changes, configuration "
+                           f"(also got {given[0]})")
+    count = robot.rod_count
+    if not given:
+        lengths = robot.reference_rod_lengths()
+    elif given[0] == "rod_lengths":
+        lengths = table.array("rod_lengths", (count,))
+    elif given[0] == "length_changes":
+        lengths = robot.reference_rod_lengths() + table.array("length_changes", (count,))
+    else:
+        configuration = table.array("configuration", (len(robot.modules), 2))
+        beta = configuration[:, 0]
+        if np.any(np.abs(beta) > np.pi):
+            raise ProblemError(table.where("configuration"), "bending angles beta must lie in [-pi, pi]")
+        lengths = configuration_to_rod_lengths(robot, configuration)
+    table.finish()
+    return lengths
+
+
+def problem_from_dict(data: dict[str, Any], source: str = "problem") -> Problem:
+    """Build a :class:`Problem` from the parsed contents of a problem file.
+
+    Raises
+    ------
+    ProblemError
+        For any invalid field, with its path and the reason.
+    """
+    root = _Table(data, "")
+    materials = _materials(root.table("materials"))
+    robot = _robot(root, materials)
+    gravity = _gravity(root)
+    loads = _loads(root, robot, gravity)
+    lengths = _actuation(root, robot)
+    model = root.table("model", {})
+    strain = model.string("strain", "cosserat", ("cosserat", "kirchhoff"))
+    model.finish()
+    disc = root.table("discretization", {})
+    discretization = Discretization(disc.integer("degree", Discretization.degree),
+                                    disc.integer("elements_per_length", Discretization.elements_per_length),
+                                    disc.integer("samples_per_element", Discretization.samples_per_element))
+    if discretization.degree > 9:
+        raise ProblemError(disc.where("degree"), f"must be at most 9, got {discretization.degree}")
+    disc.finish()
+    root.string("name", "problem")
+    root.string("description", "")
+    unknown = sorted(set(data) - _TOP_LEVEL)
+    if unknown:
+        raise ProblemError(unknown[0], f"unknown section (valid: {', '.join(sorted(_TOP_LEVEL))})")
+    return Problem(robot, lengths, gravity, loads, strain, discretization, str(data.get("name", source)))
+
+
+def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
+    """Set ``a.b[2].c``-style `key` in nested `data`."""
+    parts: list[str | int] = []
+    for piece in key.split("."):
+        while "[" in piece:
+            head, _, rest = piece.partition("[")
+            if head:
+                parts.append(head)
+            index, _, piece = rest.partition("]")
+            if not index.isdigit():
+                raise ProblemError(key, "index in brackets must be a number")
+            parts.append(int(index))
+        if piece:
+            parts.append(piece)
+    node: Any = data
+    for part, following in zip(parts[:-1], parts[1:]):
+        try:
+            if isinstance(part, int):
+                node = node[part]
+            else:
+                node = node.setdefault(part, [] if isinstance(following, int) else {})
+        except (IndexError, KeyError, TypeError, AttributeError):
+            raise ProblemError(key, f"no such entry ({part!r})") from None
+    try:
+        node[parts[-1]] = value
+    except (IndexError, TypeError):
+        raise ProblemError(key, f"no such entry ({parts[-1]!r})") from None
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Parse a ``key=value`` override; the value is read as a TOML value."""
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip():
+        raise ProblemError(text, "an override must look like key=value")
+    try:
+        parsed = tomllib.loads(f"v = {value.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        parsed = value.strip()  # bare words are strings
+    return key.strip(), parsed
+
+
+def load_problem(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Problem:
+    """Read and validate a TOML problem file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    overrides : list of str
+        ``key=value`` settings applied before validation, for example
+        ``actuation.configuration=[[0.5, 0], [0.5, 3.14]]`` or ``loads[0].mass=0.2``.
+
+    Raises
+    ------
+    ProblemError
+        If the file is not valid TOML or a field is invalid.
+    """
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ProblemError(str(path), "file not found") from None
+    except tomllib.TOMLDecodeError as error:
+        raise ProblemError(str(path), f"is not valid TOML: {error}") from None
+    for text in overrides:
+        _set_dotted(data, *parse_override(text))
+    return problem_from_dict(data, path.stem)

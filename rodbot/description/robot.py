@@ -1,0 +1,318 @@
+"""Numeric description of a rod-driven continuum robot (no CasADi here).
+
+Everything is SI: metres, kilograms, newtons, pascals, radians. The objects are
+frozen and validated when constructed, so a :class:`Robot` that exists is a
+robot that can be built.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from rodbot.description.errors import ProblemError
+
+TwistCondition = Literal["free", "clamped"]
+
+
+def _positive(value: float, field_name: str) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ProblemError(field_name, f"must be a number, got {value!r}") from None
+    if not math.isfinite(value) or value <= 0.0:
+        raise ProblemError(field_name, f"must be a positive number, got {value!r}")
+    return value
+
+
+def _non_negative(value: float, field_name: str) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ProblemError(field_name, f"must be a number, got {value!r}") from None
+    if not math.isfinite(value) or value < 0.0:
+        raise ProblemError(field_name, f"must be zero or positive, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class Material:
+    """A linear elastic, isotropic rod material.
+
+    Parameters
+    ----------
+    name : str
+        Label used in problem files.
+    youngs_modulus : float
+        Young's modulus E [Pa].
+    shear_modulus : float
+        Shear modulus G [Pa].
+    density : float
+        Mass density rho [kg/m^3].
+    """
+
+    name: str
+    youngs_modulus: float
+    shear_modulus: float
+    density: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "youngs_modulus", _positive(self.youngs_modulus, "youngs_modulus"))
+        object.__setattr__(self, "shear_modulus", _positive(self.shear_modulus, "shear_modulus"))
+        object.__setattr__(self, "density", _non_negative(self.density, "density"))
+
+    @classmethod
+    def from_poisson_ratio(cls, name: str, youngs_modulus: float, poisson_ratio: float,
+                           density: float) -> "Material":
+        """Material from E and the Poisson ratio nu, with G = E / (2 (1 + nu)).
+
+        Raises
+        ------
+        ProblemError
+            If nu is outside (-1, 0.5].
+        """
+        nu = float(poisson_ratio)
+        if not (-1.0 < nu <= 0.5):
+            raise ProblemError("poisson_ratio",
+                               f"must lie in (-1, 0.5] for an isotropic solid, got {nu!r}")
+        youngs_modulus = _positive(youngs_modulus, "youngs_modulus")
+        return cls(name, youngs_modulus, youngs_modulus / (2.0 * (1.0 + nu)), density)
+
+
+@dataclass(frozen=True)
+class RodSection:
+    """A solid circular rod cross-section of one material.
+
+    Parameters
+    ----------
+    diameter : float
+        Rod diameter [m].
+    material : Material
+        Rod material.
+    """
+
+    diameter: float
+    material: Material
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "diameter", _positive(self.diameter, "diameter"))
+
+    @property
+    def area(self) -> float:
+        """Cross-section area A [m^2]."""
+        return math.pi * self.diameter**2 / 4.0
+
+    @property
+    def second_moment(self) -> float:
+        """Second moment of area I [m^4]."""
+        return math.pi * self.diameter**4 / 64.0
+
+    @property
+    def polar_moment(self) -> float:
+        """Polar moment of area J = 2 I [m^4]."""
+        return 2.0 * self.second_moment
+
+    @property
+    def bending_stiffness(self) -> np.ndarray:
+        """Diagonal of K_bt = diag(EI, EI, GJ) [N m^2], shape (3,)."""
+        e, g = self.material.youngs_modulus, self.material.shear_modulus
+        return np.array([e * self.second_moment, e * self.second_moment, g * self.polar_moment])
+
+    @property
+    def shear_stiffness(self) -> np.ndarray:
+        """Diagonal of K_se = diag(GA, GA, EA) [N], shape (3,)."""
+        e, g = self.material.youngs_modulus, self.material.shear_modulus
+        return np.array([g * self.area, g * self.area, e * self.area])
+
+    @property
+    def mass_per_length(self) -> float:
+        """rho A [kg/m]."""
+        return self.material.density * self.area
+
+
+@dataclass(frozen=True)
+class ActuationRods:
+    """The actuation rods of one module.
+
+    Each rod starts at its hole in the robot base (disk 0), slides through the
+    holes of every disk up to the end disk of its module, and is clamped there.
+
+    Parameters
+    ----------
+    section : RodSection or None
+        Cross-section of every rod of the module (None only if there are no rods).
+    holes_base : numpy.ndarray
+        Hole positions in the base disk frame, shape (2, count) [m].
+    holes_end : numpy.ndarray
+        Hole positions in the module's end disk frame, shape (2, count) [m].
+        Holes of the disks in between are interpolated linearly in the disk
+        index, so equal base and end holes give straight, parallel rods.
+    base_twist : {"free", "clamped"}
+        ``"free"``: the rod may rotate about its axis at the base (the paper's
+        torsion-free condition m_z = 0 with unknown twist angle gamma).
+        ``"clamped"``: the rod is held in orientation at the base.
+    """
+
+    section: RodSection | None
+    holes_base: np.ndarray
+    holes_end: np.ndarray
+    base_twist: TwistCondition = "free"
+
+    def __post_init__(self) -> None:
+        base = np.asarray(self.holes_base, dtype=float)
+        end = np.asarray(self.holes_end, dtype=float)
+        if base.ndim != 2 or base.shape[0] != 2 or base.shape != end.shape:
+            raise ProblemError("holes", f"base and end holes must both have shape (2, count), "
+                               f"got {base.shape} and {end.shape}")
+        if self.base_twist not in ("free", "clamped"):
+            raise ProblemError("base_twist", f"must be 'free' or 'clamped', got {self.base_twist!r}")
+        if self.section is None and base.shape[1] > 0:
+            raise ProblemError("section", "rods need a cross-section")
+        object.__setattr__(self, "holes_base", base)
+        object.__setattr__(self, "holes_end", end)
+
+    @property
+    def count(self) -> int:
+        """Number of rods of the module."""
+        return self.holes_base.shape[1]
+
+    def hole(self, rod: int, fraction: float) -> np.ndarray:
+        """Hole of `rod` at `fraction` in [0, 1] from base to end disk, shape (3,) [m]."""
+        xy = (1.0 - fraction) * self.holes_base[:, rod] + fraction * self.holes_end[:, rod]
+        return np.array([xy[0], xy[1], 0.0])
+
+
+@dataclass(frozen=True)
+class Module:
+    """One module: a length of backbone with equally spaced disks and its rods.
+
+    Parameters
+    ----------
+    length : float
+        Backbone arc length from the module's base disk to its end disk [m].
+    disks : int
+        Number of disks of the module, its end disk included and its base
+        disk (the previous module's end disk, or the robot base) excluded.
+    disk_mass : float
+        Mass of each disk [kg]; the centre of mass is the disk centre.
+    disk_radius : float
+        Outer radius of the disks [m]; every hole must lie inside it.
+    rods : ActuationRods
+        The module's actuation rods.
+    has_backbone : bool
+        Whether the central backbone runs through this module. Without it the
+        disks are held by the rods alone (a parallel continuum robot).
+    """
+
+    length: float
+    disks: int
+    disk_mass: float
+    disk_radius: float
+    rods: ActuationRods
+    has_backbone: bool = True
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "length", _positive(self.length, "length"))
+        object.__setattr__(self, "disk_mass", _non_negative(self.disk_mass, "disk_mass"))
+        object.__setattr__(self, "disk_radius", _positive(self.disk_radius, "disk_radius"))
+        if isinstance(self.disks, bool) or not isinstance(self.disks, (int, np.integer)) or self.disks < 1:
+            raise ProblemError("disks", f"must be an integer >= 1, got {self.disks!r}")
+        for name, holes in (("holes_base", self.rods.holes_base), ("holes_end", self.rods.holes_end)):
+            for j, radius in enumerate(np.hypot(holes[0], holes[1])):
+                assert self.rods.section is not None
+                if radius + self.rods.section.diameter / 2.0 > self.disk_radius:
+                    raise ProblemError(f"rods.{name}[{j}]",
+                                       f"rod at radius {radius:.6g} m with diameter "
+                                       f"{self.rods.section.diameter:.6g} m does not fit inside the disk "
+                                       f"of radius {self.disk_radius:.6g} m")
+
+
+@dataclass(frozen=True)
+class Robot:
+    """A multi-module rod-driven continuum robot.
+
+    Parameters
+    ----------
+    modules : tuple of Module
+        Modules from the base to the tip.
+    backbone : RodSection or None
+        Cross-section of the central backbone; None if no module has one.
+    name : str
+        Label.
+    """
+
+    modules: tuple[Module, ...]
+    backbone: RodSection | None = None
+    name: str = "robot"
+    _disk_module: tuple[int, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if len(self.modules) == 0:
+            raise ProblemError("modules", "a robot needs at least one module")
+        if any(m.has_backbone for m in self.modules) and self.backbone is None:
+            raise ProblemError("backbone", "a module has a backbone but no backbone section is given")
+        owner = [0]
+        for w, module in enumerate(self.modules):
+            owner += [w] * module.disks
+        object.__setattr__(self, "_disk_module", tuple(owner))
+
+    @property
+    def length(self) -> float:
+        """Total backbone length [m]."""
+        return sum(m.length for m in self.modules)
+
+    @property
+    def disk_count(self) -> int:
+        """Number of disks, the base (disk 0) included."""
+        return 1 + sum(m.disks for m in self.modules)
+
+    def module_of_disk(self, disk: int) -> int:
+        """Index of the module a disk belongs to (the base counts as module 0)."""
+        return self._disk_module[disk]
+
+    def end_disk(self, module: int) -> int:
+        """Global index of the end disk of `module`."""
+        return sum(m.disks for m in self.modules[: module + 1])
+
+    def disk_arc_lengths(self) -> np.ndarray:
+        """Reference backbone arc length of every disk, shape (disk_count,) [m]."""
+        s = [0.0]
+        for module in self.modules:
+            s += list(s[-1] + module.length * np.arange(1, module.disks + 1) / module.disks)
+        return np.array(s)
+
+    @property
+    def rod_count(self) -> int:
+        """Number of actuation rods."""
+        return sum(m.rods.count for m in self.modules)
+
+    def rod_modules(self) -> list[int]:
+        """Module index of every actuation rod, in rod order."""
+        return [w for w, m in enumerate(self.modules) for _ in range(m.rods.count)]
+
+    def reference_rod_lengths(self) -> np.ndarray:
+        """Rod lengths of the straight, unloaded robot (base to end disk), shape (rod_count,) [m]."""
+        s = self.disk_arc_lengths()
+        return np.array([s[self.end_disk(w)] for w in self.rod_modules()])
+
+
+def paper_hole_angles(module: int, module_count: int, rod_count: int = 3) -> np.ndarray:
+    """Hole angles of the paper's Eq. 4, generalised to `rod_count` rods [rad].
+
+    ``phi_wej = (2 pi / n) ((w - 1) / W + j - 1)`` with w, j counted from 1;
+    here `module` counts from 0.
+    """
+    j = np.arange(rod_count)
+    return 2.0 * np.pi / rod_count * (module / module_count + j)
+
+
+def holes_on_circle(pitch_radius: float, angles: np.ndarray) -> np.ndarray:
+    """Hole positions at `angles` on a circle of radius `pitch_radius`, shape (2, n) [m].
+
+    This is the paper's Eq. 5 scaled by the pitch radius (the paper prints a unit vector).
+    """
+    angles = np.asarray(angles, dtype=float)
+    return pitch_radius * np.vstack([np.cos(angles), np.sin(angles)])

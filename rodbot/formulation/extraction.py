@@ -1,0 +1,111 @@
+"""Unpack a solved NLP vector into dense, named rod and disk trajectories."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from rodbot.formulation.statics_nlp import StaticsNLP
+from rodbot.model.rod import quaternion_to_matrix
+
+
+@lru_cache(maxsize=None)
+def _rotation_function() -> ca.Function:
+    q = ca.SX.sym("q", 4)
+    return ca.Function("rotation", [q], [ca.vec(quaternion_to_matrix(q / ca.norm_2(q)))])
+
+
+def rotations(quaternions: np.ndarray) -> np.ndarray:
+    """Rotation matrices of quaternions (normalised first), (4, n) -> (3, 3, n)."""
+    quaternions = np.atleast_2d(np.asarray(quaternions, dtype=float).T).T
+    flat = np.asarray(_rotation_function().map(quaternions.shape[1])(quaternions))
+    return flat.reshape(3, 3, -1, order="F")
+
+
+@dataclass(frozen=True)
+class SegmentSolution:
+    """One solved segment: its element node values and what the force law needs.
+
+    Attributes
+    ----------
+    rod, segment : int
+        Indices in the topology.
+    nodes : list of numpy.ndarray
+        Per element, the state at its d + 1 nodes, shape (10, d + 1) each.
+    start_force : numpy.ndarray
+        Internal force at the segment start, shape (3,) [N].
+    length : float
+        Segment arc length [m].
+    weight_per_length : numpy.ndarray
+        Distributed load f = rho A g, shape (3,) [N/m].
+    """
+
+    rod: int
+    segment: int
+    nodes: list[np.ndarray]
+    start_force: np.ndarray
+    length: float
+    weight_per_length: np.ndarray
+
+    def force(self, tau: np.ndarray) -> np.ndarray:
+        """Internal force at normalised arc length `tau`, shape (3, len(tau)) [N]."""
+        return self.start_force[:, None] - np.outer(self.weight_per_length, self.length * np.asarray(tau))
+
+
+@dataclass(frozen=True)
+class NlpValues:
+    """Numerical values of the NLP outputs at a solution."""
+
+    segments: list[SegmentSolution]
+    crossing_force: np.ndarray
+    crossing_moment: np.ndarray
+    twist: np.ndarray
+
+
+def evaluate(nlp: StaticsNLP, x: np.ndarray, p: np.ndarray, gravity: np.ndarray) -> NlpValues:
+    """Evaluate the NLP outputs at scaled solution `x` and parameters `p`."""
+    out = nlp.outputs(x=x, p=p)
+    nodes = np.asarray(out["nodes"])
+    forces = np.asarray(out["segment_force"])
+    lengths = np.asarray(out["segment_length"]).ravel()
+    width = nlp.scheme.degree + 1
+    per_segment: dict[tuple[int, int], list[np.ndarray]] = {}
+    for i, element in enumerate(nlp.elements):
+        per_segment.setdefault((element.rod, element.segment), []).append(nodes[:, i * width:(i + 1) * width])
+    segments = []
+    for (r, k), element_nodes in per_segment.items():
+        slot = nlp.segment_slot(r, k)
+        rod = nlp.topology.rods[r]
+        segments.append(SegmentSolution(r, k, element_nodes, forces[:, slot], float(lengths[slot]),
+                                        rod.section.mass_per_length * np.asarray(gravity, dtype=float)))
+    return NlpValues(segments, np.asarray(out["crossing_force"]), np.asarray(out["crossing_moment"]),
+                     np.asarray(out["twist"]).ravel())
+
+
+def dense_segment(nlp: StaticsNLP, segment: SegmentSolution, samples_per_element: int,
+                  include_start: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Dense samples of one segment from its collocation polynomials.
+
+    Returns
+    -------
+    tau : numpy.ndarray
+        Normalised arc lengths in [0, 1], shape (n,).
+    states : numpy.ndarray
+        Interpolated states [p, q, m], shape (10, n).
+    forces : numpy.ndarray
+        Internal forces, shape (3, n) [N].
+    """
+    scheme = nlp.scheme
+    elements = len(segment.nodes)
+    local = np.linspace(0.0, 1.0, samples_per_element + 1)
+    basis = scheme.basis(local)
+    tau, states = [], []
+    for e, nodes in enumerate(segment.nodes):
+        first = 0 if (e == 0 and include_start) else 1
+        tau.append((e + local[first:]) / elements)
+        states.append((nodes @ basis)[:, first:])
+    tau_all = np.concatenate(tau)
+    return tau_all, np.hstack(states), segment.force(tau_all)

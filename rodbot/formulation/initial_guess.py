@@ -1,0 +1,66 @@
+"""The cold-start guess: the paper's constant-curvature preprocessing (its Fig. 2).
+
+The rod lengths are fitted by a constant-curvature configuration; every disk,
+backbone node and rod node is placed on that shape (a rod at its hole, parallel
+to the backbone), the moments are the bending moments of the arcs, and the
+internal forces start at zero.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rodbot.formulation.statics_nlp import StaticsNLP
+from rodbot.model.constant_curvature import (ConstantCurvatureShape, matrix_to_quaternion,
+                                             rod_lengths_to_configuration)
+
+
+def constant_curvature_guess(nlp: StaticsNLP, rod_lengths: np.ndarray) -> np.ndarray:
+    """Scaled initial guess of `nlp` for the given rod lengths, shape (n_x,)."""
+    topology = nlp.topology
+    robot = topology.robot
+    shape = ConstantCurvatureShape(robot, rod_lengths_to_configuration(robot, rod_lengths))
+    arc = robot.disk_arc_lengths()
+    blocks = nlp.variable_blocks()
+    x = np.zeros(nlp.variable_count)
+
+    def put(name: str, value: np.ndarray) -> None:
+        if name in blocks:
+            x[blocks[name]] = np.ravel(value)
+
+    for d in range(1, topology.disk_count):
+        position, rotation = shape.pose(arc[d])
+        put(f"disk{d}.p", position)
+        put(f"disk{d}.q", matrix_to_quaternion(rotation))
+
+    for rod in topology.rods:
+        stiffness = rod.section.bending_stiffness
+
+        def rod_state(k: int, tau: float) -> np.ndarray:
+            s = arc[rod.disks[k]] + tau * (arc[rod.disks[k + 1]] - arc[rod.disks[k]])
+            hole = (1 - tau) * rod.holes[:, k] + tau * rod.holes[:, k + 1]
+            position, rotation = shape.pose(s)
+            moment = rotation @ (stiffness * shape.curvature(s))
+            return np.concatenate([position + rotation @ hole, matrix_to_quaternion(rotation), moment])
+
+        if rod.sliding:
+            # a rod offset by h from an arc of curvature vector u is shorter by the factor 1 - (u x e3) . h
+            lengths = []
+            for k in range(rod.segment_count):
+                mid = 0.5 * (arc[rod.disks[k]] + arc[rod.disks[k + 1]])
+                u = shape.curvature(mid)
+                hole = 0.5 * (rod.holes[:, k] + rod.holes[:, k + 1])
+                lengths.append(rod.reference_lengths[k] * (1.0 - np.cross(u, [0, 0, 1.0]) @ hole))
+            lengths = np.array(lengths)
+            assert rod.actuation_index is not None
+            lengths *= rod_lengths[rod.actuation_index] / lengths.sum()
+            for k, value in enumerate(np.cumsum(lengths)[:-1]):
+                put(f"{rod.name}.seg{k + 1}.s0", value)
+        for k in range(rod.segment_count):
+            start = rod_state(k, 0.0)
+            put(f"{rod.name}.seg{k}.m", start[7:])
+            elements = rod.elements[k]
+            for e in range(elements):
+                for j, node in enumerate(nlp.scheme.nodes):  # x0 exists for e >= 1 only
+                    put(f"{rod.name}.seg{k}.el{e}.x{j}", rod_state(k, (e + node) / elements))
+    return x / nlp.x_scale

@@ -1,0 +1,343 @@
+"""The collocation NLP of a robot's statics, built once per topology and discretisation.
+
+Every rod segment between consecutive disks is discretised by Gauss-Legendre
+collocation (see :mod:`rodbot.formulation.collocation`); disk equilibria and
+the rod-through-disk conditions (the paper's Eq. 10) are equality constraints.
+Actuation and loads are NLP parameters, so one symbolic NLP serves every solve.
+
+Decision variables are scaled to order one: positions by the robot length
+``L``, forces by ``F = EI / L^2`` of the stiffest rod and moments by ``F L``.
+Constraints are scaled the same way (geometry by L, force balances by F,
+moment balances by F L).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from rodbot.formulation.collocation import CollocationScheme, gauss_legendre
+from rodbot.model.rod import (MOMENT, POSITION, QUATERNION, STATE_SIZE, quaternion_axis,
+                              quaternion_conjugate, quaternion_product, quaternion_to_matrix, rod_rhs,
+                              twist_quaternion)
+from rodbot.model.topology import RodPath, Topology
+
+
+@dataclass(frozen=True)
+class Scales:
+    """Characteristic length [m], force [N] and moment [N m] of a robot."""
+
+    length: float
+    force: float
+
+    @property
+    def moment(self) -> float:
+        return self.force * self.length
+
+    @classmethod
+    def of(cls, topology: Topology) -> "Scales":
+        length = topology.robot.length
+        stiffness = max(rod.section.bending_stiffness[0] for rod in topology.rods)
+        return cls(length, stiffness / length**2)
+
+    def state(self) -> np.ndarray:
+        """Scale of every entry of a rod state [p, q, m], shape (10,)."""
+        return np.concatenate([np.full(3, self.length), np.ones(4), np.full(3, self.moment)])
+
+
+@dataclass
+class _Variables:
+    """The one place that creates decision variables; records where each block lives."""
+
+    symbols: list[ca.SX] = field(default_factory=list)
+    scales: list[np.ndarray] = field(default_factory=list)
+    offsets: dict[str, slice] = field(default_factory=dict)
+    size: int = 0
+
+    def new(self, name: str, scale: np.ndarray | float, rows: int) -> ca.SX:
+        """A block of `rows` variables in physical units (scaled symbol times `scale`)."""
+        symbol = ca.SX.sym(name, rows)
+        scale = np.broadcast_to(np.asarray(scale, dtype=float), (rows,)).copy()
+        self.symbols.append(symbol)
+        self.scales.append(scale)
+        self.offsets[name] = slice(self.size, self.size + rows)
+        self.size += rows
+        return symbol * ca.DM(scale)
+
+
+@dataclass(frozen=True)
+class ElementNodes:
+    """Where one collocation element sits: its rod, segment and position in the segment."""
+
+    rod: int
+    segment: int
+    element: int
+    elements: int
+
+
+@dataclass(frozen=True)
+class RodCrossing:
+    """A rod at a disk: the index into the crossing table of the NLP outputs."""
+
+    rod: int
+    index: int
+    disk: int
+
+
+class StaticsNLP:
+    """Symbolic statics NLP of a topology.
+
+    Parameters
+    ----------
+    topology : Topology
+        Rods, disks and discretisation.
+    degree : int
+        Collocation points per element.
+
+    Attributes
+    ----------
+    x : casadi.SX
+        Scaled decision variables, shape (n_x, 1).
+    p : casadi.SX
+        Parameters (SI): rod lengths, gravity, disk wrenches, disk masses.
+    g : casadi.SX
+        Scaled equality constraints, shape (n_x, 1) (the system is square).
+    outputs : casadi.Function
+        (x, p) -> physical quantities used to assemble results
+        (element nodes, segment forces and lengths, crossing reactions).
+    """
+
+    def __init__(self, topology: Topology, degree: int) -> None:
+        self.topology = topology
+        self.scheme: CollocationScheme = gauss_legendre(degree)
+        self.scales = Scales.of(topology)
+        self._vars = _Variables()
+        self._equations: list[ca.SX] = []
+        self._equation_blocks: list[tuple[str, int, int]] = []
+        self.elements: list[ElementNodes] = []
+        self.crossings: list[RodCrossing] = []
+        self._element_nodes: list[ca.SX] = []
+        self._segment_force: list[ca.SX] = []
+        self._segment_length: list[ca.SX] = []
+        self._crossing_force: list[ca.SX] = []
+        self._crossing_moment: list[ca.SX] = []
+        self._twist: list[ca.SX] = []
+        self._segment_index: dict[tuple[int, int], int] = {}
+        self._build()
+
+    # ------------------------------------------------------------------ parameters
+    def _build_parameters(self) -> None:
+        robot = self.topology.robot
+        disks = self.topology.disk_count
+        self.p_rod_lengths = ca.SX.sym("rod_lengths", robot.rod_count)
+        self.p_gravity = ca.SX.sym("gravity", 3)
+        self.p_wrenches = ca.SX.sym("disk_wrenches", 6, disks)
+        self.p_disk_masses = ca.SX.sym("disk_masses", disks)
+        self.p = ca.vertcat(self.p_rod_lengths, self.p_gravity, ca.vec(self.p_wrenches), self.p_disk_masses)
+
+    def parameter_vector(self, rod_lengths: np.ndarray, gravity: np.ndarray, disk_wrenches: np.ndarray,
+                         disk_masses: np.ndarray) -> np.ndarray:
+        """Pack parameter values in the order of :attr:`p` (column-major wrenches)."""
+        return np.concatenate([np.ravel(rod_lengths), np.ravel(gravity),
+                               np.ravel(disk_wrenches, order="F"), np.ravel(disk_masses)])
+
+    # ------------------------------------------------------------------ helpers
+    def _equation(self, name: str, residual: ca.SX, scale: float) -> None:
+        start = sum(e.numel() for e in self._equations)
+        self._equations.append(residual / scale)
+        self._equation_blocks.append((name, start, start + residual.numel()))
+
+    def _state_equation(self, name: str, residual: ca.SX) -> None:
+        start = sum(e.numel() for e in self._equations)
+        self._equations.append(residual / ca.DM(self.scales.state()))
+        self._equation_blocks.append((name, start, start + STATE_SIZE))
+
+    def _disk_pose(self, disk: int) -> tuple[ca.SX, ca.SX]:
+        return self._disk_positions[disk], self._disk_quaternions[disk]
+
+    # ------------------------------------------------------------------ build
+    def _build(self) -> None:
+        self._build_parameters()
+        scales = self.scales
+        disks = self.topology.disk_count
+
+        # ---- decision variables: disk poses (the base, disk 0, is the fixed world frame) ----
+        self._disk_positions: list[ca.SX] = [ca.SX.zeros(3)]
+        self._disk_quaternions: list[ca.SX] = [ca.vertcat(1, 0, 0, 0)]
+        for d in range(1, disks):
+            self._disk_positions.append(self._vars.new(f"disk{d}.p", scales.length, 3))
+            self._disk_quaternions.append(self._vars.new(f"disk{d}.q", 1.0, 4))
+        # what each rod applies to each disk: force and moment about the disk centre
+        self._disk_force = [ca.SX.zeros(3) for _ in range(disks)]
+        self._disk_moment = [ca.SX.zeros(3) for _ in range(disks)]
+
+        for r, rod in enumerate(self.topology.rods):
+            self._build_rod(r, rod)
+
+        # ---- disk equilibria ----
+        for d in range(1, disks):
+            position, quaternion = self._disk_pose(d)
+            weight = self.p_disk_masses[d] * self.p_gravity
+            force = self._disk_force[d] + self.p_wrenches[:3, d] + weight
+            moment = self._disk_moment[d] + self.p_wrenches[3:, d]
+            self._equation(f"disk{d}.unit_quaternion", ca.dot(quaternion, quaternion) - 1, 1.0)
+            self._equation(f"disk{d}.force_balance", force, scales.force)
+            self._equation(f"disk{d}.moment_balance", moment, scales.moment)
+
+        self.x = ca.vertcat(*self._vars.symbols)
+        self.x_scale = np.concatenate(self._vars.scales)
+        self.g = ca.vertcat(*self._equations)
+        if self.g.numel() != self.x.numel():
+            raise AssertionError(f"statics NLP is not square: {self.x.numel()} variables, "
+                                 f"{self.g.numel()} equations")
+        self.outputs = ca.Function(
+            "outputs", [self.x, self.p],
+            [ca.horzcat(*self._element_nodes), ca.horzcat(*self._segment_force),
+             ca.vertcat(*self._segment_length), ca.horzcat(*self._crossing_force),
+             ca.horzcat(*self._crossing_moment), ca.vertcat(*self._twist) if self._twist else ca.SX.zeros(0)],
+            ["x", "p"], ["nodes", "segment_force", "segment_length", "crossing_force", "crossing_moment",
+                         "twist"])
+
+    def _held_state(self, rod: RodPath, k: int, twist_free: bool) -> ca.SX:
+        """State of `rod` where disk ``rod.disks[k]`` holds it, with a new unknown moment.
+
+        The rod sits at its hole, perpendicular to the disk (the paper's Eq. 10);
+        with a free twist its orientation is the disk's turned by an unknown angle
+        about the disk normal. Only the twist angle and the moment are new
+        unknowns: a minimal state at every crossing keeps the fronts of the KKT
+        factorisation small.
+        """
+        disk_p, disk_q = self._disk_pose(rod.disks[k])
+        position = disk_p + quaternion_to_matrix(disk_q) @ ca.DM(rod.holes[:, k])
+        quaternion = disk_q
+        if twist_free:
+            twist = self._vars.new(f"{rod.name}.seg{k}.twist", 1.0, 1)
+            quaternion = quaternion_product(disk_q, twist_quaternion(twist))
+            if k == 0:
+                self._twist.append(twist)
+        moment = self._vars.new(f"{rod.name}.seg{k}.m", self.scales.moment, 3)
+        return ca.vertcat(position, quaternion, moment)
+
+    def _match(self, name: str, state: ca.SX, held: ca.SX) -> None:
+        """The rod's collocated state reaches the held pose: position (3) and orientation (3)."""
+        self._equation(f"{name}.position", state[POSITION] - held[POSITION], self.scales.length)
+        relative = quaternion_product(quaternion_conjugate(held[QUATERNION]), state[QUATERNION])
+        self._equation(f"{name}.orientation", relative[1:], 1.0)
+
+    def _build_rod(self, r: int, rod: RodPath) -> None:
+        scales, scheme = self.scales, self.scheme
+        d = scheme.degree
+        rhs = rod_rhs()
+        weight_per_length = rod.section.mass_per_length * self.p_gravity  # f of Eq. 2 [N/m]
+        compliance_bt, compliance_se = ca.DM(rod.compliance_bt), ca.DM(rod.compliance_se)
+
+        # ---- arc length of the rod at each crossed disk ----
+        # A sliding rod crosses its intermediate disks at unknown arc lengths; its total
+        # length is the actuation. Using the crossing arc lengths (not the segment lengths)
+        # as unknowns keeps every equation local to one segment: a constraint summing all
+        # segment lengths would couple the whole rod and fill the KKT factorisation.
+        if rod.sliding:
+            assert rod.actuation_index is not None
+            crossing_arc = [ca.SX(0.0)]
+            crossing_arc += [self._vars.new(f"{rod.name}.seg{k}.s0", scales.length, 1)
+                             for k in range(1, rod.segment_count)]
+            crossing_arc.append(self.p_rod_lengths[rod.actuation_index])
+        else:
+            crossing_arc = [ca.SX(a) for a in np.concatenate([[0.0], np.cumsum(rod.reference_lengths)])]
+
+        # ---- rod start: at its hole, perpendicular to the disk, twist free or clamped ----
+        state = self._held_state(rod, 0, rod.start_twist == "free")
+        if rod.start_twist == "free":  # torsion-free: no moment about the rod axis (Table 2: m_z = 0)
+            self._equation(f"{rod.name}.start_torsion", ca.dot(state[MOMENT], quaternion_axis(state[QUATERNION], 2)),
+                           scales.moment)
+
+        force_end = moment_end = ca.SX.zeros(3)  # nothing acts before the rod's start
+        for k in range(rod.segment_count):
+            force_start = self._vars.new(f"{rod.name}.seg{k}.n", scales.force, 3)
+            length = crossing_arc[k + 1] - crossing_arc[k]
+            self._segment_index[(r, k)] = len(self._segment_force)
+            self._segment_force.append(force_start)
+            self._segment_length.append(length)
+
+            if k > 0:
+                # ---- crossing of an intermediate disk (Eq. 10 and the jump conditions) ----
+                name = f"{rod.name}.disk{rod.disks[k]}"
+                held = self._held_state(rod, k, rod.sliding)
+                self._match(name, state, held)
+                if rod.sliding:
+                    # the disk pushes sideways and bends the rod, but neither pulls along nor twists it
+                    normal = quaternion_axis(held[QUATERNION], 2)
+                    self._equation(f"{name}.axial_force", ca.dot(normal, force_start - force_end), scales.force)
+                    self._equation(f"{name}.axial_moment", ca.dot(normal, held[MOMENT] - moment_end), scales.moment)
+                state = held
+            self._add_disk_action(r, rod.disks[k], state[POSITION], force_start, state[MOMENT],
+                                  force_end, moment_end)
+
+            # ---- collocation of each element of the segment ----
+            elements = rod.elements[k]
+            h = 1.0 / elements
+            for e in range(elements):
+                if e > 0:
+                    start = self._vars.new(f"{rod.name}.seg{k}.el{e}.x0", scales.state(), STATE_SIZE)
+                    self._state_equation(f"{rod.name}.seg{k}.el{e}.continuity", start - state)
+                    state = start
+                collocation = [self._vars.new(f"{rod.name}.seg{k}.el{e}.x{j}", scales.state(), STATE_SIZE)
+                               for j in range(1, d + 1)]
+                nodes = ca.horzcat(state, *collocation)
+                for j in range(1, d + 1):
+                    tau = (e + scheme.nodes[j]) * h
+                    force = force_start - weight_per_length * length * tau
+                    slope = nodes @ ca.DM(scheme.derivative[j - 1])
+                    dx = rhs(nodes[:, j], force, length, compliance_bt, compliance_se)
+                    self._state_equation(f"{rod.name}.seg{k}.el{e}.collocation{j}", slope - h * dx)
+                self.elements.append(ElementNodes(r, k, e, elements))
+                self._element_nodes.append(nodes)
+                state = nodes @ ca.DM(scheme.end_weights)
+            force_end = force_start - weight_per_length * length
+            moment_end = state[MOMENT]
+
+        # ---- clamp at the last disk: position and full orientation ----
+        last = rod.segment_count
+        disk_p, disk_q = self._disk_pose(rod.disks[last])
+        clamp = ca.vertcat(disk_p + quaternion_to_matrix(disk_q) @ ca.DM(rod.holes[:, last]), disk_q)
+        self._match(f"{rod.name}.end", state, clamp)
+        self._add_disk_action(r, rod.disks[last], state[POSITION], ca.SX.zeros(3), ca.SX.zeros(3),
+                              force_end, moment_end)
+
+    def _add_disk_action(self, r: int, disk: int, point: ca.SX, force_after: ca.SX, moment_after: ca.SX,
+                         force_before: ca.SX, moment_before: ca.SX) -> None:
+        """Record the wrench the rod applies to `disk` at `point`.
+
+        With n(s) the force the distal part of a rod exerts on its proximal part,
+        a rod crossing a disk pushes on it with n(after) - n(before) (and the
+        moment likewise); at a rod's start 'before' is zero, at its end 'after'.
+        The disk's reaction on the rod is the negative.
+        """
+        force = force_after - force_before
+        moment = moment_after - moment_before
+        position, _ = self._disk_pose(disk)
+        self._disk_force[disk] = self._disk_force[disk] + force
+        self._disk_moment[disk] = self._disk_moment[disk] + moment + ca.cross(point - position, force)
+        self.crossings.append(RodCrossing(r, len(self._crossing_force), disk))
+        self._crossing_force.append(-force)
+        self._crossing_moment.append(-moment)
+
+    # ------------------------------------------------------------------ introspection
+    @property
+    def variable_count(self) -> int:
+        """Number of decision variables (equal to the number of equations)."""
+        return int(self.x.numel())
+
+    def variable_blocks(self) -> dict[str, slice]:
+        """Name -> slice of every variable block."""
+        return dict(self._vars.offsets)
+
+    def equation_blocks(self) -> list[tuple[str, int, int]]:
+        """(name, start, stop) of every equation block."""
+        return list(self._equation_blocks)
+
+    def segment_slot(self, rod: int, segment: int) -> int:
+        """Column of (rod, segment) in the segment outputs."""
+        return self._segment_index[(rod, segment)]

@@ -1,0 +1,86 @@
+"""Cosserat rod physics as small CasADi functions (no robot topology here).
+
+The state of a rod cross-section is ``x = [p (3), q (4), m (3)]``: position [m],
+orientation quaternion (w, x, y, z) and internal moment [N m], both in the world
+frame. The internal force is not a state: with a distributed load f that is
+constant in the world frame (gravity) the paper's Eq. 2, n' = -f, integrates to
+``n(s) = n(s0) - f (s - s0)`` on each segment, so it is known in closed form.
+
+The arc length is normalised on every segment, s = s0 + length * tau with tau in
+[0, 1], so a segment whose length is unknown (a rod sliding through its disks)
+is a fixed interval with the length as a variable.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import casadi as ca
+
+STATE_SIZE = 10
+POSITION = slice(0, 3)
+QUATERNION = slice(3, 7)
+MOMENT = slice(7, 10)
+
+
+def quaternion_product(a: ca.SX, b: ca.SX) -> ca.SX:
+    """Hamilton product a * b of quaternions (w, x, y, z)."""
+    aw, av = a[0], a[1:4]
+    bw, bv = b[0], b[1:4]
+    return ca.vertcat(aw * bw - ca.dot(av, bv), aw * bv + bw * av + ca.cross(av, bv))
+
+
+def quaternion_conjugate(q: ca.SX) -> ca.SX:
+    """Conjugate (inverse for unit q) of the quaternion q."""
+    return ca.vertcat(q[0], -q[1:4])
+
+
+def quaternion_to_matrix(q: ca.SX) -> ca.SX:
+    """Rotation matrix of the unit quaternion q, shape (3, 3)."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    return ca.vertcat(
+        ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+        ca.horzcat(2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+        ca.horzcat(2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
+    )
+
+
+def quaternion_axis(q: ca.SX, axis: int) -> ca.SX:
+    """Column `axis` of the rotation matrix of q (a body axis in the world frame)."""
+    return quaternion_to_matrix(q)[:, axis]
+
+
+def twist_quaternion(angle: ca.SX) -> ca.SX:
+    """Quaternion of a rotation by `angle` [rad] about the body z axis."""
+    return ca.vertcat(ca.cos(angle / 2), 0, 0, ca.sin(angle / 2))
+
+
+@lru_cache(maxsize=None)
+def rod_rhs() -> ca.Function:
+    """Derivative of the rod state with respect to the normalised arc length.
+
+    Inputs: ``x`` (10) state, ``n`` (3) internal force [N], ``length`` segment
+    length [m], ``compliance_bt`` (3) = 1/diag(K_bt) [1/(N m^2)], ``compliance_se``
+    (3) = 1/diag(K_se) [1/N] (zero entries make the rod unshearable or
+    inextensible). Output: ``dx`` (10) = d x / d tau.
+
+    Equations (paper Eqs. 1-3 with v* = e3, u* = 0)::
+
+        u = K_bt^-1 R^T m,   v = e3 + K_se^-1 R^T n
+        p' = R v,   q' = q * (0, u) / 2,   m' = -p' x n
+    """
+    x = ca.SX.sym("x", STATE_SIZE)
+    n = ca.SX.sym("n", 3)
+    length = ca.SX.sym("length")
+    compliance_bt = ca.SX.sym("compliance_bt", 3)
+    compliance_se = ca.SX.sym("compliance_se", 3)
+    q = x[QUATERNION]
+    rotation = quaternion_to_matrix(q)
+    u = compliance_bt * (rotation.T @ x[MOMENT])
+    v = ca.vertcat(0, 0, 1) + compliance_se * (rotation.T @ n)
+    dp = rotation @ v
+    dq = 0.5 * quaternion_product(q, ca.vertcat(0, u))
+    dm = -ca.cross(dp, n)
+    dx = length * ca.vertcat(dp, dq, dm)
+    return ca.Function("rod_rhs", [x, n, length, compliance_bt, compliance_se], [dx],
+                       ["x", "n", "length", "compliance_bt", "compliance_se"], ["dx"])

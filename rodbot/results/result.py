@@ -1,0 +1,220 @@
+"""Frozen result objects of a statics solve, and their JSON form (docs/result-format.md)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+RESULT_FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True, eq=False)
+class RodResult:
+    """One rod of a solved robot. World frame, SI units.
+
+    Attributes
+    ----------
+    name : str
+        ``"backbone"`` or ``"rod_<module>_<j>"`` (counted from 1).
+    kind : str
+        ``"backbone"`` or ``"actuation"``.
+    disks : tuple of int
+        Global indices of the disks it crosses, first to last.
+    arc_length : numpy.ndarray
+        Arc length from the rod's start of every sample, shape (n,) [m].
+    position : numpy.ndarray
+        Centreline, shape (3, n) [m].
+    rotation : numpy.ndarray
+        Material frames, shape (3, 3, n).
+    force : numpy.ndarray
+        Internal force n(s), shape (3, n) [N].
+    moment : numpy.ndarray
+        Internal moment m(s), shape (3, n) [N m].
+    segment_lengths : numpy.ndarray
+        Arc length between consecutive crossed disks, shape (len(disks) - 1,) [m].
+    crossing_arc_lengths : numpy.ndarray
+        Arc length at every crossed disk, shape (len(disks),) [m].
+    reaction_force : numpy.ndarray
+        Force each crossed disk applies to the rod, shape (3, len(disks)) [N].
+    reaction_moment : numpy.ndarray
+        Moment each crossed disk applies to the rod, about the crossing point,
+        shape (3, len(disks)) [N m].
+    base_force : numpy.ndarray
+        Internal force at the rod's start, shape (3,) [N].
+    base_axial_force : float
+        Its component along the rod, tension positive [N]: for an actuation
+        rod, the force its actuator holds.
+    """
+
+    name: str
+    kind: str
+    disks: tuple[int, ...]
+    arc_length: np.ndarray
+    position: np.ndarray
+    rotation: np.ndarray
+    force: np.ndarray
+    moment: np.ndarray
+    segment_lengths: np.ndarray
+    crossing_arc_lengths: np.ndarray
+    reaction_force: np.ndarray
+    reaction_moment: np.ndarray
+    base_force: np.ndarray
+    base_axial_force: float
+
+
+@dataclass(frozen=True, eq=False)
+class StaticsResult:
+    """The outcome of a statics solve. Check `success` before using the shape.
+
+    Attributes
+    ----------
+    success : bool
+        True only if the solver converged to the requested tolerance.
+    status : str
+        Solver return status (Ipopt's, or the shooting solver's).
+    message : str
+        Human-readable account, including any continuation that was needed.
+    iterations : int
+        Solver iterations (summed over continuation steps).
+    build_time, solve_time : float
+        Wall time to build the NLP (once per solver) and of this solve [s].
+    method : str
+        ``"collocation"`` or ``"shooting"``.
+    continuation_steps : int
+        Zero for a direct solve; otherwise the number of load/actuation steps
+        taken from the straight state after a failed cold start.
+    tip_position : numpy.ndarray
+        Centre of the last disk, shape (3,) [m].
+    tip_rotation : numpy.ndarray
+        Orientation of the last disk, shape (3, 3).
+    disk_positions : numpy.ndarray
+        Centre of every disk, base first, shape (3, disk_count) [m].
+    disk_rotations : numpy.ndarray
+        Orientation of every disk, shape (3, 3, disk_count).
+    rods : tuple of RodResult
+        Backbone(s) first, then the actuation rods in rod-length order.
+    rod_lengths : numpy.ndarray
+        The actuation rod lengths solved for, shape (rod_count,) [m].
+    max_residual : float
+        Largest scaled equation residual (dimensionless).
+    force_residual : float
+        Largest disk force imbalance [N].
+    moment_residual : float
+        Largest disk moment imbalance [N m].
+    verification_deviation : float
+        Largest distance between the collocated centrelines and every segment
+        re-integrated with scipy from its solved start state [m]; NaN if the
+        check was not run.
+    solution : numpy.ndarray
+        Scaled NLP solution, used to warm-start the next solve.
+    multipliers : numpy.ndarray
+        Constraint multipliers of the NLP solution.
+    """
+
+    success: bool
+    status: str
+    message: str
+    iterations: int
+    build_time: float
+    solve_time: float
+    method: str
+    continuation_steps: int
+    tip_position: np.ndarray
+    tip_rotation: np.ndarray
+    disk_positions: np.ndarray
+    disk_rotations: np.ndarray
+    rods: tuple[RodResult, ...]
+    rod_lengths: np.ndarray
+    max_residual: float
+    force_residual: float
+    moment_residual: float
+    verification_deviation: float = float("nan")
+    solution: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+    multipliers: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+
+    @property
+    def actuation_rods(self) -> tuple[RodResult, ...]:
+        """The actuation rods only."""
+        return tuple(rod for rod in self.rods if rod.kind == "actuation")
+
+    def rod(self, name: str) -> RodResult:
+        """The rod called `name`."""
+        for rod in self.rods:
+            if rod.name == name:
+                return rod
+        raise KeyError(f"no rod called {name!r}; rods are {[r.name for r in self.rods]}")
+
+    def summary(self) -> str:
+        """A few lines for the terminal: status, tip position [mm], rod base forces [N], time."""
+        tip = 1e3 * self.tip_position
+        lines = [f"status: {'converged' if self.success else 'FAILED'} ({self.status}) after {self.iterations} "
+                 f"iterations" + (f", {self.continuation_steps} continuation steps" if self.continuation_steps else ""),
+                 f"tip position [mm]: x={tip[0]:.3f}  y={tip[1]:.3f}  z={tip[2]:.3f}"]
+        forces = "  ".join(f"{rod.name}={rod.base_axial_force:+.3f}" for rod in self.actuation_rods)
+        lines.append(f"rod base forces [N, tension +]: {forces}")
+        lines.append(f"residuals: scaled {self.max_residual:.2e}, force {self.force_residual:.2e} N, "
+                     f"moment {self.moment_residual:.2e} N m; re-integration deviation "
+                     f"{self.verification_deviation:.2e} m")
+        lines.append(f"time: solve {1e3 * self.solve_time:.1f} ms, build {1e3 * self.build_time:.1f} ms")
+        if not self.success:
+            lines.append(f"message: {self.message}")
+        return "\n".join(lines)
+
+    # ------------------------------------------------------------------ JSON
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict (docs/result-format.md); warm-start vectors are left out."""
+        out: dict[str, Any] = {"format_version": RESULT_FORMAT_VERSION}
+        for f in fields(self):
+            if f.name in ("solution", "multipliers"):
+                continue
+            value = getattr(self, f.name)
+            if f.name == "rods":
+                value = [{g.name: _jsonable(getattr(rod, g.name)) for g in fields(rod)} for rod in value]
+            out[f.name] = _jsonable(value)
+        return out
+
+    def write_json(self, path: str | Path) -> None:
+        """Write :meth:`to_dict` to `path`."""
+        Path(path).write_text(json.dumps(self.to_dict(), indent=1))
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "StaticsResult":
+        """Inverse of :meth:`to_dict` (without warm-start vectors)."""
+        data = dict(data)
+        data.pop("format_version", None)
+        rods = tuple(RodResult(**{k: _from_json(k, v) for k, v in rod.items()}) for rod in data.pop("rods"))
+        return cls(rods=rods, **{k: _from_json(k, v) for k, v in data.items()})
+
+    @classmethod
+    def read_json(cls, path: str | Path) -> "StaticsResult":
+        """Read a result written by :meth:`write_json`."""
+        return cls.from_dict(json.loads(Path(path).read_text()))
+
+
+_SCALARS = {"name", "kind", "status", "message", "method", "success", "iterations", "continuation_steps",
+            "build_time", "solve_time", "max_residual", "force_residual", "moment_residual",
+            "verification_deviation", "base_axial_force"}
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return value.item()
+    if isinstance(value, tuple):
+        return list(value)
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
+
+
+def _from_json(key: str, value: Any) -> Any:
+    if key == "disks":
+        return tuple(value)
+    if key in _SCALARS:
+        return float("nan") if value is None else value
+    return np.asarray(value, dtype=float)
