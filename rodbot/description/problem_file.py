@@ -24,6 +24,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+_ACTUATION_MODES = ("rod_lengths", "length_changes", "configuration")
 _TOP_LEVEL = {"name", "description", "materials", "backbone", "modules", "gravity", "loads", "actuation",
               "model", "discretization"}
 
@@ -201,9 +202,10 @@ def _robot(root: _Table, materials: dict[str, Material]) -> Robot:
         has_backbone = table.boolean("backbone", backbone is not None)
         if has_backbone and backbone is None:
             raise ProblemError(table.where("backbone"), "is true but there is no [backbone] section")
+        fields = (table.positive("length"), table.integer("disks"), table.non_negative("disk_mass", 0.0),
+                  table.positive("disk_radius"))
         try:
-            module = Module(table.positive("length"), table.integer("disks"), table.non_negative("disk_mass", 0.0),
-                            table.positive("disk_radius"), rods, has_backbone)
+            module = Module(*fields, rods, has_backbone)
         except ProblemError as error:
             raise error.within(table.path) from None
         table.finish()
@@ -384,5 +386,11 @@ def load_problem(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) 
     except tomllib.TOMLDecodeError as error:
         raise ProblemError(str(path), f"is not valid TOML: {error}") from None
     for text in overrides:
-        _set_dotted(data, *parse_override(text))
+        key, value = parse_override(text)
+        mode = key.removeprefix("actuation.")
+        if mode in _ACTUATION_MODES and isinstance(data.get("actuation"), dict):
+            # setting one way of actuating replaces the file's other way
+            for other in _ACTUATION_MODES:
+                data["actuation"].pop(other, None)
+        _set_dotted(data, key, value)
     return problem_from_dict(data, path.stem)

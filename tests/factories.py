@@ -1,0 +1,68 @@
+"""Small problems shared by the tests (one factory, many tests)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from rodbot import (ActuationRods, DiskLoad, Discretization, ForwardSolver, Material, Module, Problem, Robot,
+                    RodSection, SolverOptions, load_problem)
+
+PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
+STEEL = Material.from_poisson_ratio("steel", 200e9, 0.3, 0.0)
+
+# The paper's configurations [beta_1, phi_1, beta_2, phi_2] (MODEL_NOTES.md reading)
+PAPER_CONFIGURATIONS = {
+    "Conf1": [np.pi / 6, np.pi, np.pi / 6, np.pi],
+    "Conf2": [np.pi / 5, np.pi, np.pi / 4, 0.0],
+    "Conf3": [np.pi / 5, 0.0, np.pi / 4, np.pi],
+    "Conf4": [np.pi / 6, 0.0, np.pi / 6, 0.0],
+    "Conf5": [np.pi / 6, 0.0, np.pi / 5, np.pi],
+    "Conf6": [np.pi / 10, np.pi, np.pi / 10, np.pi],
+}
+
+
+def cantilever(length: float = 0.5, diameter: float = 2e-3, degree: int = 4, elements: int = 16,
+               strain_model: str = "cosserat") -> Problem:
+    """A weightless steel rod clamped at the base; the tip disk is a massless plate."""
+    empty = ActuationRods(None, np.zeros((2, 0)), np.zeros((2, 0)))
+    robot = Robot((Module(length, 1, 0.0, 0.01, empty),), RodSection(diameter, STEEL), "cantilever")
+    return Problem(robot, np.zeros(0), strain_model=strain_model,
+                   discretization=Discretization(degree, elements))
+
+
+def with_tip_wrench(problem: Problem, force=(0.0, 0.0, 0.0), moment=(0.0, 0.0, 0.0)) -> Problem:
+    return problem.with_loads((DiskLoad(problem.robot.disk_count - 1, np.array(force, float),
+                                        np.array(moment, float)),))
+
+
+@lru_cache(maxsize=None)
+def paper_problem(disks: int = 8) -> Problem:
+    """The paper's robot file, with `disks` per module."""
+    overrides = [f"modules[0].disks={disks}", f"modules[1].disks={disks}"]
+    return load_problem(PROBLEMS / "paper_robot.toml", overrides)
+
+
+@lru_cache(maxsize=None)
+def paper_solver(disks: int = 8) -> ForwardSolver:
+    """One solver per disk count, reused across tests (the NLP is built once)."""
+    return ForwardSolver(paper_problem(disks))
+
+
+def configured(problem: Problem, quadruple, tip_mass: float = 0.1, gravity=(9.80665, 0.0, 0.0)) -> Problem:
+    """`problem` at configuration [beta_1, phi_1, beta_2, phi_2] with a tip weight along gravity."""
+    from rodbot import configuration_to_rod_lengths
+
+    configuration = np.reshape(np.asarray(quadruple, dtype=float), (2, 2))
+    gravity = np.asarray(gravity, dtype=float)
+    direction = gravity / np.linalg.norm(gravity) if np.linalg.norm(gravity) > 0 else np.array([1.0, 0, 0])
+    load = DiskLoad(problem.robot.disk_count - 1, tip_mass * 9.80665 * direction)
+    return replace(problem, rod_lengths=configuration_to_rod_lengths(problem.robot, configuration),
+                   gravity=gravity, loads=(load,))
+
+
+def quiet(verify: bool = True, **kwargs) -> SolverOptions:
+    return SolverOptions(verify=verify, **kwargs)
