@@ -1,0 +1,86 @@
+"""Results: failures are reported as failures, JSON round trip, warm starts, the command line."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from rodbot import DiskLoad, ForwardSolver, SolverOptions, StaticsResult
+from rodbot.cli import main
+from tests.factories import PAPER_CONFIGURATIONS, PROBLEMS, configured, paper_problem, paper_solver
+
+
+def test_a_solve_that_did_not_converge_says_so() -> None:
+    problem = configured(paper_problem(4), PAPER_CONFIGURATIONS["Conf2"], tip_mass=0.3)
+    result = ForwardSolver(problem, SolverOptions(max_iterations=1, continuation=False)).solve()
+    assert not result.success
+    assert result.status == "Maximum_Iterations_Exceeded"
+    assert "Maximum_Iterations_Exceeded" in result.message
+    assert result.max_residual > 1e-6
+    assert "FAILED" in result.summary()
+
+
+def test_continuation_is_reported_when_it_was_needed() -> None:
+    problem = configured(paper_problem(4), PAPER_CONFIGURATIONS["Conf2"], tip_mass=0.3)
+    # two iterations cannot reach the tolerance from the constant-curvature guess, but can
+    # from each small step of the ramp
+    result = ForwardSolver(problem, SolverOptions(max_iterations=3, continuation_steps=16)).solve()
+    reference = paper_solver(4).solve(problem)
+    assert result.success, result.message
+    assert result.continuation_steps > 0
+    assert "continuation" in result.message
+    np.testing.assert_allclose(result.tip_position, reference.tip_position, atol=1e-9)
+
+
+def test_warm_start_reaches_the_same_equilibrium_in_fewer_iterations() -> None:
+    solver = paper_solver(8)
+    problem = configured(solver.problem, PAPER_CONFIGURATIONS["Conf1"], tip_mass=0.1)
+    first = solver.solve(problem)
+    heavier = configured(solver.problem, PAPER_CONFIGURATIONS["Conf1"], tip_mass=0.11)
+    cold, warm = solver.solve(heavier), solver.solve(heavier, warm_start=first)
+    assert cold.success and warm.success
+    np.testing.assert_allclose(warm.disk_positions, cold.disk_positions, atol=1e-9)
+    assert warm.iterations <= cold.iterations
+
+
+def test_json_round_trip_keeps_every_field(tmp_path) -> None:
+    solver = paper_solver(4)
+    result = solver.solve(configured(solver.problem, PAPER_CONFIGURATIONS["Conf3"]))
+    path = tmp_path / "result.json"
+    result.write_json(path)
+    data = json.loads(path.read_text())
+    assert data["format_version"] == 1
+    assert {rod["name"] for rod in data["rods"]} >= {"backbone", "rod_1_1", "rod_2_3"}
+    again = StaticsResult.read_json(path)
+    np.testing.assert_array_equal(again.tip_position, result.tip_position)
+    np.testing.assert_array_equal(again.rod("rod_2_1").force, result.rod("rod_2_1").force)
+    assert again.success == result.success and again.status == result.status
+
+
+def test_reactions_at_crossings_are_perpendicular_to_sliding_rods() -> None:
+    """Frictionless holes push sideways only: no reaction along the rod at intermediate disks."""
+    solver = paper_solver(4)
+    result = solver.solve(configured(solver.problem, PAPER_CONFIGURATIONS["Conf5"], tip_mass=0.15))
+    for rod in result.actuation_rods:
+        for k in range(1, len(rod.disks) - 1):
+            normal = result.disk_rotations[:, 2, rod.disks[k]]
+            assert abs(normal @ rod.reaction_force[:, k]) < 1e-9
+            assert abs(normal @ rod.reaction_moment[:, k]) < 1e-10
+
+
+def test_command_line_solve_writes_json_and_figure(tmp_path, capsys) -> None:
+    out_json, out_png = tmp_path / "r.json", tmp_path / "r.png"
+    code = main(["solve", str(PROBLEMS / "single_module.toml"), "--json", str(out_json), "--plot", str(out_png)])
+    printed = capsys.readouterr().out
+    assert code == 0
+    assert "tip position [mm]" in printed and "converged" in printed
+    assert StaticsResult.read_json(out_json).success
+    assert out_png.stat().st_size > 10_000
+
+
+def test_solver_refuses_a_problem_of_another_robot() -> None:
+    with pytest.raises(ValueError, match="another robot"):
+        paper_solver(4).solve(paper_problem(8))
