@@ -8,7 +8,6 @@ from the straight, unloaded robot and says so in the result.
 
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import dataclass
 
@@ -44,6 +43,10 @@ class SolverOptions:
         not counted in ``solve_time``).
     print_level : int
         Ipopt's print level (0 is silent).
+    tuned : bool
+        Use the measured fast settings of :func:`square_system_options`; False
+        gives Ipopt's defaults (exact Hessian, automatic MUMPS ordering and
+        scaling), the baseline of ``scripts/bench_forward.py``.
     """
 
     tolerance: float = 1e-10
@@ -52,6 +55,7 @@ class SolverOptions:
     continuation_steps: int = 4
     verify: bool = True
     print_level: int = 0
+    tuned: bool = True
 
 
 def square_system_options(nlp: StaticsNLP, options: SolverOptions) -> dict:
@@ -68,22 +72,22 @@ def square_system_options(nlp: StaticsNLP, options: SolverOptions) -> dict:
       preprocessing: the default automatic choice took 3-4 times longer per
       factorisation and the MC64 permutation dominated the analysis phase.
     """
-    n = nlp.variable_count
-    lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", n)
-    zero_hessian = ca.Function("nlp_hess_l", [nlp.x, nlp.p, lam_f, lam_g], [ca.SX(n, n)],
-                               ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
     ipopt = {
         "tol": options.tolerance,
         "constr_viol_tol": options.tolerance,
         "max_iter": options.max_iterations,
         "print_level": options.print_level,
-        "sb": "yes", "print_timing_statistics": os.environ.get("PTS","no"),
+        "sb": "yes",
         "warm_start_init_point": "yes",
-        "mumps_pivot_order": 0,
-        "mumps_permuting_scaling": 0,
-        "mumps_scaling": 0,
     }
-    return {"ipopt": ipopt, "print_time": False, "error_on_fail": False, "hess_lag": zero_hessian}
+    casadi_options = {"ipopt": ipopt, "print_time": False, "error_on_fail": False}
+    if options.tuned:
+        n = nlp.variable_count
+        lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", n)
+        casadi_options["hess_lag"] = ca.Function("nlp_hess_l", [nlp.x, nlp.p, lam_f, lam_g], [ca.SX(n, n)],
+                                                 ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+        ipopt.update({"mumps_pivot_order": 0, "mumps_permuting_scaling": 0, "mumps_scaling": 0})
+    return casadi_options
 
 
 class ForwardSolver:
@@ -97,9 +101,17 @@ class ForwardSolver:
     options : SolverOptions, optional
         Solver settings.
 
+    Attributes
+    ----------
+    build_time : float
+        Time to build the NLP and the Ipopt solver [s].
+    last_stats : dict
+        CasADi/Ipopt statistics of the last Ipopt call (iterations, timings
+        of function evaluations ``t_wall_nlp_*`` and in total ``t_wall_total``).
+
     Examples
     --------
-    >>> from rodbot import load_problem, ForwardSolver
+    >>> from rodbot import ForwardSolver, load_problem
     >>> problem = load_problem("problems/paper_robot.toml")      # doctest: +SKIP
     >>> solver = ForwardSolver(problem)                          # doctest: +SKIP
     >>> result = solver.solve()                                  # doctest: +SKIP
@@ -116,6 +128,7 @@ class ForwardSolver:
                                  square_system_options(self.nlp, self.options))
         self._residual = ca.Function("residual", [self.nlp.x, self.nlp.p], [self.nlp.g])
         self.build_time = time.perf_counter() - start
+        self.last_stats: dict = {}
 
     # ------------------------------------------------------------------ public API
     def solve(self, problem: Problem | None = None, warm_start: StaticsResult | None = None) -> StaticsResult:
@@ -182,6 +195,7 @@ class ForwardSolver:
     def _run(self, x0: np.ndarray, lam0: np.ndarray, params: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
         solution = self._solver(x0=x0, lam_g0=lam0, p=params, lbg=0, ubg=0)
         stats = dict(self._solver.stats())
+        self.last_stats = stats
         x = np.asarray(solution["x"]).ravel()
         if stats["success"] and not np.all(np.isfinite(x)):
             stats["success"] = False

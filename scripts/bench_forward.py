@@ -1,0 +1,86 @@
+"""Benchmark of the forward statics solver on the paper's robot.
+
+For 4, 8 and 16 disks per module (gravity along +x, a 100 g tip weight, Conf1):
+NLP size, build time, cold solve (constant-curvature guess) and warm re-solve
+after a 10 g load change (medians of repeats), Ipopt iterations, and where the
+time of a solve goes (CasADi function evaluations vs. Ipopt + MUMPS linear
+algebra). The baseline, run in the same process, is the same NLP with Ipopt's
+default settings (exact Hessian, automatic MUMPS ordering and scaling).
+
+    python scripts/bench_forward.py [--repeats 7] [--disks 4 8 16] [--no-baseline]
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from rodbot import DiskLoad, ForwardSolver, SolverOptions, load_problem
+
+PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "paper_robot.toml"
+
+
+def measure(disks: int, repeats: int, tuned: bool) -> dict:
+    problem = load_problem(PROBLEM, [f"modules[0].disks={disks}", f"modules[1].disks={disks}"])
+    tip = problem.robot.disk_count - 1
+    heavier = problem.with_loads((DiskLoad(tip, problem.loads[0].force * 1.1),))  # +10 g
+    solver = ForwardSolver(problem, SolverOptions(verify=False, tuned=tuned, continuation=False))
+    cold, cold_eval, warm, warm_eval = [], [], [], []
+    for _ in range(repeats):
+        result = solver.solve(problem)
+        cold.append(result.solve_time)
+        cold_eval.append(_evaluation_time(solver.last_stats))
+        warmed = solver.solve(heavier, warm_start=result)
+        warm.append(warmed.solve_time)
+        warm_eval.append(_evaluation_time(solver.last_stats))
+    jacobian_nonzeros = int(solver._solver.get_function("nlp_jac_g").sparsity_out(1).nnz())
+    return {"disks": disks, "variables": solver.nlp.variable_count, "jac_nnz": jacobian_nonzeros,
+            "build": solver.build_time, "cold": np.median(cold), "cold_it": result.iterations,
+            "cold_eval": np.median(cold_eval), "warm": np.median(warm), "warm_it": warmed.iterations,
+            "warm_eval": np.median(warm_eval), "success": result.success and warmed.success,
+            "tip": result.tip_position}
+
+
+def _evaluation_time(stats: dict) -> float:
+    return sum(v for k, v in stats.items() if k.startswith("t_wall_nlp_"))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--disks", type=int, nargs="+", default=[4, 8, 16])
+    parser.add_argument("--no-baseline", action="store_true", help="skip Ipopt-default runs")
+    args = parser.parse_args()
+    print(f"machine: {platform.machine()}, {platform.processor() or 'cpu'}, python {platform.python_version()}")
+    print(f"problem: {PROBLEM.name} (Conf1, gravity +x, 100 g tip weight); medians of {args.repeats} repeats\n")
+    header = (f"{'disks/mod':>9} {'settings':>9} {'vars':>6} {'jac nnz':>8} {'build s':>8} {'cold ms':>8} "
+              f"{'it':>3} {'eval %':>6} {'warm ms':>8} {'it':>3} {'eval %':>6} {'ok':>3}")
+    print(header)
+    print("-" * len(header))
+    for disks in args.disks:
+        rows = [("tuned", measure(disks, args.repeats, tuned=True))]
+        if not args.no_baseline:
+            rows.append(("default", measure(disks, args.repeats, tuned=False)))
+        for name, r in rows:
+            print(f"{r['disks']:>9} {name:>9} {r['variables']:>6} {r['jac_nnz']:>8} {r['build']:>8.2f} "
+                  f"{1e3 * r['cold']:>8.1f} {r['cold_it']:>3} {100 * r['cold_eval'] / r['cold']:>6.0f} "
+                  f"{1e3 * r['warm']:>8.1f} {r['warm_it']:>3} {100 * r['warm_eval'] / r['warm']:>6.0f} "
+                  f"{'yes' if r['success'] else 'NO':>3}")
+        if len(rows) == 2:
+            tuned, default = rows[0][1], rows[1][1]
+            print(f"{'':>9} {'ratio':>9} {'':>6} {'':>8} {default['build'] / tuned['build']:>8.2f} "
+                  f"{default['cold'] / tuned['cold']:>8.2f} {'':>3} {'':>6} {default['warm'] / tuned['warm']:>8.2f}"
+                  f"   (default / tuned); tip difference {np.linalg.norm(default['tip'] - tuned['tip']):.1e} m")
+    print("\n'eval %' is the share of the solve spent in CasADi function evaluations (constraints and their "
+          "Jacobian);\nthe rest is Ipopt itself, almost all of it MUMPS (analysis, factorisation, solves).")
+
+
+if __name__ == "__main__":
+    start = time.perf_counter()
+    main()
+    print(f"benchmark wall time: {time.perf_counter() - start:.0f} s")
