@@ -29,21 +29,23 @@ def measure(disks: int, repeats: int, tuned: bool) -> dict:
     problem = load_problem(PROBLEM, [f"modules[0].disks={disks}", f"modules[1].disks={disks}"])
     tip = problem.robot.disk_count - 1
     heavier = problem.with_loads((DiskLoad(tip, problem.loads[0].force * 1.1),))  # +10 g
-    solver = ForwardSolver(problem, SolverOptions(verify=False, tuned=tuned, continuation=False))
-    cold, cold_eval, warm, warm_eval = [], [], [], []
+    solver = ForwardSolver(problem, SolverOptions(verify=False, tuned=tuned, continuation=False,
+                                                  warm_newton=tuned))
+    cold, cold_eval, warm_fresh, warm_stored = [], [], [], []
     for _ in range(repeats):
         result = solver.solve(problem)
         cold.append(result.solve_time)
         cold_eval.append(_evaluation_time(solver.last_stats))
-        warmed = solver.solve(heavier, warm_start=result)
-        warm.append(warmed.solve_time)
-        warm_eval.append(_evaluation_time(solver.last_stats))
+        solver.discard_factorisation()
+        warm_fresh.append(solver.solve(heavier, warm_start=result).solve_time)  # factorises once
+        warmed = solver.solve(heavier, warm_start=result)  # reuses the stored factorisation
+        warm_stored.append(warmed.solve_time)
     jacobian_nonzeros = int(solver._solver.get_function("nlp_jac_g").sparsity_out(1).nnz())
     return {"disks": disks, "variables": solver.nlp.variable_count, "jac_nnz": jacobian_nonzeros,
             "build": solver.build_time, "cold": np.median(cold), "cold_it": result.iterations,
-            "cold_eval": np.median(cold_eval), "warm": np.median(warm), "warm_it": warmed.iterations,
-            "warm_eval": np.median(warm_eval), "success": result.success and warmed.success,
-            "tip": result.tip_position}
+            "cold_eval": np.median(cold_eval), "warm_fresh": np.median(warm_fresh),
+            "warm": np.median(warm_stored), "warm_it": warmed.iterations, "warm_status": warmed.status,
+            "success": result.success and warmed.success, "tip": result.tip_position}
 
 
 def _evaluation_time(stats: dict) -> float:
@@ -59,7 +61,7 @@ def main() -> None:
     print(f"machine: {platform.machine()}, {platform.processor() or 'cpu'}, python {platform.python_version()}")
     print(f"problem: {PROBLEM.name} (Conf1, gravity +x, 100 g tip weight); medians of {args.repeats} repeats\n")
     header = (f"{'disks/mod':>9} {'settings':>9} {'vars':>6} {'jac nnz':>8} {'build s':>8} {'cold ms':>8} "
-              f"{'it':>3} {'eval %':>6} {'warm ms':>8} {'it':>3} {'eval %':>6} {'ok':>3}")
+              f"{'it':>3} {'eval %':>6} {'warm1 ms':>9} {'warm ms':>8} {'it':>3} {'warm solver':>16} {'ok':>3}")
     print(header)
     print("-" * len(header))
     for disks in args.disks:
@@ -69,15 +71,19 @@ def main() -> None:
         for name, r in rows:
             print(f"{r['disks']:>9} {name:>9} {r['variables']:>6} {r['jac_nnz']:>8} {r['build']:>8.2f} "
                   f"{1e3 * r['cold']:>8.1f} {r['cold_it']:>3} {100 * r['cold_eval'] / r['cold']:>6.0f} "
-                  f"{1e3 * r['warm']:>8.1f} {r['warm_it']:>3} {100 * r['warm_eval'] / r['warm']:>6.0f} "
-                  f"{'yes' if r['success'] else 'NO':>3}")
+                  f"{1e3 * r['warm_fresh']:>9.1f} {1e3 * r['warm']:>8.1f} {r['warm_it']:>3} "
+                  f"{r['warm_status']:>16} {'yes' if r['success'] else 'NO':>3}")
         if len(rows) == 2:
             tuned, default = rows[0][1], rows[1][1]
             print(f"{'':>9} {'ratio':>9} {'':>6} {'':>8} {default['build'] / tuned['build']:>8.2f} "
-                  f"{default['cold'] / tuned['cold']:>8.2f} {'':>3} {'':>6} {default['warm'] / tuned['warm']:>8.2f}"
-                  f"   (default / tuned); tip difference {np.linalg.norm(default['tip'] - tuned['tip']):.1e} m")
-    print("\n'eval %' is the share of the solve spent in CasADi function evaluations (constraints and their "
-          "Jacobian);\nthe rest is Ipopt itself, almost all of it MUMPS (analysis, factorisation, solves).")
+                  f"{default['cold'] / tuned['cold']:>8.2f} {'':>3} {'':>6} "
+                  f"{default['warm_fresh'] / tuned['warm_fresh']:>9.2f} {default['warm'] / tuned['warm']:>8.2f}"
+                  f"   default / tuned; tip difference {np.linalg.norm(default['tip'] - tuned['tip']):.1e} m")
+    print("\ncold: from the constant-curvature guess. warm1: after a 10 g load change from the solved state, "
+          "factorising\nthe Jacobian once; warm: the same with the factorisation kept from the previous warm solve "
+          "(a control loop).\n'eval %': share of the cold solve spent in CasADi function evaluations; the rest is "
+          "Ipopt itself,\nalmost all of it MUMPS (analysis, factorisation, solves). 'default' is Ipopt with its "
+          "default options\nand an exact Hessian for every solve, warm ones included.")
 
 
 if __name__ == "__main__":

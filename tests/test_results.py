@@ -35,15 +35,33 @@ def test_continuation_is_reported_when_it_was_needed() -> None:
     np.testing.assert_allclose(result.tip_position, reference.tip_position, atol=1e-9)
 
 
-def test_warm_start_reaches_the_same_equilibrium_in_fewer_iterations() -> None:
+def test_warm_start_reaches_the_same_equilibrium() -> None:
     solver = paper_solver(8)
     problem = configured(solver.problem, PAPER_CONFIGURATIONS["Conf1"], tip_mass=0.1)
     first = solver.solve(problem)
     heavier = configured(solver.problem, PAPER_CONFIGURATIONS["Conf1"], tip_mass=0.11)
     cold, warm = solver.solve(heavier), solver.solve(heavier, warm_start=first)
     assert cold.success and warm.success
+    assert warm.status == "Newton_Converged" and cold.status == "Solve_Succeeded"
+    assert warm.max_residual <= solver.options.tolerance
     np.testing.assert_allclose(warm.disk_positions, cold.disk_positions, atol=1e-9)
-    assert warm.iterations <= cold.iterations
+    # and Ipopt from the same warm start agrees, in no more iterations than cold
+    ipopt = ForwardSolver(problem, SolverOptions(warm_newton=False)).solve(heavier, warm_start=first)
+    assert ipopt.status == "Solve_Succeeded" and ipopt.iterations <= cold.iterations
+    np.testing.assert_allclose(ipopt.disk_positions, warm.disk_positions, atol=1e-9)
+
+
+def test_warm_start_falls_back_to_ipopt_when_newton_cannot_converge() -> None:
+    solver = paper_solver(4)
+    start = solver.solve(configured(solver.problem, PAPER_CONFIGURATIONS["Conf4"], tip_mass=0.0))
+    # a different configuration far away: a full Newton step from there overshoots
+    far = configured(solver.problem, [1.2, np.pi, 1.3, 0.0], tip_mass=0.4)
+    result = solver.solve(far, warm_start=start)
+    reference = solver.solve(far)
+    assert result.success and reference.success
+    np.testing.assert_allclose(result.tip_position, reference.tip_position, atol=1e-8)
+    if result.status != "Newton_Converged":
+        assert "Ipopt" in result.message
 
 
 def test_json_round_trip_keeps_every_field(tmp_path) -> None:

@@ -15,6 +15,7 @@ import casadi as ca
 import numpy as np
 
 from rodbot.description.problem import Problem
+from rodbot.formulation.chord_newton import ChordNewton
 from rodbot.formulation.extraction import NlpValues, dense_segment, evaluate, rotations
 from rodbot.formulation.initial_guess import constant_curvature_guess
 from rodbot.formulation.statics_nlp import StaticsNLP
@@ -43,6 +44,10 @@ class SolverOptions:
         not counted in ``solve_time``).
     print_level : int
         Ipopt's print level (0 is silent).
+    warm_newton : bool
+        Warm re-solves first try chord Newton with a reused sparse LU
+        (:mod:`rodbot.formulation.chord_newton`), falling back to Ipopt if it
+        does not converge; False sends every solve to Ipopt.
     tuned : bool
         Use the measured fast settings of :func:`square_system_options`; False
         gives Ipopt's defaults (exact Hessian, automatic MUMPS ordering and
@@ -55,6 +60,7 @@ class SolverOptions:
     continuation_steps: int = 4
     verify: bool = True
     print_level: int = 0
+    warm_newton: bool = True
     tuned: bool = True
 
 
@@ -127,6 +133,8 @@ class ForwardSolver:
         self._solver = ca.nlpsol("statics", "ipopt", {"x": self.nlp.x, "p": self.nlp.p, "g": self.nlp.g, "f": 0},
                                  square_system_options(self.nlp, self.options))
         self._residual = ca.Function("residual", [self.nlp.x, self.nlp.p], [self.nlp.g])
+        # the Jacobian Ipopt already uses: no derivative is built twice
+        self._newton = ChordNewton(self._residual, self._solver.get_function("nlp_jac_g"), self.options.tolerance)
         self.build_time = time.perf_counter() - start
         self.last_stats: dict = {}
 
@@ -152,26 +160,47 @@ class ForwardSolver:
         problem = self._compatible(problem or self.problem)
         start = time.perf_counter()
         params = self._parameters(problem, 1.0)
-        if warm_start is not None and warm_start.solution.size == self.nlp.variable_count:
+        warm = warm_start is not None and warm_start.solution.size == self.nlp.variable_count
+        if warm_start is not None and not warm:
+            raise ValueError("warm_start: that result does not come from this solver's NLP")
+        stats: dict = {"success": False, "iter_count": 0}
+        message = ""
+        if warm:
             x0, lam0 = warm_start.solution, warm_start.multipliers
+            if self.options.warm_newton:
+                outcome = self._newton.solve(x0, params)
+                # with a zero objective the multipliers of the square system are zero
+                x, lam = outcome.x, np.zeros(self.nlp.variable_count)
+                stats = {"success": outcome.converged, "iter_count": outcome.iterations,
+                         "return_status": "Newton_Converged"}
+                message = (f"warm start: chord Newton, {outcome.iterations} iterations, "
+                           f"{outcome.factorisations} factorisations")
+                if not outcome.converged:
+                    message += f" did not converge (residual {outcome.residual:.1e}); Ipopt from the warm start: "
         else:
             x0, lam0 = constant_curvature_guess(self.nlp, problem.rod_lengths), np.zeros(self.nlp.variable_count)
-        x, lam, stats = self._run(x0, lam0, params)
-        iterations = stats["iter_count"]
+        newton_iterations = stats["iter_count"]
+        if not stats["success"]:
+            x, lam, stats = self._run(x0, lam0, params)
+            message += f"Ipopt: {stats['return_status']}"
+        iterations = newton_iterations + stats["iter_count"]
         steps = 0
-        message = f"Ipopt: {stats['return_status']}"
         if not stats["success"] and self.options.continuation:
             x_c, lam_c, ok, steps, its = self._continuation(problem)
             iterations += its
             if ok:
                 x, lam, stats = x_c, lam_c, {"success": True, "return_status": "Solve_Succeeded"}
-                message = (f"cold solve failed ({message}); converged by continuation from the straight "
+                message = (f"direct solve failed ({message}); converged by continuation from the straight "
                            f"state in {steps} steps")
             else:
-                message = f"cold solve failed ({message}); continuation from the straight state failed too"
+                message = f"direct solve failed ({message}); continuation from the straight state failed too"
         solve_time = time.perf_counter() - start
         return self._result(problem, x, lam, params, bool(stats["success"]), str(stats["return_status"]), message,
                             int(iterations), solve_time, steps)
+
+    def discard_factorisation(self) -> None:
+        """Make the next warm solve factorise the Jacobian afresh (benchmarks, or after a big jump)."""
+        self._newton.reset()
 
     # ------------------------------------------------------------------ internals
     def _compatible(self, problem: Problem) -> Problem:

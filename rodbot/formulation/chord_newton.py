@@ -1,0 +1,126 @@
+"""Chord Newton on the square statics system, for warm re-solves.
+
+Ipopt re-analyses and re-factorises the KKT system at every call and every
+iteration; on the paper's robot that fixed cost is about 30 ms per iteration
+(docs/benchmarks.md), whatever its options. A warm re-solve (a small change of
+load or actuation from a solved state) needs only a few Newton steps on
+g(x; p) = 0, and the Jacobian barely changes between nearby solves. So this
+keeps one sparse LU factorisation (SuperLU, COLAMD ordering) of the constraint
+Jacobian and reuses it across iterations and across solves, refactorising only
+when the residual stops contracting fast.
+
+Since g(x_prev; p_prev) = 0, the first step from a previous solution with new
+parameters is the first-order (implicit function theorem) predictor.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+
+@dataclass(frozen=True)
+class NewtonOutcome:
+    """Result of :meth:`ChordNewton.solve`."""
+
+    x: np.ndarray
+    converged: bool
+    iterations: int
+    factorisations: int
+    residual: float
+
+
+class ChordNewton:
+    """Newton iterations with a stored, reused LU factorisation.
+
+    Parameters
+    ----------
+    residual : casadi.Function
+        (x, p) -> g, the scaled equations.
+    jacobian : casadi.Function
+        (x, p) -> (g, dg/dx), e.g. ``nlpsol.get_function("nlp_jac_g")`` so that
+        no derivative is built twice.
+    tolerance : float
+        Convergence when max |g| <= tolerance (the same scaled equations and
+        threshold as Ipopt's ``constr_viol_tol``).
+    contraction : float
+        Refactorise when a step reduces max |g| by less than this factor.
+    """
+
+    def __init__(self, residual: ca.Function, jacobian: ca.Function, tolerance: float,
+                 contraction: float = 0.3) -> None:
+        self.tolerance = tolerance
+        self.contraction = contraction
+        sparsity = jacobian.sparsity_out(1)
+        self._size = sparsity.size1()
+        self._pattern = (np.array(sparsity.row()), np.array(sparsity.colind()))
+        # preallocated buffers: CasADi writes into these arrays without Python-side copies
+        self._x = np.zeros(self._size)
+        self._p = np.zeros(residual.sparsity_in(1).numel())
+        self._g = np.zeros(self._size)
+        self._jac_values = np.zeros(sparsity.nnz())
+        self._residual_buffer, self._evaluate_residual = residual.buffer()
+        self._jacobian_buffer, self._evaluate_jacobian = jacobian.buffer()
+        for buffer in (self._residual_buffer, self._jacobian_buffer):
+            buffer.set_arg(0, memoryview(self._x))
+            buffer.set_arg(1, memoryview(self._p))
+        self._residual_buffer.set_res(0, memoryview(self._g))
+        self._jacobian_buffer.set_res(0, memoryview(self._g))
+        self._jacobian_buffer.set_res(1, memoryview(self._jac_values))
+        self._lu: spla.SuperLU | None = None
+
+    def reset(self) -> None:
+        """Forget the stored factorisation; the next solve factorises afresh."""
+        self._lu = None
+
+    def _residual(self, x: np.ndarray) -> np.ndarray:
+        self._x[:] = x
+        self._evaluate_residual()
+        return self._g.copy()
+
+    def _factorise(self, x: np.ndarray) -> None:
+        self._x[:] = x
+        self._evaluate_jacobian()
+        matrix = sp.csc_matrix((self._jac_values.copy(), *self._pattern), shape=(self._size, self._size))
+        try:
+            self._lu = spla.splu(matrix, permc_spec="COLAMD")
+        except RuntimeError:  # exactly singular Jacobian
+            self._lu = None
+
+    def solve(self, x0: np.ndarray, p: np.ndarray, max_iterations: int = 30) -> NewtonOutcome:
+        """Iterate from `x0` with parameters `p` until max |g| <= tolerance."""
+        self._p[:] = p
+        x = np.array(x0, dtype=float)
+        g = self._residual(x)
+        error = float(np.abs(g).max(initial=0.0))
+        factorisations, fresh, iteration = 0, False, 0
+        if self._lu is None:
+            self._factorise(x)
+            factorisations, fresh = 1, True
+        for iteration in range(max_iterations):
+            if error <= self.tolerance:
+                return NewtonOutcome(x, True, iteration, factorisations, error)
+            if self._lu is None:
+                break
+            candidate = x - self._lu.solve(g)
+            g_candidate = self._residual(candidate)
+            error_candidate = float(np.abs(g_candidate).max(initial=0.0))
+            if not np.isfinite(error_candidate) or (error_candidate > error and not fresh):
+                if fresh:
+                    break  # a fresh factorisation that does not descend: leave it to Ipopt
+                # a stale factorisation made it worse: refactorise here and redo the step
+                self._factorise(x)
+                factorisations, fresh = factorisations + 1, True
+                continue
+            if error_candidate > error:
+                break
+            fresh = False
+            if error_candidate > self.contraction * error:
+                self._factorise(candidate)
+                factorisations, fresh = factorisations + 1, True
+            x, g, error = candidate, g_candidate, error_candidate
+        return NewtonOutcome(x, error <= self.tolerance, iteration, factorisations, error)
