@@ -8,6 +8,7 @@ algebra). The baseline, run in the same process, is the same NLP with Ipopt's
 default settings (exact Hessian, automatic MUMPS ordering and scaling).
 
     python scripts/bench_forward.py [--repeats 7] [--disks 4 8 16] [--no-baseline]
+    python scripts/bench_forward.py --ipopt-timing 8     # Ipopt's own timing split of one cold solve
 """
 
 from __future__ import annotations
@@ -57,7 +58,18 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--disks", type=int, nargs="+", default=[4, 8, 16])
     parser.add_argument("--no-baseline", action="store_true", help="skip Ipopt-default runs")
+    parser.add_argument("--ipopt-timing", type=int, metavar="DISKS",
+                        help="print Ipopt's timing statistics of one cold solve (tuned, then default) and stop")
     args = parser.parse_args()
+    if args.ipopt_timing:
+        for tuned in (True, False):
+            print(f"---- {'tuned' if tuned else 'default'} settings, {args.ipopt_timing} disks per module ----")
+            problem = load_problem(PROBLEM, [f"modules[0].disks={args.ipopt_timing}",
+                                             f"modules[1].disks={args.ipopt_timing}"])
+            options = SolverOptions(verify=False, tuned=tuned, print_level=3,
+                                    ipopt={"print_timing_statistics": "yes"})
+            ForwardSolver(problem, options).solve()
+        return
     print(f"machine: {platform.machine()}, {platform.processor() or 'cpu'}, python {platform.python_version()}")
     print(f"problem: {PROBLEM.name} (Conf1, gravity +x, 100 g tip weight); medians of {args.repeats} repeats\n")
     header = (f"{'disks/mod':>9} {'settings':>9} {'vars':>6} {'jac nnz':>8} {'build s':>8} {'cold ms':>8} "

@@ -9,7 +9,7 @@ from the straight, unloaded robot and says so in the result.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -52,6 +52,8 @@ class SolverOptions:
         Use the measured fast settings of :func:`square_system_options`; False
         gives Ipopt's defaults (exact Hessian, automatic MUMPS ordering and
         scaling), the baseline of ``scripts/bench_forward.py``.
+    ipopt : dict
+        Further Ipopt options, applied last (e.g. ``{"print_timing_statistics": "yes"}``).
     """
 
     tolerance: float = 1e-10
@@ -62,6 +64,7 @@ class SolverOptions:
     print_level: int = 0
     warm_newton: bool = True
     tuned: bool = True
+    ipopt: dict = field(default_factory=dict)
 
 
 def square_system_options(nlp: StaticsNLP, options: SolverOptions) -> dict:
@@ -93,6 +96,7 @@ def square_system_options(nlp: StaticsNLP, options: SolverOptions) -> dict:
         casadi_options["hess_lag"] = ca.Function("nlp_hess_l", [nlp.x, nlp.p, lam_f, lam_g], [ca.SX(n, n)],
                                                  ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
         ipopt.update({"mumps_pivot_order": 0, "mumps_permuting_scaling": 0, "mumps_scaling": 0})
+    ipopt.update(options.ipopt)
     return casadi_options
 
 
