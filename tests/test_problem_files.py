@@ -71,6 +71,8 @@ INVALID = [
     ("loads/0/disk", 99, "loads[0].disk", "disk index"),
     ("actuation/configuration", [[0.5, 0.0]], "actuation.configuration", "shape 2 x 2"),
     ("modules/0/rods/base_twist", "loose", "modules[0].rods.base_twist", "'free', 'clamped'"),
+    ("materials/niti/poisson_ratio", "soft", "materials.niti.poisson_ratio", "number"),
+    ("discretization/degree", 12, "discretization.degree", "at most 9"),
 ]
 
 

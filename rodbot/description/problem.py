@@ -155,7 +155,7 @@ def check_rod_lengths(robot: Robot, lengths: np.ndarray) -> None:
     index = 0
     for w, module in enumerate(robot.modules):
         for j in range(module.rods.count):
-            value = lengths[index]
+            value = float(lengths[index])
             radius = max(np.hypot(*module.rods.holes_base[:, j]), np.hypot(*module.rods.holes_end[:, j]))
             slack = math.pi * radius * (w + 1)
             where = f"actuation.rod_lengths[{index}] (module {w + 1}, rod {j + 1})"

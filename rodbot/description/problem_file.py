@@ -132,11 +132,13 @@ def _materials(table: _Table) -> dict[str, Material]:
         density = entry.non_negative("density")
         if entry.has("shear_modulus") and entry.has("poisson_ratio"):
             raise ProblemError(entry.where("shear_modulus"), "give either shear_modulus or poisson_ratio, not both")
+        shear = entry.positive("shear_modulus") if entry.has("shear_modulus") else None
+        poisson = entry.number("poisson_ratio") if shear is None else None
         try:
-            if entry.has("shear_modulus"):
-                material = Material(name, youngs, entry.positive("shear_modulus"), density)
+            if shear is not None:
+                material = Material(name, youngs, shear, density)
             else:
-                material = Material.from_poisson_ratio(name, youngs, entry.number("poisson_ratio"), density)
+                material = Material.from_poisson_ratio(name, youngs, poisson, density)
         except ProblemError as error:
             raise error.within(entry.path) from None
         entry.finish()
@@ -307,11 +309,13 @@ def problem_from_dict(data: dict[str, Any], source: str = "problem") -> Problem:
     strain = model.string("strain", "cosserat", ("cosserat", "kirchhoff"))
     model.finish()
     disc = root.table("discretization", {})
-    discretization = Discretization(disc.integer("degree", Discretization.degree),
-                                    disc.integer("elements_per_length", Discretization.elements_per_length),
-                                    disc.integer("samples_per_element", Discretization.samples_per_element))
-    if discretization.degree > 9:
-        raise ProblemError(disc.where("degree"), f"must be at most 9, got {discretization.degree}")
+    settings = (disc.integer("degree", Discretization.degree),
+                disc.integer("elements_per_length", Discretization.elements_per_length),
+                disc.integer("samples_per_element", Discretization.samples_per_element))
+    try:
+        discretization = Discretization(*settings)
+    except ProblemError as error:
+        raise error.within("discretization") from None
     disc.finish()
     root.string("name", "problem")
     root.string("description", "")
@@ -332,6 +336,8 @@ def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
             index, _, piece = rest.partition("]")
             if not index.isdigit():
                 raise ProblemError(key, "index in brackets must be a number")
+            if piece and not piece.startswith("["):
+                raise ProblemError(key, "a dot must follow ']' before the next key")
             parts.append(int(index))
         if piece:
             parts.append(piece)
@@ -388,7 +394,7 @@ def load_problem(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) 
     for text in overrides:
         key, value = parse_override(text)
         mode = key.removeprefix("actuation.")
-        if mode in _ACTUATION_MODES and isinstance(data.get("actuation"), dict):
+        if key.startswith("actuation.") and mode in _ACTUATION_MODES and isinstance(data.get("actuation"), dict):
             # setting one way of actuating replaces the file's other way
             for other in _ACTUATION_MODES:
                 data["actuation"].pop(other, None)

@@ -202,6 +202,9 @@ _SCALARS = {"name", "kind", "status", "message", "method", "success", "iteration
 
 def _jsonable(value: Any) -> Any:
     if isinstance(value, np.ndarray):
+        if np.issubdtype(value.dtype, np.floating) and not np.all(np.isfinite(value)):
+            # JSON has no NaN: non-finite entries are written as null
+            return np.where(np.isfinite(value), value, None).tolist()
         return value.tolist()
     if isinstance(value, (np.floating, np.integer, np.bool_)):
         return value.item()
@@ -217,4 +220,4 @@ def _from_json(key: str, value: Any) -> Any:
         return tuple(value)
     if key in _SCALARS:
         return float("nan") if value is None else value
-    return np.asarray(value, dtype=float)
+    return np.array(value, dtype=float)  # null entries come back as NaN

@@ -230,8 +230,9 @@ class ForwardSolver:
         stats = dict(self._solver.stats())
         self.last_stats = stats
         x = np.asarray(solution["x"]).ravel()
-        if stats["success"] and not np.all(np.isfinite(x)):
-            stats["success"] = False
+        # CasADi also calls "Solved_To_Acceptable_Level" a success; that is Ipopt's looser
+        # acceptable tolerance, not ours, so it is reported as a failure with its status
+        stats["success"] = stats["return_status"] == "Solve_Succeeded" and bool(np.all(np.isfinite(x)))
         return x, np.asarray(solution["lam_g"]).ravel(), stats
 
     def _continuation(self, problem: Problem) -> tuple[np.ndarray, np.ndarray, bool, int, int]:
