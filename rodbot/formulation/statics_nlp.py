@@ -124,6 +124,7 @@ class StaticsNLP:
         self._crossing_force: list[ca.SX] = []
         self._crossing_moment: list[ca.SX] = []
         self._twist: list[ca.SX] = []
+        self.base_axial_forces: list[ca.SX] = []  # per rod: n(0) . tangent(0), tension positive
         self._segment_index: dict[tuple[int, int], int] = {}
         self._build()
 
@@ -259,6 +260,8 @@ class StaticsNLP:
             length = crossing_arc[k + 1] - crossing_arc[k]
             self._segment_index[(r, k)] = len(self._segment_force)
             self._segment_force.append(force_start)
+            if k == 0:
+                self.base_axial_forces.append(ca.dot(force_start, quaternion_axis(state[QUATERNION], 2)))
             self._segment_length.append(length)
 
             if k > 0:
@@ -325,6 +328,21 @@ class StaticsNLP:
         self._crossing_moment.append(-moment)
 
     # ------------------------------------------------------------------ introspection
+    def disk_pose_slices(self, disk: int) -> tuple[slice, slice]:
+        """Slices of the position and quaternion of `disk` (>= 1) in :attr:`x`."""
+        blocks = self._vars.offsets
+        return blocks[f"disk{disk}.p"], blocks[f"disk{disk}.q"]
+
+    def parameter_slices(self) -> dict[str, slice]:
+        """Where rod lengths, gravity, disk wrenches (column-major, 6 per disk) and masses sit in :attr:`p`."""
+        sizes = [("rod_lengths", self.p_rod_lengths.numel()), ("gravity", 3),
+                 ("disk_wrenches", self.p_wrenches.numel()), ("disk_masses", self.p_disk_masses.numel())]
+        slices, start = {}, 0
+        for name, size in sizes:
+            slices[name] = slice(start, start + size)
+            start += size
+        return slices
+
     @property
     def variable_count(self) -> int:
         """Number of decision variables (equal to the number of equations)."""

@@ -138,7 +138,7 @@ class ForwardSolver:
                                  square_system_options(self.nlp, self.options))
         self._residual = ca.Function("residual", [self.nlp.x, self.nlp.p], [self.nlp.g])
         # the Jacobian Ipopt already uses: no derivative is built twice
-        self._newton = ChordNewton(self._residual, self._solver.get_function("nlp_jac_g"), self.options.tolerance)
+        self._newton = ChordNewton(self._residual, self.constraint_jacobian(), self.options.tolerance)
         self.build_time = time.perf_counter() - start
         self.last_stats: dict = {}
 
@@ -162,27 +162,33 @@ class ForwardSolver:
             Check ``success``: a failed solve is returned, not raised.
         """
         problem = self._compatible(problem or self.problem)
-        start = time.perf_counter()
-        params = self._parameters(problem, 1.0)
-        warm = warm_start is not None and warm_start.solution.size == self.nlp.variable_count
-        if warm_start is not None and not warm:
+        if warm_start is None:
+            return self._solve(problem, None, time.perf_counter())
+        if warm_start.solution.size != self.nlp.variable_count:
             raise ValueError("warm_start: that result does not come from this solver's NLP")
+        return self._solve(problem, warm_start.solution, time.perf_counter())
+
+    def solve_from_state(self, problem: Problem, state: np.ndarray) -> StaticsResult:
+        """Solve `problem` warm from a scaled NLP vector `state` (for example an IK iterate)."""
+        return self._solve(self._compatible(problem), np.asarray(state, dtype=float), time.perf_counter())
+
+    def _solve(self, problem: Problem, x0: np.ndarray | None, start: float) -> StaticsResult:
+        params = self._parameters(problem, 1.0)
         stats: dict = {"success": False, "iter_count": 0}
         message = ""
-        if warm:
-            x0, lam0 = warm_start.solution, warm_start.multipliers
-            if self.options.warm_newton:
-                outcome = self._newton.solve(x0, params)
-                # with a zero objective the multipliers of the square system are zero
-                x, lam = outcome.x, np.zeros(self.nlp.variable_count)
-                stats = {"success": outcome.converged, "iter_count": outcome.iterations,
-                         "return_status": "Newton_Converged"}
-                message = (f"warm start: chord Newton, {outcome.iterations} iterations, "
-                           f"{outcome.factorisations} factorisations")
-                if not outcome.converged:
-                    message += f" did not converge (residual {outcome.residual:.1e}); Ipopt from the warm start: "
-        else:
-            x0, lam0 = constant_curvature_guess(self.nlp, problem.rod_lengths), np.zeros(self.nlp.variable_count)
+        # with a zero objective the multipliers of the square system are zero
+        lam0 = np.zeros(self.nlp.variable_count)
+        if x0 is not None and self.options.warm_newton:
+            outcome = self._newton.solve(x0, params)
+            x, lam = outcome.x, lam0
+            stats = {"success": outcome.converged, "iter_count": outcome.iterations,
+                     "return_status": "Newton_Converged"}
+            message = (f"warm start: chord Newton, {outcome.iterations} iterations, "
+                       f"{outcome.factorisations} factorisations")
+            if not outcome.converged:
+                message += f" did not converge (residual {outcome.residual:.1e}); Ipopt from the warm start: "
+        if x0 is None:
+            x0 = constant_curvature_guess(self.nlp, problem.rod_lengths)
         newton_iterations = stats["iter_count"]
         if not stats["success"]:
             x, lam, stats = self._run(x0, lam0, params)
@@ -201,6 +207,14 @@ class ForwardSolver:
         solve_time = time.perf_counter() - start
         return self._result(problem, x, lam, params, bool(stats["success"]), str(stats["return_status"]), message,
                             int(iterations), solve_time, steps)
+
+    def parameter_values(self, problem: Problem | None = None) -> np.ndarray:
+        """NLP parameter vector of `problem` (default: the solver's), in the order of ``nlp.p``."""
+        return self._parameters(self._compatible(problem or self.problem), 1.0)
+
+    def constraint_jacobian(self) -> ca.Function:
+        """(x, p) -> (g, dg/dx): the scaled equations and their Jacobian, as Ipopt uses them."""
+        return self._solver.get_function("nlp_jac_g")
 
     def discard_factorisation(self) -> None:
         """Make the next warm solve factorise the Jacobian afresh (benchmarks, or after a big jump)."""
