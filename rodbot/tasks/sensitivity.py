@@ -1,0 +1,108 @@
+"""Sensitivities of a solved equilibrium by the implicit function theorem.
+
+At a solution g(x; p) = 0 with a nonsingular Jacobian, dx/dp = -(dg/dx)^-1 dg/dp:
+one sparse factorisation and a few back-substitutions give how the whole
+robot moves per unit change of any parameter. From it:
+
+- the tip Jacobian with respect to the rod lengths, and
+- the tip compliance: tip twist per tip wrench,
+
+both in the world frame, with the tip twist [dp (3) [m], dtheta (3) [rad]]
+where dtheta is the small rotation vector of the tip frame (dR = [dtheta]x R).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from rodbot.description.problem import Problem
+from rodbot.formulation.statics_nlp import StaticsNLP
+from rodbot.results.result import StaticsResult
+from rodbot.tasks.forward import ForwardSolver
+
+
+@dataclass(frozen=True, eq=False)
+class TipSensitivity:
+    """First-order sensitivities of the tip pose at a solved equilibrium.
+
+    Attributes
+    ----------
+    jacobian : numpy.ndarray
+        d[tip position; tip rotation] / d[rod lengths], shape (6, rod_count)
+        [m/m in rows 0-2, rad/m in rows 3-5].
+    compliance : numpy.ndarray
+        d[tip position; tip rotation] / d[tip force; tip moment], shape (6, 6)
+        [m/N, m/(N m); rad/N, rad/(N m)], world frame, wrench at the tip disk centre.
+    """
+
+    jacobian: np.ndarray
+    compliance: np.ndarray
+
+    @property
+    def stiffness(self) -> np.ndarray:
+        """Tip stiffness, the inverse of the compliance, shape (6, 6)."""
+        return np.linalg.inv(self.compliance)
+
+
+@lru_cache(maxsize=8)
+def _parameter_jacobian(nlp: StaticsNLP) -> ca.Function:
+    return ca.Function("jac_g_p", [nlp.x, nlp.p], [ca.jacobian(nlp.g, nlp.p)])
+
+
+def state_derivative(solver: ForwardSolver, problem: Problem, result: StaticsResult,
+                     columns: np.ndarray) -> np.ndarray:
+    """dx/dp for the parameter entries `columns` (scaled x), shape (n_x, len(columns))."""
+    if not result.success:
+        raise ValueError("result: sensitivities need a converged equilibrium")
+    params = solver.parameter_values(problem)
+    _, jac_x = solver.constraint_jacobian()(result.solution, params)
+    jac_p = _parameter_jacobian(solver.nlp)(result.solution, params)
+    rhs = np.asarray(ca.densify(jac_p[:, list(map(int, columns))]))
+    try:
+        lu = spla.splu(sp.csc_matrix(jac_x.sparse()), permc_spec="COLAMD")
+    except RuntimeError as error:
+        raise ValueError("result: the equilibrium is singular (a bifurcation or fold point)") from error
+    return -lu.solve(rhs)
+
+
+def tip_twist(nlp: StaticsNLP, result: StaticsResult, dx: np.ndarray) -> np.ndarray:
+    """Tip twist [dp; dtheta] (world frame) of scaled state changes `dx`, shape (6, m)."""
+    tip = nlp.topology.disk_count - 1
+    p_slice, q_slice = nlp.disk_pose_slices(tip)
+    dp = nlp.x_scale[p_slice, None] * dx[p_slice]
+    q = result.solution[q_slice] * nlp.x_scale[q_slice]
+    dq = dx[q_slice]
+    # dq = 1/2 (0, dtheta) * q  =>  (0, dtheta) = 2 dq * conj(q) for a unit q
+    w, v = q[0], q[1:]
+    dw, dv = dq[0], dq[1:]
+    dtheta = 2.0 * (w * dv - dw[None, :] * v[:, None] - np.cross(dv.T, v).T)
+    return np.vstack([dp, dtheta])
+
+
+def tip_sensitivity(solver: ForwardSolver, result: StaticsResult, problem: Problem | None = None) -> TipSensitivity:
+    """Tip Jacobian and tip compliance of a converged `result` of `solver`.
+
+    Parameters
+    ----------
+    solver : ForwardSolver
+        The solver that produced `result`.
+    result : StaticsResult
+        A converged equilibrium.
+    problem : Problem, optional
+        The problem that was solved (default: the solver's own).
+    """
+    problem = problem or solver.problem
+    nlp = solver.nlp
+    slices = nlp.parameter_slices()
+    tip = nlp.topology.disk_count - 1
+    rods = np.arange(slices["rod_lengths"].start, slices["rod_lengths"].stop)
+    wrench = slices["disk_wrenches"].start + 6 * tip + np.arange(6)
+    dx = state_derivative(solver, problem, result, np.concatenate([rods, wrench]))
+    twist = tip_twist(nlp, result, dx)
+    return TipSensitivity(jacobian=twist[:, :rods.size], compliance=twist[:, rods.size:])
