@@ -17,18 +17,40 @@ from rodbot.formulation.statics_nlp import StaticsNLP
 from rodbot.model.rod import rod_rhs
 
 
+class _RightHandSide:
+    """rod_rhs evaluated through preallocated buffers: a plain call costs ~0.2 ms in
+    argument conversion, which made this check take seconds."""
+
+    def __init__(self) -> None:
+        function = rod_rhs()
+        self.x, self.n, self.length = np.zeros(10), np.zeros(3), np.zeros(1)
+        self.compliance_bt, self.compliance_se, self.dx = np.zeros(3), np.zeros(3), np.zeros(10)
+        self._buffer, self._evaluate = function.buffer()
+        for i, array in enumerate((self.x, self.n, self.length, self.compliance_bt, self.compliance_se)):
+            self._buffer.set_arg(i, memoryview(array))
+        self._buffer.set_res(0, memoryview(self.dx))
+
+    def __call__(self, x: np.ndarray, n: np.ndarray) -> np.ndarray:
+        self.x[:] = x
+        self.n[:] = n
+        self._evaluate()
+        return self.dx.copy()
+
+
 def reintegration_deviation(nlp: StaticsNLP, values: NlpValues, samples_per_element: int) -> float:
     """Largest centreline distance between collocation and re-integration [m]."""
-    rhs = rod_rhs()
+    rhs = _RightHandSide()
     worst = 0.0
     for segment in values.segments:
         rod = nlp.topology.rods[segment.rod]
         tau, states, _ = dense_segment(nlp, segment, samples_per_element, include_start=True)
-        compliance_bt, compliance_se = rod.compliance_bt, rod.compliance_se
+        rhs.length[0] = segment.length
+        rhs.compliance_bt[:] = rod.compliance_bt
+        rhs.compliance_se[:] = rod.compliance_se
+        start_force, weight = segment.start_force, segment.weight_per_length * segment.length
 
         def derivative(t: float, x: np.ndarray) -> np.ndarray:
-            force = segment.force(np.array([t]))[:, 0]
-            return np.asarray(rhs(x, force, segment.length, compliance_bt, compliance_se)).ravel()
+            return rhs(x, start_force - weight * t)
 
         solution = solve_ivp(derivative, (0.0, 1.0), states[:, 0], method="DOP853", t_eval=tau,
                              rtol=1e-12, atol=1e-13)
