@@ -14,8 +14,12 @@ def _solve(args: argparse.Namespace) -> int:
     from rodbot.tasks.forward import ForwardSolver, SolverOptions
 
     problem = load_problem(args.problem, args.set or [])
-    options = SolverOptions(print_level=5 if args.verbose else 0)
-    result = ForwardSolver(problem, options).solve()
+    if args.method == "shooting":
+        from rodbot.tasks.shooting import ShootingSolver
+
+        result = ShootingSolver(problem).solve()
+    else:
+        result = ForwardSolver(problem, SolverOptions(print_level=5 if args.verbose else 0)).solve()
     print(f"problem: {problem.name} ({problem.robot.disk_count - 1} disks, {problem.robot.rod_count} rods)")
     print(result.summary())
     if args.json:
@@ -38,6 +42,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="override a field, e.g. --set 'loads[0].mass=0.2' (value in TOML syntax)")
     solve.add_argument("--json", metavar="OUT.json", help="write the full result as JSON")
     solve.add_argument("--plot", metavar="OUT.png", help="write a figure of the solved robot")
+    solve.add_argument("--method", choices=("collocation", "shooting"), default="collocation",
+                       help="collocation NLP (default), or the paper's shooting method (slow; see docs/benchmarks.md)")
     solve.add_argument("--verbose", action="store_true", help="show Ipopt's iteration log")
     solve.set_defaults(run=_solve)
     return parser
