@@ -256,7 +256,13 @@ class ForwardSolver:
         fraction, step, steps, iterations, halvings = 0.0, 1.0 / self.options.continuation_steps, 0, 0, 0
         while fraction < 1.0:
             target = min(1.0, fraction + step)
-            x_new, lam_new, stats = self._run(x, lam, self._parameters(problem, target))
+            params = self._parameters(problem, target)
+            # each step starts from a solved state: chord Newton first, Ipopt if it fails
+            outcome = self._newton.solve(x, params)
+            x_new, lam_new = outcome.x, lam
+            stats = {"success": outcome.converged, "iter_count": outcome.iterations}
+            if not outcome.converged:
+                x_new, lam_new, stats = self._run(x, lam, params)
             iterations += stats["iter_count"]
             steps += 1
             if stats["success"]:
