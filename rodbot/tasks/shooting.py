@@ -40,6 +40,14 @@ integration of the whole robot per unknown.
 
 Only robots whose backbone runs from the base through every disk to the tip
 are supported (not a parallel robot without a backbone).
+
+Status: it converges on the cantilever and on a single module, where it agrees
+with collocation to 1e-10 of the length, but not yet on the paper's two-module
+robot: there the shooting Jacobian has a condition number of 1e11 to 1e12
+(geometry is shot along whole rods, and rod forces are very sensitive to rod
+lengths), and neither Powell's method, Levenberg-Marquardt nor a damped Newton
+iteration makes progress from the constant-curvature guess. Such solves are
+reported as failures (``success`` False), never as results.
 """
 
 from __future__ import annotations
@@ -569,8 +577,6 @@ class ShootingSolver:
     # ------------------------------------------------------------------ root finding
     def _root(self, z0: np.ndarray, setup: dict) -> tuple[np.ndarray, bool, str, int]:
         """Solve residual(z) = 0 from z0; returns (z, success, status, iterations)."""
-        cache: dict = {}
-
         def fun(z):
             try:
                 return self._evaluate(z, setup, jacobian=False)["residual"]
@@ -592,7 +598,6 @@ class ShootingSolver:
                            options={"maxfev": self.options.max_evaluations, "xtol": 1e-13})
         except Exception as error:  # noqa: BLE001 - a failed solve is returned, not raised
             return z0, False, f"root finding raised {type(error).__name__}: {error}", self.jacobian_evaluations
-        del cache
         z = np.asarray(sol.x, dtype=float)
         residual = fun(z) if np.all(np.isfinite(z)) else np.full(self.unknown_count, np.inf)
         ok = bool(np.all(np.isfinite(residual)) and np.max(np.abs(residual), initial=0.0) <= self.options.tolerance)
