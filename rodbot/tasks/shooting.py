@@ -45,7 +45,7 @@ Status: it converges on the cantilever and on a single module, where it agrees
 with collocation to 1e-10 of the length, but not yet on the paper's two-module
 robot: there the shooting Jacobian has a condition number of 1e11 to 1e12
 (geometry is shot along whole rods, and rod forces are very sensitive to rod
-lengths), and neither Powell's method, Levenberg-Marquardt nor a damped Newton
+lengths), and neither Powell's hybrid method nor a damped Newton
 iteration makes progress from the constant-curvature guess. Such solves are
 reported as failures (``success`` False), never as results.
 """
