@@ -153,7 +153,9 @@ class StaticsResult:
         tip = 1e3 * self.tip_position
         lines = [f"status: {'converged' if self.success else 'FAILED'} ({self.status}) after {self.iterations} "
                  f"iterations" + (f", {self.continuation_steps} continuation steps" if self.continuation_steps else ""),
-                 f"tip position [mm]: x={tip[0]:.3f}  y={tip[1]:.3f}  z={tip[2]:.3f}"]
+                 f"tip position [mm]: x={tip[0]:.3f}  y={tip[1]:.3f}  z={tip[2]:.3f}",
+                 "tip orientation: z axis [" + ", ".join(f"{v:+.5f}" for v in self.tip_rotation[:, 2])
+                 + "], x axis [" + ", ".join(f"{v:+.5f}" for v in self.tip_rotation[:, 0]) + "]"]
         forces = "  ".join(f"{rod.name}={rod.base_axial_force:+.3f}" for rod in self.actuation_rods)
         lines.append(f"rod base forces [N, tension +]: {forces}")
         lines.append(f"residuals: scaled {self.max_residual:.2e}, force {self.force_residual:.2e} N, "
