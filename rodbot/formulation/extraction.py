@@ -62,7 +62,6 @@ class NlpValues:
     segments: list[SegmentSolution]
     crossing_force: np.ndarray
     crossing_moment: np.ndarray
-    twist: np.ndarray
 
 
 def evaluate(nlp: StaticsNLP, x: np.ndarray, p: np.ndarray, gravity: np.ndarray) -> NlpValues:
@@ -81,8 +80,7 @@ def evaluate(nlp: StaticsNLP, x: np.ndarray, p: np.ndarray, gravity: np.ndarray)
         rod = nlp.topology.rods[r]
         segments.append(SegmentSolution(r, k, element_nodes, forces[:, slot], float(lengths[slot]),
                                         rod.section.mass_per_length * np.asarray(gravity, dtype=float)))
-    return NlpValues(segments, np.asarray(out["crossing_force"]), np.asarray(out["crossing_moment"]),
-                     np.asarray(out["twist"]).ravel())
+    return NlpValues(segments, np.asarray(out["crossing_force"]), np.asarray(out["crossing_moment"]))
 
 
 def dense_segment(nlp: StaticsNLP, segment: SegmentSolution, samples_per_element: int,

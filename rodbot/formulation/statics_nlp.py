@@ -107,6 +107,8 @@ class StaticsNLP:
     outputs : casadi.Function
         (x, p) -> physical quantities used to assemble results
         (element nodes, segment forces and lengths, crossing reactions).
+    base_axial_forces : list of casadi.SX
+        Per rod, n(0) . tangent(0) [N] (tension positive), for force limits.
     """
 
     def __init__(self, topology: Topology, degree: int) -> None:
@@ -123,7 +125,6 @@ class StaticsNLP:
         self._segment_length: list[ca.SX] = []
         self._crossing_force: list[ca.SX] = []
         self._crossing_moment: list[ca.SX] = []
-        self._twist: list[ca.SX] = []
         self.base_axial_forces: list[ca.SX] = []  # per rod: n(0) . tangent(0), tension positive
         self._segment_index: dict[tuple[int, int], int] = {}
         self._build()
@@ -197,9 +198,8 @@ class StaticsNLP:
             "outputs", [self.x, self.p],
             [ca.horzcat(*self._element_nodes), ca.horzcat(*self._segment_force),
              ca.vertcat(*self._segment_length), ca.horzcat(*self._crossing_force),
-             ca.horzcat(*self._crossing_moment), ca.vertcat(*self._twist) if self._twist else ca.SX.zeros(0)],
-            ["x", "p"], ["nodes", "segment_force", "segment_length", "crossing_force", "crossing_moment",
-                         "twist"])
+             ca.horzcat(*self._crossing_moment)],
+            ["x", "p"], ["nodes", "segment_force", "segment_length", "crossing_force", "crossing_moment"])
 
     def _held_state(self, rod: RodPath, k: int, twist_free: bool) -> ca.SX:
         """State of `rod` where disk ``rod.disks[k]`` holds it, with a new unknown moment.
@@ -216,8 +216,6 @@ class StaticsNLP:
         if twist_free:
             twist = self._vars.new(f"{rod.name}.seg{k}.twist", 1.0, 1)
             quaternion = quaternion_product(disk_q, twist_quaternion(twist))
-            if k == 0:
-                self._twist.append(twist)
         moment = self._vars.new(f"{rod.name}.seg{k}.m", self.scales.moment, 3)
         return ca.vertcat(position, quaternion, moment)
 
