@@ -1,0 +1,349 @@
+"""Inverse kinematics: rod lengths that bring the tip to a target, within actuator limits.
+
+Reduced-space Gauss-Newton on the rod lengths. Each iteration solves the
+forward statics at the current rod lengths (warm, so usually a few chord-Newton
+steps), takes the tip Jacobian and the rods' force sensitivities from the same
+equations by the implicit function theorem (:mod:`rodbot.tasks.sensitivity`),
+and solves a small bounded least-squares problem for the step:
+
+    min |W (e - J dL)|^2 + mu |dL / s_L|^2
+    s.t. length_lower <= L + dL <= length_upper,
+         force_lower <= F + dF/dL dL <= force_upper
+
+with e the tip error (position, and orientation weighted by
+``orientation_weight`` metres per radian), s_L = 1 mm and mu a
+Levenberg-Marquardt damping that grows when a step does not reduce the error.
+Redundancy (more rods than controlled tip coordinates) is resolved by taking
+minimum-norm steps from the starting rod lengths: the solution is the one
+closest to where the search started (the warm start's, or the problem's,
+actuation).
+
+Why not the full-space NLP with the rod lengths as decision variables: that
+was tried first, and Ipopt (exact Hessian, MUMPS) needed 300 iterations and
+still stopped 24 mm from a reachable target on a single module, at about
+0.1 s per iteration (docs/model.md). The reduced space has 6 unknowns and
+keeps every forward solve on the converged equilibrium manifold.
+
+An unreachable target is not a failure: the result is the closest pose found,
+with ``reached = False``, the remaining error and the active bounds.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+from scipy.optimize import minimize
+from scipy.spatial.transform import Rotation
+
+from rodbot.description.errors import ProblemError
+from rodbot.description.problem import Problem
+from rodbot.formulation.statics_nlp import StaticsNLP
+from rodbot.results.result import StaticsResult
+from rodbot.tasks.forward import ForwardSolver, SolverOptions
+from rodbot.tasks.sensitivity import state_derivative, tip_twist
+
+LENGTH_SCALE = 1e-3  # m
+
+
+@dataclass(frozen=True)
+class IKTarget:
+    """A tip target.
+
+    Parameters
+    ----------
+    position : numpy.ndarray
+        Target tip position, world frame, shape (3,) [m].
+    rotation : numpy.ndarray or None
+        Target tip orientation, shape (3, 3); None for a position-only target.
+    orientation_weight : float
+        Metres of position error worth one radian of orientation error [m/rad].
+    """
+
+    position: np.ndarray
+    rotation: np.ndarray | None = None
+    orientation_weight: float = 0.1
+
+    def __post_init__(self) -> None:
+        position = np.asarray(self.position, dtype=float)
+        if position.shape != (3,) or not np.all(np.isfinite(position)):
+            raise ProblemError("target.position", f"must be 3 finite numbers, got {self.position!r}")
+        object.__setattr__(self, "position", position)
+        if self.rotation is not None:
+            rotation = np.asarray(self.rotation, dtype=float)
+            if rotation.shape != (3, 3) or np.abs(rotation.T @ rotation - np.eye(3)).max() > 1e-6:
+                raise ProblemError("target.rotation", "must be a 3 x 3 rotation matrix")
+            object.__setattr__(self, "rotation", rotation)
+        if not self.orientation_weight > 0:
+            raise ProblemError("target.orientation_weight", "must be positive")
+
+
+@dataclass(frozen=True)
+class ActuationBounds:
+    """Limits of the actuation, per rod (in ``Problem.rod_lengths`` order).
+
+    Parameters
+    ----------
+    length_lower, length_upper : numpy.ndarray
+        Rod length limits, shape (rod_count,) [m].
+    force_lower, force_upper : numpy.ndarray or None
+        Limits of each rod's axial base force, tension positive, shape (rod_count,) [N];
+        None for no limit.
+    """
+
+    length_lower: np.ndarray
+    length_upper: np.ndarray
+    force_lower: np.ndarray | None = None
+    force_upper: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("length_lower", "length_upper", "force_lower", "force_upper"):
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, np.asarray(value, dtype=float).reshape(-1))
+        if np.any(self.length_lower > self.length_upper):
+            raise ProblemError("bounds.length", "lower limits must not exceed upper limits")
+        if (self.force_lower is not None and self.force_upper is not None
+                and np.any(self.force_lower > self.force_upper)):
+            raise ProblemError("bounds.force", "lower limits must not exceed upper limits")
+
+    @classmethod
+    def stroke(cls, problem: Problem, stroke: float, force_limit: float | None = None) -> "ActuationBounds":
+        """Each rod within +-`stroke` [m] of its straight length, and |force| <= `force_limit` [N]."""
+        reference = problem.robot.reference_rod_lengths()
+        if force_limit is None:
+            return cls(reference - stroke, reference + stroke)
+        limit = np.full(reference.size, float(force_limit))
+        return cls(reference - stroke, reference + stroke, -limit, limit)
+
+
+@dataclass(frozen=True, eq=False)
+class IKResult:
+    """Outcome of an inverse-kinematics solve.
+
+    Attributes
+    ----------
+    reached : bool
+        The tip is within the solver's tolerances of the target.
+    success : bool
+        Every forward solve converged and the search stopped regularly (at the
+        target, or where no step within the bounds reduces the error).
+    message : str
+    position_error : float
+        Remaining tip position error [m].
+    orientation_error : float
+        Remaining tip orientation error [rad] (0 for a position-only target).
+    rod_lengths : numpy.ndarray
+        Rod lengths found, shape (rod_count,) [m].
+    active_bounds : tuple of str
+        Limits the solution sits on, e.g. ``"rod_1_2.length.upper"`` or ``"rod_2_1.force.lower"``.
+    statics : StaticsResult
+        The equilibrium at those rod lengths.
+    iterations : int
+        Gauss-Newton iterations.
+    solve_time : float
+        [s]
+    """
+
+    reached: bool
+    success: bool
+    message: str
+    position_error: float
+    orientation_error: float
+    rod_lengths: np.ndarray
+    active_bounds: tuple[str, ...]
+    statics: StaticsResult
+    iterations: int
+    solve_time: float
+
+
+@lru_cache(maxsize=8)
+def _force_jacobians(nlp: StaticsNLP) -> ca.Function:
+    forces = ca.vertcat(*[f for f, rod in zip(nlp.base_axial_forces, nlp.topology.rods) if rod.kind == "actuation"])
+    return ca.Function("force_jacobians", [nlp.x, nlp.p], [ca.jacobian(forces, nlp.x), ca.jacobian(forces, nlp.p)])
+
+
+class InverseSolver:
+    """Inverse kinematics of one robot, on its forward statics.
+
+    Parameters
+    ----------
+    problem : Problem
+        Robot, loads and gravity; its rod lengths are the cold-start actuation.
+    position_tolerance : float
+        A target counts as reached within this distance [m].
+    orientation_tolerance : float
+        ... and within this angle [rad], for a target with orientation.
+    options : SolverOptions, optional
+        Settings of the forward solves.
+    """
+
+    def __init__(self, problem: Problem, position_tolerance: float = 1e-7, orientation_tolerance: float = 1e-6,
+                 options: SolverOptions | None = None) -> None:
+        start = time.perf_counter()
+        self.problem = problem
+        self.forward = ForwardSolver(problem, options or SolverOptions(verify=False))
+        self.position_tolerance = position_tolerance
+        self.orientation_tolerance = orientation_tolerance
+        self.names = [rod.name for rod in self.forward.topology.rods if rod.kind == "actuation"]
+        _force_jacobians(self.forward.nlp)
+        self.build_time = time.perf_counter() - start
+
+    def default_bounds(self, problem: Problem | None = None) -> ActuationBounds:
+        """The paper's workspace: each rod within r pi/2 per module crossed of its straight length."""
+        robot = (problem or self.problem).robot
+        reference = robot.reference_rod_lengths()
+        modules = np.array(robot.rod_modules()) + 1
+        radii = np.concatenate([np.hypot(*m.rods.holes_base) for m in robot.modules if m.rods.count])
+        return ActuationBounds(reference - 0.5 * np.pi * radii * modules, reference + 0.5 * np.pi * radii * modules)
+
+    def solve(self, target: IKTarget, bounds: ActuationBounds | None = None, problem: Problem | None = None,
+              warm_start: IKResult | None = None, max_iterations: int = 50) -> IKResult:
+        """Rod lengths bringing the tip to `target`, or as close as the bounds allow.
+
+        Parameters
+        ----------
+        target : IKTarget
+            Tip position, and optionally orientation.
+        bounds : ActuationBounds, optional
+            Rod length and force limits; default :meth:`default_bounds`.
+        problem : Problem, optional
+            New loads or gravity (same robot); default: the solver's problem.
+        warm_start : IKResult, optional
+            A previous result, e.g. the previous point of a trajectory.
+        max_iterations : int
+            Gauss-Newton iteration limit.
+        """
+        start = time.perf_counter()
+        problem = problem or self.problem
+        bounds = bounds or self.default_bounds(problem)
+        if warm_start is not None and warm_start.statics.success:
+            lengths, statics = np.clip(warm_start.rod_lengths, bounds.length_lower, bounds.length_upper), warm_start.statics
+        else:
+            lengths, statics = np.clip(problem.rod_lengths, bounds.length_lower, bounds.length_upper), None
+        statics = self._forward(problem, lengths, statics)
+        if not statics.success:
+            return self._result(target, bounds, lengths, statics, False, 0, start,
+                                f"forward solve at the starting rod lengths failed: {statics.message}")
+        error = self._error(target, statics)
+        damping, iteration, stalled = 1e-6, 0, False
+        for iteration in range(1, max_iterations + 1):
+            if self._reached(target, statics):
+                break
+            jacobian, forces, force_jacobian = self._linearisation(problem, target, statics)
+            step = self._step(error, jacobian, lengths, forces, force_jacobian, bounds, damping)
+            trial_lengths = np.clip(lengths + step, bounds.length_lower, bounds.length_upper)
+            trial = self._forward(problem, trial_lengths, statics)
+            trial_error = self._error(target, trial) if trial.success else np.full_like(error, np.inf)
+            if trial.success and np.linalg.norm(trial_error) < np.linalg.norm(error):
+                gain = np.linalg.norm(error) - np.linalg.norm(trial_error)
+                lengths, statics, error = trial_lengths, trial, trial_error
+                damping = max(damping / 10.0, 1e-9)
+                if gain <= 1e-12 * max(1.0, np.linalg.norm(error)) or np.abs(step).max() < 1e-12:
+                    stalled = True
+                    break
+            else:
+                damping *= 10.0
+                if damping > 1e6:
+                    stalled = True
+                    break
+        reached = self._reached(target, statics)
+        converged = reached or stalled
+        why = "target reached" if reached else ("closest pose found: no step within the bounds reduces the error"
+                                                if stalled else "iteration limit reached")
+        return self._result(target, bounds, lengths, statics, converged, iteration, start, why)
+
+    # ------------------------------------------------------------------ internals
+    def _forward(self, problem: Problem, lengths: np.ndarray, previous: StaticsResult | None) -> StaticsResult:
+        return self.forward.solve(problem.with_rod_lengths(lengths), warm_start=previous)
+
+    def _error(self, target: IKTarget, statics: StaticsResult) -> np.ndarray:
+        """Weighted tip error [m]: position, then orientation times its weight (rotation vector)."""
+        position = target.position - statics.tip_position
+        if target.rotation is None:
+            return position
+        rotation = Rotation.from_matrix(target.rotation @ statics.tip_rotation.T).as_rotvec()
+        return np.concatenate([position, target.orientation_weight * rotation])
+
+    def _reached(self, target: IKTarget, statics: StaticsResult) -> bool:
+        position, rotation = self._errors(target, statics)
+        return position <= self.position_tolerance and rotation <= self.orientation_tolerance
+
+    def _errors(self, target: IKTarget, statics: StaticsResult) -> tuple[float, float]:
+        position = float(np.linalg.norm(target.position - statics.tip_position))
+        if target.rotation is None:
+            return position, 0.0
+        return position, float(np.linalg.norm(Rotation.from_matrix(target.rotation @ statics.tip_rotation.T)
+                                              .as_rotvec()))
+
+    def _linearisation(self, problem: Problem, target: IKTarget,
+                       statics: StaticsResult) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        nlp = self.forward.nlp
+        slices = nlp.parameter_slices()
+        columns = np.arange(slices["rod_lengths"].start, slices["rod_lengths"].stop)
+        solved = problem.with_rod_lengths(statics.rod_lengths)
+        dx = state_derivative(self.forward, solved, statics, columns)
+        twist = tip_twist(nlp, statics, dx)
+        rows = 3 if target.rotation is None else 6
+        jacobian = twist[:rows].copy()
+        if rows == 6:
+            jacobian[3:] *= target.orientation_weight
+        params = self.forward.parameter_values(solved)
+        d_forces_dx, d_forces_dp = _force_jacobians(nlp)(statics.solution, params)
+        force_jacobian = np.asarray(d_forces_dx) @ dx + np.asarray(d_forces_dp)[:, columns]
+        forces = np.array([rod.base_axial_force for rod in statics.actuation_rods])
+        return jacobian, forces, force_jacobian
+
+    def _step(self, error: np.ndarray, jacobian: np.ndarray, lengths: np.ndarray, forces: np.ndarray,
+              force_jacobian: np.ndarray, bounds: ActuationBounds, damping: float) -> np.ndarray:
+        """Damped Gauss-Newton step in units of LENGTH_SCALE, within linearised limits."""
+        a = jacobian * LENGTH_SCALE
+        hessian = a.T @ a + damping * np.eye(a.shape[1])
+        gradient = -a.T @ error
+
+        def objective(y: np.ndarray) -> tuple[float, np.ndarray]:
+            return 0.5 * y @ hessian @ y + gradient @ y, hessian @ y + gradient
+
+        box = list(zip((bounds.length_lower - lengths) / LENGTH_SCALE, (bounds.length_upper - lengths) / LENGTH_SCALE))
+        constraints = []
+        scaled = force_jacobian * LENGTH_SCALE
+        if bounds.force_upper is not None:
+            constraints.append({"type": "ineq", "fun": lambda y: bounds.force_upper - forces - scaled @ y,
+                                "jac": lambda y: -scaled})
+        if bounds.force_lower is not None:
+            constraints.append({"type": "ineq", "fun": lambda y: forces + scaled @ y - bounds.force_lower,
+                                "jac": lambda y: scaled})
+        unconstrained = np.linalg.solve(hessian, -gradient)
+        feasible = all(lo - 1e-12 <= v <= hi + 1e-12 for v, (lo, hi) in zip(unconstrained, box)) and all(
+            np.all(c["fun"](unconstrained) >= -1e-9) for c in constraints)
+        if feasible:
+            return unconstrained * LENGTH_SCALE
+        solution = minimize(objective, np.zeros(a.shape[1]), jac=True, method="SLSQP", bounds=box,
+                            constraints=constraints, options={"ftol": 1e-14, "maxiter": 200})
+        return solution.x * LENGTH_SCALE
+
+    def _active(self, lengths: np.ndarray, statics: StaticsResult, bounds: ActuationBounds) -> tuple[str, ...]:
+        forces = np.array([rod.base_axial_force for rod in statics.actuation_rods])
+        active = []
+        for j, name in enumerate(self.names):
+            if lengths[j] <= bounds.length_lower[j] + 1e-9:
+                active.append(f"{name}.length.lower")
+            if lengths[j] >= bounds.length_upper[j] - 1e-9:
+                active.append(f"{name}.length.upper")
+            if bounds.force_lower is not None and forces[j] <= bounds.force_lower[j] + 1e-6:
+                active.append(f"{name}.force.lower")
+            if bounds.force_upper is not None and forces[j] >= bounds.force_upper[j] - 1e-6:
+                active.append(f"{name}.force.upper")
+        return tuple(active)
+
+    def _result(self, target: IKTarget, bounds: ActuationBounds, lengths: np.ndarray, statics: StaticsResult,
+                converged: bool, iterations: int, start: float, why: str) -> IKResult:
+        position, rotation = self._errors(target, statics) if statics.success else (float("nan"), float("nan"))
+        reached = bool(statics.success and self._reached(target, statics))
+        message = f"{why}; tip {1e3 * position:.4g} mm and {rotation:.3g} rad from the target"
+        return IKResult(reached, bool(converged and statics.success), message, position, rotation, lengths.copy(),
+                        self._active(lengths, statics, bounds) if statics.success else (), statics, iterations,
+                        time.perf_counter() - start)

@@ -1,0 +1,79 @@
+"""Inverse kinematics: round trips, unreachable targets, bounds that hold exactly."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rodbot import load_problem
+from rodbot.tasks.inverse import ActuationBounds, IKTarget, InverseSolver
+from tests.factories import PAPER_CONFIGURATIONS, PROBLEMS, configured, paper_problem
+
+
+@pytest.fixture(scope="module")
+def module_ik() -> InverseSolver:
+    return InverseSolver(load_problem(PROBLEMS / "single_module.toml"))
+
+
+@pytest.fixture(scope="module")
+def robot_ik() -> InverseSolver:
+    return InverseSolver(configured(paper_problem(4), PAPER_CONFIGURATIONS["Conf1"], tip_mass=0.1))
+
+
+def _pose_at(ik: InverseSolver, change: np.ndarray):
+    known = ik.problem.with_rod_lengths(ik.problem.rod_lengths + change)
+    result = ik.forward.solve(known)
+    assert result.success
+    return result
+
+
+def test_round_trip_to_a_tip_position(robot_ik: InverseSolver) -> None:
+    pose = _pose_at(robot_ik, np.array([1.5, -0.7, 0.4, -1.0, 0.8, 0.3]) * 1e-3)
+    result = robot_ik.solve(IKTarget(pose.tip_position))
+    assert result.reached and result.success, result.message
+    assert np.linalg.norm(result.statics.tip_position - pose.tip_position) < 1e-6
+    bounds = robot_ik.default_bounds()
+    assert np.all(result.rod_lengths >= bounds.length_lower) and np.all(result.rod_lengths <= bounds.length_upper)
+
+
+def test_round_trip_to_a_full_pose(module_ik: InverseSolver) -> None:
+    pose = _pose_at(module_ik, np.array([2.0, -1.5, 0.5]) * 1e-3)
+    result = module_ik.solve(IKTarget(pose.tip_position, pose.tip_rotation))
+    assert result.reached, result.message
+    assert np.linalg.norm(result.statics.tip_position - pose.tip_position) < 1e-6
+    assert result.orientation_error < 1e-5
+
+
+def test_unreachable_target_gives_the_closest_pose_without_exception(module_ik: InverseSolver) -> None:
+    target = np.array([0.3, 0.0, 0.05])  # far outside what 240 mm bent by at most pi/2 can reach
+    result = module_ik.solve(IKTarget(target))
+    assert not result.reached
+    assert result.success, result.message
+    assert result.position_error == pytest.approx(np.linalg.norm(result.statics.tip_position - target))
+    assert result.position_error > 0.1
+    assert result.active_bounds  # pushed against its stroke limits
+
+
+def test_tight_stroke_limits_hold_exactly_and_are_reported(module_ik: InverseSolver) -> None:
+    pose = _pose_at(module_ik, np.array([2.0, -1.5, 0.5]) * 1e-3)
+    bounds = ActuationBounds.stroke(module_ik.problem, 5e-4)
+    result = module_ik.solve(IKTarget(pose.tip_position), bounds=bounds)
+    assert not result.reached
+    assert np.all(result.rod_lengths >= bounds.length_lower - 1e-12)
+    assert np.all(result.rod_lengths <= bounds.length_upper + 1e-12)
+    on_bound = np.isclose(result.rod_lengths, bounds.length_lower, atol=1e-9, rtol=0) | np.isclose(
+        result.rod_lengths, bounds.length_upper, atol=1e-9, rtol=0)
+    assert on_bound.any()
+    reported = {name.split(".")[0] for name in result.active_bounds if ".length." in name}
+    assert reported == {module_ik.names[j] for j in np.flatnonzero(on_bound)}
+
+
+def test_force_limits_hold(module_ik: InverseSolver) -> None:
+    pose = _pose_at(module_ik, np.array([4.0, -3.0, -1.0]) * 1e-3)
+    unlimited = module_ik.solve(IKTarget(pose.tip_position))
+    peak = max(abs(rod.base_axial_force) for rod in unlimited.statics.actuation_rods)
+    bounds = ActuationBounds.stroke(module_ik.problem, 0.01, force_limit=0.5 * peak)
+    limited = module_ik.solve(IKTarget(pose.tip_position), bounds=bounds)
+    forces = np.array([rod.base_axial_force for rod in limited.statics.actuation_rods])
+    assert np.all(np.abs(forces) <= 0.5 * peak + 1e-4)
+    assert any(".force." in name for name in limited.active_bounds)
