@@ -8,21 +8,15 @@ from pathlib import Path
 
 import numpy as np
 
+from rodbot import studies
 from rodbot import (ActuationRods, DiskLoad, Discretization, ForwardSolver, Material, Module, Problem, Robot,
-                    RodSection, SolverOptions, load_problem)
+                    RodSection, load_problem)
 
 PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
 STEEL = Material.from_poisson_ratio("steel", 200e9, 0.3, 0.0)
 
-# The paper's configurations [beta_1, phi_1, beta_2, phi_2] (MODEL_NOTES.md reading)
-PAPER_CONFIGURATIONS = {
-    "Conf1": [np.pi / 6, np.pi, np.pi / 6, np.pi],
-    "Conf2": [np.pi / 5, np.pi, np.pi / 4, 0.0],
-    "Conf3": [np.pi / 5, 0.0, np.pi / 4, np.pi],
-    "Conf4": [np.pi / 6, 0.0, np.pi / 6, 0.0],
-    "Conf5": [np.pi / 6, 0.0, np.pi / 5, np.pi],
-    "Conf6": [np.pi / 10, np.pi, np.pi / 10, np.pi],
-}
+# the paper's configurations [beta_1, phi_1, beta_2, phi_2], shared with the studies
+PAPER_CONFIGURATIONS = {name: list(quadruple) for name, quadruple in studies.PAPER_CONFIGURATIONS.items()}
 
 
 def cantilever(length: float = 0.5, diameter: float = 2e-3, degree: int = 4, elements: int = 16,
@@ -53,16 +47,7 @@ def paper_solver(disks: int = 8) -> ForwardSolver:
 
 
 def configured(problem: Problem, quadruple, tip_mass: float = 0.1, gravity=(9.80665, 0.0, 0.0)) -> Problem:
-    """`problem` at configuration [beta_1, phi_1, beta_2, phi_2] with a tip weight along gravity."""
-    from rodbot import configuration_to_rod_lengths
-
-    configuration = np.reshape(np.asarray(quadruple, dtype=float), (2, 2))
+    """`problem` at configuration [beta_1, phi_1, beta_2, phi_2] with `gravity` and a tip weight along it."""
     gravity = np.asarray(gravity, dtype=float)
-    direction = gravity / np.linalg.norm(gravity) if np.linalg.norm(gravity) > 0 else np.array([1.0, 0, 0])
-    load = DiskLoad(problem.robot.disk_count - 1, tip_mass * 9.80665 * direction)
-    return replace(problem, rod_lengths=configuration_to_rod_lengths(problem.robot, configuration),
-                   gravity=gravity, loads=(load,))
-
-
-def quiet(verify: bool = True, **kwargs) -> SolverOptions:
-    return SolverOptions(verify=verify, **kwargs)
+    direction = gravity if np.linalg.norm(gravity) > 0 else np.array([1.0, 0.0, 0.0])
+    return replace(studies.configured(problem, quadruple, tip_mass, tuple(direction)), gravity=gravity)
