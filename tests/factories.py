@@ -34,16 +34,23 @@ def with_tip_wrench(problem: Problem, force=(0.0, 0.0, 0.0), moment=(0.0, 0.0, 0
 
 
 @lru_cache(maxsize=None)
-def paper_problem(disks: int = 8) -> Problem:
-    """The paper's robot file, with `disks` per module."""
+def paper_problem(disks: int = 8, friction: bool = False) -> Problem:
+    """The paper's robot file, with `disks` per module; frictionless unless asked.
+
+    Most checks compare against frictionless physics (closed forms, symmetry
+    of the frictionless law, the frictionless shooting solver); the friction
+    tests ask for the file's friction.
+    """
     overrides = [f"modules[0].disks={disks}", f"modules[1].disks={disks}"]
+    if not friction:
+        overrides.append("friction={enabled=false}")
     return load_problem(PROBLEMS / "paper_robot.toml", overrides)
 
 
 @lru_cache(maxsize=None)
-def paper_solver(disks: int = 8) -> ForwardSolver:
-    """One solver per disk count, reused across tests (the NLP is built once)."""
-    return ForwardSolver(paper_problem(disks))
+def paper_solver(disks: int = 8, friction: bool = False) -> ForwardSolver:
+    """One solver per disk count (and friction), reused across tests (the NLP is built once)."""
+    return ForwardSolver(paper_problem(disks, friction))
 
 
 def configured(problem: Problem, quadruple, tip_mass: float = 0.1, gravity=(9.80665, 0.0, 0.0)) -> Problem:

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from rodbot import DiskLoad, ForwardSolver, SolverOptions, StaticsResult
+from rodbot.results.result import RESULT_FORMAT_VERSION
 from rodbot.cli import main
 from tests.factories import PAPER_CONFIGURATIONS, PROBLEMS, configured, paper_problem, paper_solver
 
@@ -70,11 +71,12 @@ def test_json_round_trip_keeps_every_field(tmp_path) -> None:
     path = tmp_path / "result.json"
     result.write_json(path)
     data = json.loads(path.read_text())
-    assert data["format_version"] == 1
+    assert data["format_version"] == RESULT_FORMAT_VERSION
     assert {rod["name"] for rod in data["rods"]} >= {"backbone", "rod_1_1", "rod_2_3"}
     again = StaticsResult.read_json(path)
     np.testing.assert_array_equal(again.tip_position, result.tip_position)
     np.testing.assert_array_equal(again.rod("rod_2_1").force, result.rod("rod_2_1").force)
+    assert again.rod("rod_2_1").contact == result.rod("rod_2_1").contact
     assert again.success == result.success and again.status == result.status
 
 

@@ -12,6 +12,7 @@ from rodbot.description.errors import ProblemError
 from rodbot.description.robot import Robot
 
 StrainModel = Literal["cosserat", "kirchhoff"]
+RopeDisks = Literal["intermediate", "all"]
 STANDARD_GRAVITY = 9.80665  # m/s^2
 
 
@@ -39,6 +40,64 @@ class DiskLoad:
             if value.shape != (3,) or not np.all(np.isfinite(value)):
                 raise ProblemError(name, f"must be 3 finite numbers, got {getattr(self, name)!r}")
             object.__setattr__(self, name, value)
+
+
+@dataclass(frozen=True)
+class Friction:
+    """Coulomb friction between the actuation rods and the disks they slide through.
+
+    The model (docs/friction.md): at every crossing where a rod slides through
+    a disk, the disk pulls on the rod along the rod's axis with a friction
+    force of magnitude at most ``coefficient * normal force`` that opposes the
+    rod's slip relative to the disk; the normal force is the disk's lateral
+    contact reaction plus the clamping force of the winding rope. The law is
+    a relaxed complementarity system (smoothed Fischer-Burmeister), so the
+    NLP stays smooth and square.
+
+    Parameters
+    ----------
+    coefficient : float
+        Equivalent friction coefficient between rod and disk (the paper's 1.5) [-].
+        Zero reproduces the frictionless model.
+    spring_tension : float
+        Tension of the spring that pulls each winding rope tight [N].
+    rope_wrap_angle : float
+        Angle by which the rope turns around a rod [rad]; the rope presses the
+        rod with ``2 spring_tension sin(rope_wrap_angle / 2)`` (a belt over a pulley).
+    rope_disks : {"intermediate", "all"}
+        Where the ropes clamp the rods: at the intermediate disks of every
+        module only (the paper's Fig. 3c), or at every disk a rod slides
+        through (module end disks crossed by outer modules' rods included).
+        Contact friction acts at every sliding crossing either way.
+    regularisation : float
+        Relaxation length of the complementarity law [m]: a sticking crossing
+        creeps by at most a few times this. Smaller is closer to Coulomb's law
+        and harder for Newton.
+    """
+
+    coefficient: float
+    spring_tension: float = 0.0
+    rope_wrap_angle: float = math.pi
+    rope_disks: RopeDisks = "intermediate"
+    regularisation: float = 1e-10
+
+    def __post_init__(self) -> None:
+        for name in ("coefficient", "spring_tension"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                    or value < 0:
+                raise ProblemError(name, f"must be a number >= 0, got {value!r}")
+        if not (isinstance(self.rope_wrap_angle, (int, float)) and 0 <= self.rope_wrap_angle <= 2 * math.pi):
+            raise ProblemError("rope_wrap_angle", f"must be an angle in [0, 2 pi] rad, got {self.rope_wrap_angle!r}")
+        if self.rope_disks not in ("intermediate", "all"):
+            raise ProblemError("rope_disks", f"must be 'intermediate' or 'all', got {self.rope_disks!r}")
+        if not (isinstance(self.regularisation, (int, float)) and 0 < self.regularisation <= 1e-4):
+            raise ProblemError("regularisation", f"must be a length in (0, 1e-4] m, got {self.regularisation!r}")
+
+    @property
+    def clamping_force(self) -> float:
+        """Force with which a rope presses a rod into its hole [N]."""
+        return 2.0 * self.spring_tension * math.sin(self.rope_wrap_angle / 2.0)
 
 
 @dataclass(frozen=True)
@@ -98,6 +157,10 @@ class Problem:
         Collocation settings.
     name : str
         Label.
+    friction : Friction or None
+        Rod-disk friction; None is frictionless. A solver built for a
+        problem with friction solves any coefficient (zero included) without
+        a rebuild; one built without friction has no friction unknowns.
     """
 
     robot: Robot
@@ -107,6 +170,7 @@ class Problem:
     strain_model: StrainModel = "cosserat"
     discretization: Discretization = field(default_factory=Discretization)
     name: str = "problem"
+    friction: Friction | None = None
 
     def __post_init__(self) -> None:
         lengths = np.asarray(self.rod_lengths, dtype=float).reshape(-1)
@@ -125,6 +189,8 @@ class Problem:
         if self.strain_model not in ("cosserat", "kirchhoff"):
             raise ProblemError("model.strain", f"must be 'cosserat' or 'kirchhoff', got {self.strain_model!r}")
         object.__setattr__(self, "loads", tuple(self.loads))
+        if self.friction is not None and not isinstance(self.friction, Friction):
+            raise ProblemError("friction", f"must be a Friction or None, got {type(self.friction).__name__}")
 
     def disk_wrenches(self) -> np.ndarray:
         """External force and moment on every disk, shape (6, disk_count) [N, N m]."""
@@ -141,6 +207,10 @@ class Problem:
     def with_loads(self, loads: tuple[DiskLoad, ...]) -> "Problem":
         """The same problem with other disk loads."""
         return replace(self, loads=tuple(loads))
+
+    def with_friction(self, friction: Friction | None) -> "Problem":
+        """The same problem with other friction (None: frictionless)."""
+        return replace(self, friction=friction)
 
 
 def check_rod_lengths(robot: Robot, lengths: np.ndarray) -> None:

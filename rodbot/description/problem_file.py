@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from rodbot.description.errors import ProblemError
-from rodbot.description.problem import STANDARD_GRAVITY, DiskLoad, Discretization, Problem
+from rodbot.description.problem import STANDARD_GRAVITY, DiskLoad, Discretization, Friction, Problem
 from rodbot.description.robot import (ActuationRods, Material, Module, Robot, RodSection, holes_on_circle,
                                       paper_hole_angles)
 from rodbot.model.constant_curvature import configuration_to_rod_lengths
@@ -26,7 +26,7 @@ else:  # pragma: no cover
 
 _ACTUATION_MODES = ("rod_lengths", "length_changes", "configuration")
 _TOP_LEVEL = {"name", "description", "materials", "backbone", "modules", "gravity", "loads", "actuation",
-              "model", "discretization"}
+              "model", "discretization", "friction"}
 
 
 # ---------------------------------------------------------------------------- small readers
@@ -291,6 +291,37 @@ def _actuation(root: _Table, robot: Robot) -> np.ndarray:
     return lengths
 
 
+def _friction(root: _Table, robot: Robot) -> Friction | None:
+    """The [friction] table. A robot whose rods slide through disks must say whether they rub."""
+    if not root.has("friction"):
+        if robot.sliding_crossing_count > 0:
+            raise ProblemError("friction", "is required for a robot whose rods slide through disks: give "
+                               "[friction] coefficient = ... (the paper's is 1.5), or enabled = false")
+        return None
+    table = root.table("friction")
+    enabled = table.boolean("enabled", True)
+    if not enabled:
+        table.finish()  # only 'enabled' may be given, so a disabled table cannot hide settings
+        return None
+    if table.has("spring_tension") and (table.has("spring_stiffness") or table.has("spring_extension")):
+        raise ProblemError(table.where("spring_tension"), "give either spring_tension or spring_stiffness "
+                           "with spring_extension, not both")
+    if table.has("spring_stiffness") or table.has("spring_extension"):
+        tension = table.non_negative("spring_stiffness") * table.non_negative("spring_extension")
+    else:
+        tension = table.non_negative("spring_tension", 0.0)
+    fields = dict(coefficient=table.non_negative("coefficient"), spring_tension=tension,
+                  rope_wrap_angle=table.number("rope_wrap_angle", Friction.rope_wrap_angle),
+                  rope_disks=table.string("rope_disks", Friction.rope_disks, ("intermediate", "all")),
+                  regularisation=table.positive("regularisation", Friction.regularisation))
+    try:
+        friction = Friction(**fields)
+    except ProblemError as error:
+        raise error.within("friction") from None
+    table.finish()
+    return friction
+
+
 def problem_from_dict(data: dict[str, Any], source: str = "problem") -> Problem:
     """Build a :class:`Problem` from the parsed contents of a problem file.
 
@@ -305,6 +336,7 @@ def problem_from_dict(data: dict[str, Any], source: str = "problem") -> Problem:
     gravity = _gravity(root)
     loads = _loads(root, robot, gravity)
     lengths = _actuation(root, robot)
+    friction = _friction(root, robot)
     model = root.table("model", {})
     strain = model.string("strain", "cosserat", ("cosserat", "kirchhoff"))
     model.finish()
@@ -322,7 +354,7 @@ def problem_from_dict(data: dict[str, Any], source: str = "problem") -> Problem:
     unknown = sorted(set(data) - _TOP_LEVEL)
     if unknown:
         raise ProblemError(unknown[0], f"unknown section (valid: {', '.join(sorted(_TOP_LEVEL))})")
-    return Problem(robot, lengths, gravity, loads, strain, discretization, str(data.get("name", source)))
+    return Problem(robot, lengths, gravity, loads, strain, discretization, str(data.get("name", source)), friction)
 
 
 def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:

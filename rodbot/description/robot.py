@@ -293,6 +293,15 @@ class Robot:
         """Module index of every actuation rod, in rod order."""
         return [w for w, m in enumerate(self.modules) for _ in range(m.rods.count)]
 
+    def is_end_disk(self, disk: int) -> bool:
+        """Whether `disk` is the end disk of a module (the base is not)."""
+        return any(disk == self.end_disk(w) for w in range(len(self.modules)))
+
+    @property
+    def sliding_crossing_count(self) -> int:
+        """Number of places where an actuation rod slides through a disk (base holes excluded)."""
+        return sum(m.rods.count * (self.end_disk(w) - 1) for w, m in enumerate(self.modules))
+
     def reference_rod_lengths(self) -> np.ndarray:
         """Rod lengths of the straight, unloaded robot (base to end disk), shape (rod_count,) [m]."""
         s = self.disk_arc_lengths()

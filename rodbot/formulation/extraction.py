@@ -62,6 +62,7 @@ class NlpValues:
     segments: list[SegmentSolution]
     crossing_force: np.ndarray
     crossing_moment: np.ndarray
+    friction: np.ndarray  # (4, friction crossings): friction force, normal force, slip, sign
 
 
 def evaluate(nlp: StaticsNLP, x: np.ndarray, p: np.ndarray, gravity: np.ndarray) -> NlpValues:
@@ -80,7 +81,8 @@ def evaluate(nlp: StaticsNLP, x: np.ndarray, p: np.ndarray, gravity: np.ndarray)
         rod = nlp.topology.rods[r]
         segments.append(SegmentSolution(r, k, element_nodes, forces[:, slot], float(lengths[slot]),
                                         rod.section.mass_per_length * np.asarray(gravity, dtype=float)))
-    return NlpValues(segments, np.asarray(out["crossing_force"]), np.asarray(out["crossing_moment"]))
+    return NlpValues(segments, np.asarray(out["crossing_force"]), np.asarray(out["crossing_moment"]),
+                     np.asarray(out["friction"]).reshape(4, -1))
 
 
 def dense_segment(nlp: StaticsNLP, segment: SegmentSolution, samples_per_element: int,

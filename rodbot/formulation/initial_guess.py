@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rodbot.formulation.statics_nlp import StaticsNLP
+from rodbot.formulation.statics_nlp import SLIP_SCALE, StaticsNLP
 from rodbot.model.constant_curvature import (ConstantCurvatureShape, matrix_to_quaternion,
                                              rod_lengths_to_configuration)
 
@@ -64,3 +64,29 @@ def constant_curvature_guess(nlp: StaticsNLP, rod_lengths: np.ndarray) -> np.nda
                 for j, node in enumerate(nlp.scheme.nodes):  # x0 exists for e >= 1 only
                     put(f"{rod.name}.seg{k}.el{e}.x{j}", rod_state(k, (e + node) / elements))
     return x / nlp.x_scale
+
+
+def friction_start(nlp: StaticsNLP, x: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """`x` with the friction unknowns set consistently with the slip at `x`.
+
+    The relaxed law's unknowns (sign s, slips ahead and back) are given the
+    values that solve its slip and complementarity equations exactly for the
+    slip that `x` and the parameters `p` imply. Starting them anywhere else
+    (for example at zero) can put Newton where the law's Jacobian is singular.
+    Returns a copy; without friction, `x` itself.
+    """
+    if not nlp.friction_crossings:
+        return x
+    x = np.array(x, dtype=float)
+    blocks = nlp.variable_blocks()
+    relaxation = float(p[nlp.parameter_slices()["relaxation"]][0]) / SLIP_SCALE  # = eps^2, scaled
+    slips = np.asarray(nlp.outputs(x=x, p=p)["friction"]).reshape(4, -1)[2] / SLIP_SCALE
+    for crossing, slip in zip(nlp.friction_crossings, slips):
+        rod = nlp.topology.rods[crossing.rod]
+        name = f"{rod.name}.disk{crossing.disk}"
+        # ahead - back = slip with ahead (1 - s) = back (1 + s) = eps^2 gives slip (1 - s^2) = 2 eps^2 s
+        sign = slip / (relaxation + np.sqrt(relaxation**2 + slip**2))
+        x[blocks[f"{name}.friction_sign"]] = sign
+        x[blocks[f"{name}.slip_ahead"]] = relaxation / (1.0 - sign)
+        x[blocks[f"{name}.slip_back"]] = relaxation / (1.0 + sign)
+    return x

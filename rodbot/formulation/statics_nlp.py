@@ -5,6 +5,9 @@ collocation (see :mod:`rodbot.formulation.collocation`); disk equilibria and
 the rod-through-disk conditions (the paper's Eq. 10) are equality constraints.
 Actuation and loads are NLP parameters, so one symbolic NLP serves every solve.
 
+With friction (docs/friction.md) the axial balance of a sliding rod at a disk
+becomes Coulomb's law as a relaxed complementarity system.
+
 Decision variables are scaled to order one: positions by the robot length
 ``L``, forces by ``F = EI / L^2`` of the stiffest rod and moments by ``F L``.
 Constraints are scaled the same way (geometry by L, force balances by F,
@@ -78,6 +81,24 @@ class ElementNodes:
 
 
 @dataclass(frozen=True)
+class FrictionCrossing:
+    """A sliding crossing with a friction law: rod, crossing index along the rod, disk."""
+
+    rod: int
+    crossing: int
+    disk: int
+
+
+# Slip unknowns are scaled by a millimetre, the size of the slips of a bending module.
+SLIP_SCALE = 1e-3  # m
+
+
+def fischer_burmeister(a: ca.SX, b: ca.SX, relaxation: ca.SX) -> ca.SX:
+    """Smoothed Fischer-Burmeister function: zero iff a > 0, b > 0 and a b = relaxation."""
+    return a + b - ca.sqrt(a**2 + b**2 + 2 * relaxation)
+
+
+@dataclass(frozen=True)
 class RodCrossing:
     """A rod at a disk: the index into the crossing table of the NLP outputs."""
 
@@ -95,24 +116,33 @@ class StaticsNLP:
         Rods, disks and discretisation.
     degree : int
         Collocation points per element.
+    friction : bool
+        Whether sliding crossings obey the friction law (otherwise the disk
+        exerts no axial force on a sliding rod).
 
     Attributes
     ----------
     x : casadi.SX
         Scaled decision variables, shape (n_x, 1).
     p : casadi.SX
-        Parameters (SI): rod lengths, gravity, disk wrenches, disk masses.
+        Parameters (SI): rod lengths, gravity, disk wrenches, disk masses and,
+        with friction, per friction crossing the coefficient, the rope's
+        clamping force and the slip reference, and the relaxation length.
     g : casadi.SX
         Scaled equality constraints, shape (n_x, 1) (the system is square).
     outputs : casadi.Function
         (x, p) -> physical quantities used to assemble results
-        (element nodes, segment forces and lengths, crossing reactions).
+        (element nodes, segment forces and lengths, crossing reactions, and per
+        friction crossing [friction force, normal force, slip, sign]).
     base_axial_forces : list of casadi.SX
         Per rod, n(0) . tangent(0) [N] (tension positive), for force limits.
     """
 
-    def __init__(self, topology: Topology, degree: int) -> None:
+    def __init__(self, topology: Topology, degree: int, friction: bool = False) -> None:
         self.topology = topology
+        self.friction = friction
+        self.friction_crossings: list[FrictionCrossing] = []
+        self._friction_outputs: list[ca.SX] = []
         self.scheme: CollocationScheme = gauss_legendre(degree)
         self.scales = Scales.of(topology)
         self._vars = _Variables()
@@ -137,13 +167,32 @@ class StaticsNLP:
         self.p_gravity = ca.SX.sym("gravity", 3)
         self.p_wrenches = ca.SX.sym("disk_wrenches", 6, disks)
         self.p_disk_masses = ca.SX.sym("disk_masses", disks)
-        self.p = ca.vertcat(self.p_rod_lengths, self.p_gravity, ca.vec(self.p_wrenches), self.p_disk_masses)
+        crossings = sum(rod.segment_count - 1 for rod in self.topology.rods if rod.sliding) if self.friction else 0
+        self.p_friction_coefficients = ca.SX.sym("friction_coefficients", crossings)
+        self.p_clamping_forces = ca.SX.sym("clamping_forces", crossings)
+        self.p_slip_references = ca.SX.sym("slip_references", crossings)
+        self.p_relaxation = ca.SX.sym("relaxation", 1 if self.friction else 0)
+        self.p = ca.vertcat(self.p_rod_lengths, self.p_gravity, ca.vec(self.p_wrenches), self.p_disk_masses,
+                            self.p_friction_coefficients, self.p_clamping_forces, self.p_slip_references,
+                            self.p_relaxation)
 
     def parameter_vector(self, rod_lengths: np.ndarray, gravity: np.ndarray, disk_wrenches: np.ndarray,
-                         disk_masses: np.ndarray) -> np.ndarray:
-        """Pack parameter values in the order of :attr:`p` (column-major wrenches)."""
-        return np.concatenate([np.ravel(rod_lengths), np.ravel(gravity),
-                               np.ravel(disk_wrenches, order="F"), np.ravel(disk_masses)])
+                         disk_masses: np.ndarray, friction_coefficients: np.ndarray | None = None,
+                         clamping_forces: np.ndarray | None = None, slip_references: np.ndarray | None = None,
+                         relaxation: float | None = None) -> np.ndarray:
+        """Pack parameter values in the order of :attr:`p` (column-major wrenches).
+
+        The friction entries (one per :attr:`friction_crossings`, and the
+        relaxation length [m]) are needed exactly when the NLP has friction.
+        """
+        parts = [np.ravel(rod_lengths), np.ravel(gravity), np.ravel(disk_wrenches, order="F"), np.ravel(disk_masses)]
+        if self.friction:
+            if relaxation is None:
+                raise ValueError("this NLP has friction: give friction_coefficients, clamping_forces, "
+                                 "slip_references and relaxation")
+            parts += [np.ravel(friction_coefficients), np.ravel(clamping_forces), np.ravel(slip_references),
+                      [relaxation]]
+        return np.concatenate(parts)
 
     # ------------------------------------------------------------------ helpers
     def _equation(self, name: str, residual: ca.SX, scale: float) -> None:
@@ -198,8 +247,9 @@ class StaticsNLP:
             "outputs", [self.x, self.p],
             [ca.horzcat(*self._element_nodes), ca.horzcat(*self._segment_force),
              ca.vertcat(*self._segment_length), ca.horzcat(*self._crossing_force),
-             ca.horzcat(*self._crossing_moment)],
-            ["x", "p"], ["nodes", "segment_force", "segment_length", "crossing_force", "crossing_moment"])
+             ca.horzcat(*self._crossing_moment), ca.horzcat(ca.SX(4, 0), *self._friction_outputs)],
+            ["x", "p"], ["nodes", "segment_force", "segment_length", "crossing_force", "crossing_moment",
+                         "friction"])
 
     def _held_state(self, rod: RodPath, k: int, twist_free: bool) -> ca.SX:
         """State of `rod` where disk ``rod.disks[k]`` holds it, with a new unknown moment.
@@ -268,9 +318,15 @@ class StaticsNLP:
                 held = self._held_state(rod, k, rod.sliding)
                 self._match(name, state, held)
                 if rod.sliding:
-                    # the disk pushes sideways and bends the rod, but neither pulls along nor twists it
+                    # the disk pushes sideways and bends the rod; it does not twist it, and along
+                    # the rod it pulls only by friction
                     normal = quaternion_axis(held[QUATERNION], 2)
-                    self._equation(f"{name}.axial_force", ca.dot(normal, force_start - force_end), scales.force)
+                    push = force_start - force_end  # what the rod applies to the disk
+                    if self.friction:
+                        beyond = crossing_arc[-1] - crossing_arc[k]  # rod material between disk and rod end
+                        self._friction_law(name, FrictionCrossing(r, k, rod.disks[k]), normal, push, beyond)
+                    else:
+                        self._equation(f"{name}.axial_force", ca.dot(normal, push), scales.force)
                     self._equation(f"{name}.axial_moment", ca.dot(normal, held[MOMENT] - moment_end), scales.moment)
                 state = held
             self._add_disk_action(r, rod.disks[k], state[POSITION], force_start, state[MOMENT],
@@ -307,6 +363,40 @@ class StaticsNLP:
         self._add_disk_action(r, rod.disks[last], state[POSITION], ca.SX.zeros(3), ca.SX.zeros(3),
                               force_end, moment_end)
 
+    def _friction_law(self, name: str, crossing: FrictionCrossing, normal: ca.SX, push: ca.SX,
+                      beyond: ca.SX) -> None:
+        """Coulomb friction at a sliding crossing as a relaxed complementarity system.
+
+        The disk pulls the rod along its axis with ``friction = -normal . push``.
+        The slip is how much more rod lies between the disk and the rod's end
+        than in the reference state (positive: the rod slid toward its end).
+        With slip = ahead - back and a sign variable s, the law
+        ``friction = -mu N s`` with ``ahead (1 - s) = back (1 + s) = relaxation``
+        (ahead, back > 0, |s| < 1, by Fischer-Burmeister) is Coulomb's law
+        smoothed: s -> +1 while the rod slips toward its end, -1 toward its
+        start, and |s| < 1 with vanishing slip while it sticks. One variable
+        per inequality keeps Newton's steps well defined in both regimes.
+        """
+        c = len(self.friction_crossings)
+        self.friction_crossings.append(crossing)
+        scales = self.scales
+        axial = ca.dot(normal, push)
+        lateral = push - axial * normal
+        # smooth |lateral| (a tiny floor keeps its derivative finite when the rod runs straight)
+        normal_force = ca.sqrt(ca.sumsqr(lateral) + (1e-9 * scales.force) ** 2) + self.p_clamping_forces[c]
+        friction = -axial
+        slip = beyond - self.p_slip_references[c]
+        sign = self._vars.new(f"{name}.friction_sign", 1.0, 1)
+        ahead = self._vars.new(f"{name}.slip_ahead", SLIP_SCALE, 1)
+        back = self._vars.new(f"{name}.slip_back", SLIP_SCALE, 1)
+        relaxation = self.p_relaxation[0] / SLIP_SCALE  # in scaled units: ahead (1 - s) = relaxation
+        self._equation(f"{name}.friction", friction + self.p_friction_coefficients[c] * normal_force * sign,
+                       scales.force)
+        self._equation(f"{name}.slip", slip - (ahead - back), SLIP_SCALE)
+        self._equation(f"{name}.slip_ahead", fischer_burmeister(ahead / SLIP_SCALE, 1 - sign, relaxation), 1.0)
+        self._equation(f"{name}.slip_back", fischer_burmeister(back / SLIP_SCALE, 1 + sign, relaxation), 1.0)
+        self._friction_outputs.append(ca.vertcat(friction, normal_force, slip, sign))
+
     def _add_disk_action(self, r: int, disk: int, point: ca.SX, force_after: ca.SX, moment_after: ca.SX,
                          force_before: ca.SX, moment_before: ca.SX) -> None:
         """Record the wrench the rod applies to `disk` at `point`.
@@ -332,9 +422,12 @@ class StaticsNLP:
         return blocks[f"disk{disk}.p"], blocks[f"disk{disk}.q"]
 
     def parameter_slices(self) -> dict[str, slice]:
-        """Where rod lengths, gravity, disk wrenches (column-major, 6 per disk) and masses sit in :attr:`p`."""
+        """Where rod lengths, gravity, disk wrenches (column-major, 6 per disk), masses and friction sit in :attr:`p`."""
         sizes = [("rod_lengths", self.p_rod_lengths.numel()), ("gravity", 3),
-                 ("disk_wrenches", self.p_wrenches.numel()), ("disk_masses", self.p_disk_masses.numel())]
+                 ("disk_wrenches", self.p_wrenches.numel()), ("disk_masses", self.p_disk_masses.numel()),
+                 ("friction_coefficients", self.p_friction_coefficients.numel()),
+                 ("clamping_forces", self.p_clamping_forces.numel()),
+                 ("slip_references", self.p_slip_references.numel()), ("relaxation", self.p_relaxation.numel())]
         slices, start = {}, 0
         for name, size in sizes:
             slices[name] = slice(start, start + size)

@@ -9,7 +9,10 @@ from typing import Any
 
 import numpy as np
 
-RESULT_FORMAT_VERSION = 1
+RESULT_FORMAT_VERSION = 2
+
+# How a rod is held where it crosses a disk (RodResult.contact)
+CONTACT_STATES = ("start", "fixed", "clamped", "free", "stick", "slip_distal", "slip_proximal")
 
 
 @dataclass(frozen=True, eq=False)
@@ -48,6 +51,23 @@ class RodResult:
     base_axial_force : float
         Its component along the rod, tension positive [N]: for an actuation
         rod, the force its actuator holds.
+    friction_force : numpy.ndarray
+        Axial friction force of each crossed disk on the rod, positive toward
+        the rod's end, shape (len(disks),) [N]; zero where there is no friction.
+    normal_force : numpy.ndarray
+        Normal force of each crossing that bounds the friction (lateral
+        contact reaction plus rope clamping), shape (len(disks),) [N]; zero
+        where there is no friction law.
+    slip : numpy.ndarray
+        At each crossing, the rod length between the disk and the rod's end
+        minus the same length in the reference state (the previous step of a
+        path, or the straight robot), shape (len(disks),) [m]: positive if the
+        rod slid toward its end. Zero where the rod does not slide.
+    contact : tuple of str
+        At each crossing: ``"start"`` (the rod's base hole), ``"fixed"`` (a
+        backbone fixed to the disk), ``"clamped"`` (an actuation rod's end),
+        ``"free"`` (sliding without friction), ``"stick"``, ``"slip_distal"``
+        or ``"slip_proximal"`` (slipping toward the rod's end or its start).
     """
 
     name: str
@@ -64,6 +84,27 @@ class RodResult:
     reaction_moment: np.ndarray
     base_force: np.ndarray
     base_axial_force: float
+    friction_force: np.ndarray | None = None
+    normal_force: np.ndarray | None = None
+    slip: np.ndarray | None = None
+    contact: tuple[str, ...] | None = None
+
+    def __post_init__(self) -> None:
+        # a solver without friction leaves these out: zero friction, and the contacts the kind implies
+        count = len(self.disks)
+        for name in ("friction_force", "normal_force", "slip"):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, np.zeros(count))
+        if self.contact is None:
+            inner = "fixed" if self.kind == "backbone" else "free"
+            ends = ("fixed", "fixed") if self.kind == "backbone" else ("start", "clamped")
+            object.__setattr__(self, "contact", (ends[0],) + (inner,) * (count - 2) + (ends[1],))
+        object.__setattr__(self, "contact", tuple(self.contact))
+
+    @property
+    def sticking(self) -> np.ndarray:
+        """Whether each crossing sticks, shape (len(disks),) of bool."""
+        return np.array([state == "stick" for state in self.contact])
 
 
 @dataclass(frozen=True, eq=False)
@@ -218,7 +259,7 @@ def _jsonable(value: Any) -> Any:
 
 
 def _from_json(key: str, value: Any) -> Any:
-    if key == "disks":
+    if key in ("disks", "contact"):
         return tuple(value)
     if key in _SCALARS:
         return float("nan") if value is None else value

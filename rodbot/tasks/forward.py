@@ -4,12 +4,16 @@ The NLP is built once per robot, strain model and discretisation; every solve
 only sets parameter values and an initial point. A cold solve starts from the
 constant-curvature guess; if it fails, the solver ramps actuation and loads
 from the straight, unloaded robot and says so in the result.
+
+With friction the statics depend on history: friction opposes each rod's slip
+relative to a reference state, the straight robot by default, or the previous
+step of a quasi-static path (``history``; see :mod:`rodbot.tasks.path`).
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
@@ -17,11 +21,30 @@ import numpy as np
 from rodbot.description.problem import Problem
 from rodbot.formulation.chord_newton import ChordNewton
 from rodbot.formulation.extraction import NlpValues, dense_segment, evaluate, rotations
-from rodbot.formulation.initial_guess import constant_curvature_guess
+from rodbot.formulation.initial_guess import constant_curvature_guess, friction_start
 from rodbot.formulation.statics_nlp import StaticsNLP
 from rodbot.model.topology import build_topology
 from rodbot.results.result import RodResult, StaticsResult
 from rodbot.results.verification import reintegration_deviation
+
+
+# A crossing whose friction is within 1 % of its bound counts as slipping: with the relaxed law
+# its slip has then exceeded about 100 times the regularisation length.
+STICK_LIMIT = 0.99
+# Looser relaxation lengths [m] of the friction law, tried in turn before the requested one
+RELAXATION_LEVELS = (1e-4, 1e-6, 1e-8)
+
+
+@dataclass(frozen=True)
+class _Attempt:
+    """Outcome of one attempt to solve the square system."""
+
+    x: np.ndarray
+    lam: np.ndarray
+    success: bool
+    iterations: int
+    status: str
+    message: str
 
 
 @dataclass(frozen=True)
@@ -133,7 +156,7 @@ class ForwardSolver:
         self.options = options or SolverOptions()
         start = time.perf_counter()
         self.topology = build_topology(problem.robot, problem.discretization, problem.strain_model)
-        self.nlp = StaticsNLP(self.topology, problem.discretization.degree)
+        self.nlp = StaticsNLP(self.topology, problem.discretization.degree, friction=problem.friction is not None)
         self._solver = ca.nlpsol("statics", "ipopt", {"x": self.nlp.x, "p": self.nlp.p, "g": self.nlp.g, "f": 0},
                                  square_system_options(self.nlp, self.options))
         self._residual = ca.Function("residual", [self.nlp.x, self.nlp.p], [self.nlp.g])
@@ -143,18 +166,25 @@ class ForwardSolver:
         self.last_stats: dict = {}
 
     # ------------------------------------------------------------------ public API
-    def solve(self, problem: Problem | None = None, warm_start: StaticsResult | None = None) -> StaticsResult:
+    def solve(self, problem: Problem | None = None, warm_start: StaticsResult | None = None,
+              history: StaticsResult | None = None) -> StaticsResult:
         """Solve the statics of `problem` (default: the one the solver was built for).
 
         Parameters
         ----------
         problem : Problem, optional
-            Same robot, strain model and discretisation as the solver's; new
-            rod lengths, gravity and loads.
+            Same robot, strain model and discretisation as the solver's, and
+            friction if the solver's has it; new rod lengths, gravity, loads
+            and friction settings.
         warm_start : StaticsResult, optional
             A previous result of this solver to start from (for example the
             previous step of a sweep). Without it the solve starts cold from
             the constant-curvature guess.
+        history : StaticsResult, optional
+            With friction: the state the rods slip from (the previous step of
+            a quasi-static path). Default: the straight, unloaded robot, so
+            each rod slides the way its actuation moves it. Ignored without
+            friction.
 
         Returns
         -------
@@ -162,55 +192,62 @@ class ForwardSolver:
             Check ``success``: a failed solve is returned, not raised.
         """
         problem = self._compatible(problem or self.problem)
+        references = self.slip_references(history)
         if warm_start is None:
-            return self._solve(problem, None, time.perf_counter())
+            return self._solve(problem, None, time.perf_counter(), references)
         if warm_start.solution.size != self.nlp.variable_count:
             raise ValueError("warm_start: that result does not come from this solver's NLP")
-        return self._solve(problem, warm_start.solution, time.perf_counter())
+        return self._solve(problem, warm_start.solution, time.perf_counter(), references)
 
     def solve_from_state(self, problem: Problem, state: np.ndarray) -> StaticsResult:
         """Solve `problem` warm from a scaled NLP vector `state` (for example an IK iterate)."""
-        return self._solve(self._compatible(problem), np.asarray(state, dtype=float), time.perf_counter())
+        return self._solve(self._compatible(problem), np.asarray(state, dtype=float), time.perf_counter(),
+                           self.slip_references(None))
 
-    def _solve(self, problem: Problem, x0: np.ndarray | None, start: float) -> StaticsResult:
-        params = self._parameters(problem, 1.0)
-        stats: dict = {"success": False, "iter_count": 0}
-        message = ""
-        # with a zero objective the multipliers of the square system are zero
-        lam0 = np.zeros(self.nlp.variable_count)
-        if x0 is not None and self.options.warm_newton:
-            outcome = self._newton.solve(x0, params)
-            x, lam = outcome.x, lam0
-            stats = {"success": outcome.converged, "iter_count": outcome.iterations,
-                     "return_status": "Newton_Converged"}
-            message = (f"warm start: chord Newton, {outcome.iterations} iterations, "
-                       f"{outcome.factorisations} factorisations")
-            if not outcome.converged:
-                message += f" did not converge (residual {outcome.residual:.1e}); Ipopt from the warm start: "
+    def slip_references(self, history: StaticsResult | None) -> np.ndarray:
+        """Rod length between each friction crossing's disk and the rod's end in the reference state [m].
+
+        Shape (len(nlp.friction_crossings),): from `history`, or from the
+        straight robot if it is None.
+        """
+        if history is not None and len(history.rods) != len(self.topology.rods):
+            raise ValueError("history: that result does not come from this robot")
+        values = []
+        for crossing in self.nlp.friction_crossings:
+            rod = self.topology.rods[crossing.rod]
+            if history is None:
+                values.append(float(np.sum(rod.reference_lengths[crossing.crossing:])))
+            else:
+                arc = history.rods[crossing.rod].crossing_arc_lengths
+                values.append(float(arc[-1] - arc[crossing.crossing]))
+        return np.array(values)
+
+    def _solve(self, problem: Problem, x0: np.ndarray | None, start: float,
+               slip_references: np.ndarray) -> StaticsResult:
+        params = self._parameters(problem, 1.0, slip_references)
+        warm = x0 is not None
         if x0 is None:
             x0 = constant_curvature_guess(self.nlp, problem.rod_lengths)
-        newton_iterations = stats["iter_count"]
-        if not stats["success"]:
-            x, lam, stats = self._run(x0, lam0, params)
-            message += f"Ipopt: {stats['return_status']}"
-        iterations = newton_iterations + stats["iter_count"]
-        steps = 0
-        if not stats["success"] and self.options.continuation:
-            x_c, lam_c, ok, steps, its = self._continuation(problem)
+        attempt = self._converge(x0, params, warm and self.options.warm_newton)
+        x, lam, iterations, status, message = attempt.x, attempt.lam, attempt.iterations, attempt.status, \
+            attempt.message
+        success, steps = attempt.success, 0
+        if not success and self.options.continuation:
+            x_c, lam_c, ok, steps, its = self._continuation(problem, slip_references)
             iterations += its
             if ok:
-                x, lam, stats = x_c, lam_c, {"success": True, "return_status": "Solve_Succeeded"}
+                x, lam, success, status = x_c, lam_c, True, "Solve_Succeeded"
                 message = (f"direct solve failed ({message}); converged by continuation from the straight "
                            f"state in {steps} steps")
             else:
                 message = f"direct solve failed ({message}); continuation from the straight state failed too"
         solve_time = time.perf_counter() - start
-        return self._result(problem, x, lam, params, bool(stats["success"]), str(stats["return_status"]), message,
+        return self._result(problem, x, lam, params, success, status, message,
                             int(iterations), solve_time, steps)
 
-    def parameter_values(self, problem: Problem | None = None) -> np.ndarray:
+    def parameter_values(self, problem: Problem | None = None, history: StaticsResult | None = None) -> np.ndarray:
         """NLP parameter vector of `problem` (default: the solver's), in the order of ``nlp.p``."""
-        return self._parameters(self._compatible(problem or self.problem), 1.0)
+        return self._parameters(self._compatible(problem or self.problem), 1.0, self.slip_references(history))
 
     def constraint_jacobian(self) -> ca.Function:
         """(x, p) -> (g, dg/dx): the scaled equations and their Jacobian, as Ipopt uses them."""
@@ -227,17 +264,79 @@ class ForwardSolver:
                 and problem.discretization == self.problem.discretization):
             raise ValueError("problem: this solver was built for another robot, strain model or discretisation; "
                              "build a new ForwardSolver for it")
+        if (problem.friction is None) != (self.problem.friction is None):
+            raise ValueError("problem.friction: this solver was built " + ("without" if self.problem.friction is None
+                             else "with") + " friction; build a new ForwardSolver for it (a coefficient of 0 "
+                             "turns friction off without a rebuild)")
         return problem
 
-    def _parameters(self, problem: Problem, fraction: float) -> np.ndarray:
+    def _parameters(self, problem: Problem, fraction: float, slip_references: np.ndarray) -> np.ndarray:
         """NLP parameters with actuation and loads scaled by `fraction` from the straight state."""
         robot = problem.robot
         reference = robot.reference_rod_lengths()
         masses = np.array([0.0] + [robot.modules[robot.module_of_disk(d)].disk_mass
                                    for d in range(1, robot.disk_count)])
         lengths = reference + fraction * (problem.rod_lengths - reference)
+        friction = {}
+        if problem.friction is not None:
+            crossings = self.nlp.friction_crossings
+            roped = [problem.friction.rope_disks == "all" or not robot.is_end_disk(c.disk) for c in crossings]
+            friction = dict(friction_coefficients=np.full(len(crossings), problem.friction.coefficient),
+                            clamping_forces=problem.friction.clamping_force * np.array(roped, dtype=float),
+                            slip_references=slip_references, relaxation=problem.friction.regularisation)
         return self.nlp.parameter_vector(lengths, fraction * problem.gravity, fraction * problem.disk_wrenches(),
-                                         masses)
+                                         masses, **friction)
+
+    def _converge(self, x0: np.ndarray, params: np.ndarray, newton_first: bool) -> "_Attempt":
+        """Solve g(x; params) = 0 from `x0`: chord Newton first if asked, then Ipopt.
+
+        With friction the law's unknowns are first made consistent with the
+        slip at `x0` (:func:`friction_start`); a solve that still fails goes
+        through looser relaxations of the friction law, each solved from the
+        last, because Coulomb's law is nearly non-smooth at the default one.
+        """
+        x0 = friction_start(self.nlp, x0, params)
+        attempt = self._single(x0, params, newton_first)
+        if attempt.success or not self.nlp.friction_crossings:
+            return attempt
+        x, iterations, notes = x0, attempt.iterations, [attempt.message]
+        levels = self._relaxation_levels(params)
+        for level, p in enumerate(levels):
+            attempt = self._single(x, p, newton_first=level > 0)
+            iterations += attempt.iterations
+            if not attempt.success:
+                break
+            x = attempt.x
+        notes.append(f"then friction relaxed in {len(levels)} levels: {attempt.message}")
+        return replace(attempt, iterations=iterations, message="; ".join(notes))
+
+    def _relaxation_levels(self, params: np.ndarray) -> list[np.ndarray]:
+        """`params` with looser friction relaxations first (every 100 times), the requested one last."""
+        where = self.nlp.parameter_slices()["relaxation"]
+        target = float(params[where][0])
+        levels = []
+        for relaxation in [*RELAXATION_LEVELS, target]:
+            if relaxation == target or relaxation > 10 * target:
+                level = params.copy()
+                level[where] = relaxation
+                levels.append(level)
+        return levels
+
+    def _single(self, x0: np.ndarray, params: np.ndarray, newton_first: bool) -> "_Attempt":
+        """One solve at fixed parameters: chord Newton (if asked), Ipopt if that fails."""
+        lam0 = np.zeros(self.nlp.variable_count)  # with a zero objective the multipliers are zero
+        message, newton_iterations = "", 0
+        if newton_first:
+            outcome = self._newton.solve(x0, params)
+            message = (f"warm start: chord Newton, {outcome.iterations} iterations, "
+                       f"{outcome.factorisations} factorisations")
+            if outcome.converged:
+                return _Attempt(outcome.x, lam0, True, outcome.iterations, "Newton_Converged", message)
+            message += f" did not converge (residual {outcome.residual:.1e}); Ipopt from the warm start: "
+            newton_iterations = outcome.iterations
+        x, lam, stats = self._run(x0, lam0, params)
+        return _Attempt(x, lam, bool(stats["success"]), newton_iterations + int(stats["iter_count"]),
+                        str(stats["return_status"]), message + f"Ipopt: {stats['return_status']}")
 
     def _run(self, x0: np.ndarray, lam0: np.ndarray, params: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
         solution = self._solver(x0=x0, lam_g0=lam0, p=params, lbg=0, ubg=0)
@@ -249,24 +348,21 @@ class ForwardSolver:
         stats["success"] = stats["return_status"] == "Solve_Succeeded" and bool(np.all(np.isfinite(x)))
         return x, np.asarray(solution["lam_g"]).ravel(), stats
 
-    def _continuation(self, problem: Problem) -> tuple[np.ndarray, np.ndarray, bool, int, int]:
+    def _continuation(self, problem: Problem, slip_references: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray, bool, int, int]:
         """Ramp from the straight robot to `problem`; halve the step on failure."""
         x = constant_curvature_guess(self.nlp, problem.robot.reference_rod_lengths())
         lam = np.zeros(self.nlp.variable_count)
         fraction, step, steps, iterations, halvings = 0.0, 1.0 / self.options.continuation_steps, 0, 0, 0
         while fraction < 1.0:
             target = min(1.0, fraction + step)
-            params = self._parameters(problem, target)
+            params = self._parameters(problem, target, slip_references)
             # each step starts from a solved state: chord Newton first, Ipopt if it fails
-            outcome = self._newton.solve(x, params)
-            x_new, lam_new = outcome.x, lam
-            stats = {"success": outcome.converged, "iter_count": outcome.iterations}
-            if not outcome.converged:
-                x_new, lam_new, stats = self._run(x, lam, params)
-            iterations += stats["iter_count"]
+            attempt = self._converge(x, params, newton_first=True)
+            iterations += attempt.iterations
             steps += 1
-            if stats["success"]:
-                x, lam, fraction = x_new, lam_new, target
+            if attempt.success:
+                x, lam, fraction = attempt.x, attempt.lam, target
                 step *= 1.5
             else:
                 halvings += 1
@@ -291,7 +387,7 @@ class ForwardSolver:
                                                for d in range(1, self.topology.disk_count)]
         disk_positions = np.column_stack(disk_p)
         disk_rotations = rotations(np.column_stack(disk_q))
-        rods = self._rod_results(values, problem)
+        rods = self._rod_results(values, problem, params)
         deviation = float("nan")
         if self.options.verify and np.all(np.isfinite(x)):
             deviation = reintegration_deviation(nlp, values, problem.discretization.samples_per_element)
@@ -304,11 +400,12 @@ class ForwardSolver:
             force_residual=float(force_res), moment_residual=float(moment_res),
             verification_deviation=deviation, solution=x, multipliers=lam)
 
-    def _rod_results(self, values: NlpValues, problem: Problem) -> tuple[RodResult, ...]:
+    def _rod_results(self, values: NlpValues, problem: Problem, params: np.ndarray) -> tuple[RodResult, ...]:
         samples = problem.discretization.samples_per_element
         crossings_by_rod: dict[int, list[int]] = {}
         for crossing in self.nlp.crossings:
             crossings_by_rod.setdefault(crossing.rod, []).append(crossing.index)
+        contacts = self._friction_contacts(values, params)
         rods = []
         for r, rod in enumerate(self.topology.rods):
             segments = sorted((s for s in values.segments if s.rod == r), key=lambda s: s.segment)
@@ -330,5 +427,24 @@ class ForwardSolver:
                 position=state[:3], rotation=rotations(state[3:7]), force=np.hstack(forces), moment=state[7:],
                 segment_lengths=lengths, crossing_arc_lengths=np.concatenate([[0.0], np.cumsum(lengths)]),
                 reaction_force=values.crossing_force[:, index], reaction_moment=values.crossing_moment[:, index],
-                base_force=base_force.copy(), base_axial_force=float(base_force @ base_tangent)))
+                base_force=base_force.copy(), base_axial_force=float(base_force @ base_tangent),
+                **contacts.get(r, {})))
         return tuple(rods)
+
+    def _friction_contacts(self, values: NlpValues, params: np.ndarray) -> dict[int, dict]:
+        """Per rod with friction crossings: friction and normal force, slip and contact state at every disk."""
+        out: dict[int, dict] = {}
+        coefficients = params[self.nlp.parameter_slices()["friction_coefficients"]]
+        for c, crossing in enumerate(self.nlp.friction_crossings):
+            if crossing.rod not in out:
+                count = len(self.topology.rods[crossing.rod].disks)
+                out[crossing.rod] = dict(friction_force=np.zeros(count), normal_force=np.zeros(count),
+                                         slip=np.zeros(count), contact=["start"] + ["free"] * (count - 2) + ["clamped"])
+            entry, k = out[crossing.rod], crossing.crossing
+            friction, normal, slip, sign = values.friction[:, c]
+            entry["friction_force"][k], entry["normal_force"][k], entry["slip"][k] = friction, normal, slip
+            if coefficients[c] * normal > 0:
+                # the relaxed law gives |sign| < 1 always; near the bound it is slipping
+                entry["contact"][k] = ("stick" if abs(sign) < STICK_LIMIT
+                                       else "slip_distal" if sign > 0 else "slip_proximal")
+        return out

@@ -1,0 +1,165 @@
+"""Friction at the rod crossings (docs/friction.md): closed forms, limits and the dissipation law."""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from tests.factories import PROBLEMS, paper_problem, paper_solver
+from rodbot import ForwardSolver, ProblemError, load_problem
+from rodbot.description.problem import Friction
+from rodbot.model.constant_curvature import configuration_to_rod_lengths
+from rodbot.tasks.path import solve_path, waypoint_problems
+
+MU, TENSION = 0.3, 1.0  # straight-module checks: rope clamping 2 T sin(pi/2) = 2 N
+
+
+@lru_cache(maxsize=None)
+def _straight_solver() -> ForwardSolver:
+    problem = load_problem(PROBLEMS / "single_module.toml", ["actuation={length_changes=[0, 0, 0]}"])
+    return ForwardSolver(problem.with_friction(Friction(MU, TENSION)))
+
+
+def _axial_friction(result, rod) -> np.ndarray:
+    """Axial force of every crossed disk on `rod` from the solved reactions (not the law's unknowns)."""
+    normals = result.disk_rotations[:, 2, list(rod.disks)]
+    return np.einsum("ik,ik->k", rod.reaction_force, normals)
+
+
+def test_zero_coefficient_reproduces_the_frictionless_solution() -> None:
+    frictionless = paper_problem(4)
+    problem = frictionless.with_friction(Friction(0.0, spring_tension=2.0))
+    reference = paper_solver(4).solve(frictionless)
+    result = ForwardSolver(problem).solve()
+    assert reference.success and result.success
+    length = frictionless.robot.length
+    assert np.abs(result.disk_positions - reference.disk_positions).max() < 1e-10 * length
+    for rod, ref in zip(result.actuation_rods, reference.actuation_rods):
+        assert rod.base_axial_force == pytest.approx(ref.base_axial_force, abs=1e-6)
+        assert np.abs(rod.friction_force).max() < 1e-8  # the residual of the axial balance
+        assert set(rod.contact[1:-1]) == {"free"}
+
+
+@pytest.mark.parametrize("direction", [+1.0, -1.0])
+def test_straight_module_pushed_or_pulled_against_the_rope(direction: float) -> None:
+    """Three rods pushed (or pulled) alike keep the module straight; friction sums in closed form.
+
+    Every intermediate crossing slips the same way with friction mu * N_rope
+    against it, so the rod's compression falls by that much at each disk:
+    C_j = C_0 - sign * j mu N. The backbone carries 3 C_j in tension, and the
+    rods' material length fixes C_0 (one scalar equation, solved here exactly).
+    """
+    solver = _straight_solver()
+    problem = solver.problem
+    delta = direction * 5e-5  # m, every rod
+    result = solver.solve(problem.with_rod_lengths(problem.rod_lengths + delta))
+    assert result.success
+    module = problem.robot.modules[0]
+    crossings = module.disks - 1
+    rope = 2 * TENSION * math.sin(math.pi / 2)
+    pitch = module.length / module.disks
+    ea_rod = problem.robot.modules[0].rods.section.material.youngs_modulus * module.rods.section.area
+    ea_backbone = problem.robot.backbone.material.youngs_modulus * problem.robot.backbone.area
+    sign = np.sign(delta)  # pushed rods slide toward the tip: the backbone stretches, the rods shorten
+
+    def compressions(c0: float) -> np.ndarray:
+        return c0 - sign * MU * rope * np.arange(crossings + 1)
+
+    def material_length(c0: float) -> float:
+        c = compressions(c0)
+        return float(np.sum(pitch * (1 + 3 * c / ea_backbone) / (1 - c / ea_rod)))
+
+    c0 = brentq(lambda c: material_length(c) - (module.length + delta), -200.0, 200.0)
+    tip = float(np.sum(pitch * (1 + 3 * compressions(c0) / ea_backbone)))
+    assert np.abs(result.tip_position - [0, 0, tip]).max() < 1e-10
+    for rod in result.actuation_rods:
+        friction = _axial_friction(result, rod)[1:-1]
+        expected_state = "slip_distal" if sign > 0 else "slip_proximal"
+        assert set(rod.contact[1:-1]) == {expected_state}
+        assert np.all(np.sign(rod.slip[1:-1]) == sign)
+        # the relaxed law falls short of the bound by about regularisation / slip (here < 1e-4)
+        np.testing.assert_allclose(friction, -sign * MU * rope, rtol=1e-4)
+        end_force = rod.force[:, -1] @ result.disk_rotations[:, 2, -1]
+        # base minus end axial force (tension +) is the sum of the friction forces
+        assert rod.base_axial_force - end_force == pytest.approx(-sign * crossings * MU * rope, rel=1e-4)
+        assert -rod.base_axial_force == pytest.approx(c0, rel=1e-4)
+
+
+def _cycle(problem, beta: float, steps: int):
+    """Module 1 bent to beta in the x-z plane and back (constant-curvature rod lengths), module 2 straight."""
+    reference = problem.rod_lengths
+    bent = configuration_to_rod_lengths(problem.robot, np.array([[beta, 0.0], [0.0, 0.0]])) - reference
+    return waypoint_problems(problem, np.vstack([bent, np.zeros_like(bent)]), steps)
+
+
+@lru_cache(maxsize=None)
+def _cycles():
+    """A bend-and-return path of the paper's robot (4 disks per module), with and without friction."""
+    straight = paper_problem(4, friction=True)
+    straight = straight.with_rod_lengths(straight.robot.reference_rod_lengths())
+    solver = ForwardSolver(straight)
+    out = {}
+    for name, friction in (("friction", straight.friction), ("frictionless", Friction(0.0))):
+        problem = straight.with_friction(friction)
+        start = solver.solve(problem)
+        path = solve_path(solver, _cycle(problem, 0.4, 4), start)
+        out[name] = (start, path)
+    return out
+
+
+def test_push_pull_cycle_shows_hysteresis_that_vanishes_without_friction() -> None:
+    for name, (start, path) in _cycles().items():
+        assert start.success and path.success, path.message
+        tips = path.tip_positions
+        # the same actuation on the way out (step 1) and back (step 5): beta = 0.2
+        gap_same_actuation = np.linalg.norm(tips[:, 1] - tips[:, 5])
+        gap_closed = np.linalg.norm(tips[:, -1] - start.tip_position)
+        if name == "frictionless":
+            assert gap_same_actuation < 1e-9 and gap_closed < 1e-9
+        else:
+            assert gap_same_actuation > 1e-4 and gap_closed > 1e-5  # 0.1 mm, 10 um
+
+
+def test_friction_never_does_positive_work_along_a_path() -> None:
+    start, path = _cycles()["friction"]
+    mu = paper_problem(4, friction=True).friction.coefficient
+    previous = start
+    checked = slipping = 0
+    for step in path.steps:
+        for rod, before in zip(step.actuation_rods, previous.actuation_rods):
+            arc, arc_before = rod.crossing_arc_lengths, before.crossing_arc_lengths
+            # slip from the solved arc lengths: more rod between disk and rod end means it slid distally
+            slip = (arc[-1] - arc) - (arc_before[-1] - arc_before)
+            friction = _axial_friction(step, rod)
+            for k in range(1, len(rod.disks) - 1):
+                bound = mu * rod.normal_force[k]
+                assert abs(friction[k]) <= bound * (1 + 1e-6) + 1e-9
+                assert friction[k] * slip[k] <= 1e-12  # [N m]: never along the slip
+                if abs(slip[k]) > 1e-7:
+                    slipping += 1
+                    assert friction[k] == pytest.approx(-np.sign(slip[k]) * bound, rel=1e-3)
+                checked += 1
+        previous = step
+    assert slipping > 0 and checked > slipping  # the path has both regimes
+
+
+def test_paper_file_turns_friction_on_and_other_files_must_say() -> None:
+    problem = load_problem(PROBLEMS / "paper_robot.toml")
+    assert problem.friction is not None and problem.friction.coefficient == 1.5
+    with pytest.raises(ProblemError, match="friction"):
+        load_problem(PROBLEMS / "single_module.toml", ["friction={}"])  # no coefficient
+    with pytest.raises(ProblemError, match="friction.coefficient"):
+        load_problem(PROBLEMS / "paper_robot.toml", ["friction.coefficient=-1"])
+    with pytest.raises(ProblemError, match="friction.rope_wrap_angle"):
+        load_problem(PROBLEMS / "paper_robot.toml", ["friction.rope_wrap_angle=7"])
+    with pytest.raises(ProblemError, match="friction.spring_tension"):
+        load_problem(PROBLEMS / "paper_robot.toml", ["friction.spring_stiffness=100"])
+
+
+def test_a_solver_refuses_a_problem_with_other_friction_structure() -> None:
+    with pytest.raises(ValueError, match="friction"):
+        paper_solver(4).solve(paper_problem(4, friction=True))
