@@ -1,4 +1,4 @@
-"""The ``rodbot`` command line: ``rodbot solve PROBLEM.toml ...`` and ``rodbot ik PROBLEM.toml --target ...``."""
+"""The ``rodbot`` command line: ``rodbot solve``, ``rodbot ik`` and ``rodbot path`` on a problem file."""
 
 from __future__ import annotations
 
@@ -69,6 +69,76 @@ def _inverse(args: argparse.Namespace) -> int:
     return 0 if result.success else 1
 
 
+def _read_waypoints(path: str, rod_names: list[str]) -> tuple["np.ndarray", "np.ndarray | None"]:
+    """Rod-length changes (and tip forces) of every row of a waypoint CSV file."""
+    import csv
+
+    import numpy as np
+
+    try:
+        with open(path, newline="") as handle:
+            rows = list(csv.DictReader(line for line in handle if not line.lstrip().startswith("#")))
+    except FileNotFoundError:
+        raise ProblemError(path, "file not found") from None
+    if not rows:
+        raise ProblemError(path, "has no waypoint rows (a header line, then one row per waypoint)")
+    forces = ("tip_fx", "tip_fy", "tip_fz")
+    unknown = sorted(set(rows[0]) - set(rod_names) - set(forces))
+    if unknown:
+        raise ProblemError(f"{path}: column {unknown[0]!r}", f"unknown; columns are rod names "
+                           f"({', '.join(rod_names)}, length changes in m) and tip_fx, tip_fy, tip_fz (N)")
+    changes = np.zeros((len(rows), len(rod_names)))
+    tip_forces = np.zeros((len(rows), 3))
+    for i, row in enumerate(rows):
+        for column, text in row.items():
+            try:
+                value = float(text)
+            except (TypeError, ValueError):
+                raise ProblemError(f"{path}: row {i + 1}, column {column!r}", f"must be a number, got {text!r}") \
+                    from None
+            if column in forces:
+                tip_forces[i, forces.index(column)] = value
+            else:
+                changes[i, rod_names.index(column)] = value
+    return changes, (tip_forces if any(f in rows[0] for f in forces) else None)
+
+
+def _path(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from rodbot.description.problem_file import load_problem
+    from rodbot.model.topology import build_topology
+    from rodbot.plotting import plot_path
+    from rodbot.tasks.forward import ForwardSolver, SolverOptions
+    from rodbot.tasks.path import solve_path, waypoint_problems
+
+    problem = load_problem(args.problem, args.set or [])
+    names = [rod.name for rod in build_topology(problem.robot, problem.discretization, problem.strain_model).rods
+             if rod.kind == "actuation"]
+    changes, tip_forces = _read_waypoints(args.waypoints, names)
+    if args.substeps < 1:
+        raise ProblemError("--substeps", f"must be at least 1, got {args.substeps}")
+    solver = ForwardSolver(problem, SolverOptions(verify=False))
+    steps = [problem] + waypoint_problems(problem, changes, args.substeps, tip_forces)
+    result = solve_path(solver, steps)
+    friction = "off" if problem.friction is None else f"coefficient {problem.friction.coefficient:g}"
+    print(f"problem: {problem.name}, path of {len(steps)} steps (friction {friction})")
+    print(result.table())
+    print(f"{'converged' if result.success else 'FAILED'}: {result.message} ({result.solve_time:.2f} s)")
+    if args.csv:
+        header = "step,tip_x,tip_y,tip_z," + ",".join(f"{n}_length" for n in names) + "," + \
+            ",".join(f"{n}_base_force" for n in names)
+        rows = [[k, *step.tip_position, *step.rod_lengths, *(r.base_axial_force for r in step.actuation_rods)]
+                for k, step in enumerate(result.steps)]
+        np.savetxt(args.csv, np.array(rows, dtype=float).reshape(-1, 4 + 2 * len(names)), delimiter=",",
+                   header=header, comments="", fmt="%.12g")
+        print(f"path written to {args.csv}")
+    if args.plot and result.steps:
+        plot_path(result, args.plot)
+        print(f"figure written to {args.plot}")
+    return 0 if result.success else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``rodbot`` command."""
     parser = argparse.ArgumentParser(prog="rodbot", description="Statics of rod-driven continuum robots")
@@ -91,6 +161,16 @@ def build_parser() -> argparse.ArgumentParser:
     inverse.add_argument("--force-limit", type=float, metavar="N", help="|rod base force| <= N")
     inverse.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a problem field")
     inverse.set_defaults(run=_inverse)
+    path = commands.add_parser("path", help="quasi-static path through actuation/load waypoints (friction, hysteresis)")
+    path.add_argument("problem", help="TOML problem file: the path's start")
+    path.add_argument("--waypoints", required=True, metavar="W.csv",
+                      help="CSV: a header of rod names (length changes from the file's actuation, m) and optional "
+                           "tip_fx, tip_fy, tip_fz (N added on the tip); one row per waypoint")
+    path.add_argument("--substeps", type=int, default=4, help="steps between consecutive waypoints (default 4)")
+    path.add_argument("--csv", metavar="OUT.csv", help="write tip positions, rod lengths and forces per step")
+    path.add_argument("--plot", metavar="OUT.png", help="write a figure of the tip along the path")
+    path.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a problem field")
+    path.set_defaults(run=_path)
     return parser
 
 

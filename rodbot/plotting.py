@@ -1,8 +1,9 @@
-"""Figures of a solved robot: a 3-D view and an x-z view (matplotlib)."""
+"""Figures: a solved robot (3-D and x-z views) and the tip along quasi-static paths (matplotlib)."""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -11,6 +12,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from rodbot.results.result import StaticsResult  # noqa: E402
+
+if TYPE_CHECKING:
+    from rodbot.tasks.path import PathResult
 
 
 def _disk_outline(result: StaticsResult, disk: int, radius: float, points: int = 40) -> np.ndarray:
@@ -61,6 +65,43 @@ def plot_result(result: StaticsResult, path: str | Path, disk_radius: float = 0.
     axxz.grid(True, linewidth=0.3)
     status = "converged" if result.success else "NOT CONVERGED"
     figure.suptitle(title or f"tip [{tip[0]:.1f}, {tip[1]:.1f}, {tip[2]:.1f}] mm ({status}, {result.method})")
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
+def plot_path(paths: "PathResult | dict[str, PathResult]", path: str | Path, abscissa: np.ndarray | None = None,
+              xlabel: str = "step", title: str | None = None) -> None:
+    """Write the tip position along one or more quasi-static paths to `path`.
+
+    Parameters
+    ----------
+    paths : PathResult or dict of str to PathResult
+        One path, or several by label (e.g. with and without friction).
+    path : str or Path
+        Output image file.
+    abscissa : numpy.ndarray, optional
+        Value of every step to plot against, shape (steps,) (default: the
+        step number). Every path must have that many steps.
+    xlabel : str
+        Label of the abscissa.
+    title : str, optional
+        Figure title.
+    """
+    paths = paths if isinstance(paths, dict) else {"": paths}
+    figure, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for label, result in paths.items():
+        tips = 1e3 * result.tip_positions
+        x = np.arange(tips.shape[1]) if abscissa is None else np.asarray(abscissa)[:tips.shape[1]]
+        for axis, row, name in ((axes[0], 0, "x"), (axes[1], 2, "z")):
+            axis.plot(x, tips[row], marker=".", label=label or None)
+            axis.set_xlabel(xlabel)
+            axis.set_ylabel(f"tip {name} [mm]")
+            axis.grid(True, alpha=0.3)
+    if any(paths):
+        axes[0].legend()
+    if title:
+        figure.suptitle(title)
     figure.tight_layout()
     figure.savefig(path, dpi=120)
     plt.close(figure)

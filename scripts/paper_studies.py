@@ -84,9 +84,12 @@ def main() -> None:
     parser.add_argument("study", choices=("shapes", "configurations", "workspace"))
     parser.add_argument("--grid", type=int, default=5, help="grid points per angle")
     parser.add_argument("--out", type=Path, default=Path("out"), help="folder for the figures")
+    parser.add_argument("--frictionless", action="store_true",
+                        help="turn the file's friction off (docs/studies.md records both)")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    solver = ForwardSolver(load_problem(PROBLEM), SolverOptions(verify=False))
+    overrides = ["friction.enabled=false"] if args.frictionless else []
+    solver = ForwardSolver(load_problem(PROBLEM, overrides), SolverOptions(verify=False))
     {"shapes": lambda: shapes(solver, args.grid, args.out),
      "configurations": lambda: configurations(solver, args.out),
      "workspace": lambda: reachable(solver, args.grid, args.out)}[args.study]()

@@ -21,7 +21,7 @@ MU, TENSION = 0.3, 1.0  # straight-module checks: rope clamping 2 T sin(pi/2) = 
 @lru_cache(maxsize=None)
 def _straight_solver() -> ForwardSolver:
     problem = load_problem(PROBLEMS / "single_module.toml", ["actuation={length_changes=[0, 0, 0]}"])
-    return ForwardSolver(problem.with_friction(Friction(MU, TENSION)))
+    return ForwardSolver(problem.with_friction(Friction(MU, TENSION, regularisation=1e-10)))
 
 
 def _axial_friction(result, rod) -> np.ndarray:
@@ -126,7 +126,8 @@ def test_push_pull_cycle_shows_hysteresis_that_vanishes_without_friction() -> No
 
 def test_friction_never_does_positive_work_along_a_path() -> None:
     start, path = _cycles()["friction"]
-    mu = paper_problem(4, friction=True).friction.coefficient
+    friction_model = paper_problem(4, friction=True).friction
+    mu, relaxation = friction_model.coefficient, friction_model.regularisation
     previous = start
     checked = slipping = 0
     for step in path.steps:
@@ -139,9 +140,11 @@ def test_friction_never_does_positive_work_along_a_path() -> None:
                 bound = mu * rod.normal_force[k]
                 assert abs(friction[k]) <= bound * (1 + 1e-6) + 1e-9
                 assert friction[k] * slip[k] <= 1e-12  # [N m]: never along the slip
-                if abs(slip[k]) > 1e-7:
+                if abs(slip[k]) > 100 * relaxation:
                     slipping += 1
-                    assert friction[k] == pytest.approx(-np.sign(slip[k]) * bound, rel=1e-3)
+                    # on the bound, up to the relaxed law's shortfall of about relaxation / slip
+                    shortfall = 2 * relaxation / abs(slip[k]) + 1e-6
+                    assert friction[k] == pytest.approx(-np.sign(slip[k]) * bound, rel=shortfall)
                 checked += 1
         previous = step
     assert slipping > 0 and checked > slipping  # the path has both regimes
@@ -163,3 +166,26 @@ def test_paper_file_turns_friction_on_and_other_files_must_say() -> None:
 def test_a_solver_refuses_a_problem_with_other_friction_structure() -> None:
     with pytest.raises(ValueError, match="friction"):
         paper_solver(4).solve(paper_problem(4, friction=True))
+
+
+def test_command_line_path_runs_waypoints_and_rejects_bad_columns(tmp_path, capsys) -> None:
+    from rodbot.cli import main
+
+    waypoints = tmp_path / "w.csv"
+    waypoints.write_text("# bend and back\nrod_1_1,rod_1_2,rod_1_3\n-0.002,0.001,0.001\n0,0,0\n")
+    settings = ["--set", "modules[0].disks=4", "--set", "friction={coefficient=0.3, spring_tension=0.5}"]
+    out_csv = tmp_path / "path.csv"
+    code = main(["path", str(PROBLEMS / "single_module.toml"), "--waypoints", str(waypoints), "--substeps", "2",
+                 "--csv", str(out_csv), *settings])
+    printed = capsys.readouterr().out
+    assert code == 0, printed
+    rows = np.loadtxt(out_csv, delimiter=",", skiprows=1)
+    assert rows.shape[0] == 5  # the start and two steps to each of two waypoints
+    # the path ends where the file's actuation is: the rod lengths are back, the tip is not (friction)
+    np.testing.assert_allclose(rows[-1, 4:7], rows[0, 4:7], atol=1e-12)
+    assert "stick/slip" in printed and "converged" in printed
+
+    waypoints.write_text("rod_1_1,rod_9_9\n0,0\n")
+    code = main(["path", str(PROBLEMS / "single_module.toml"), "--waypoints", str(waypoints), *settings])
+    assert code == 2
+    assert "rod_9_9" in capsys.readouterr().err

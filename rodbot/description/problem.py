@@ -79,7 +79,7 @@ class Friction:
     spring_tension: float = 0.0
     rope_wrap_angle: float = math.pi
     rope_disks: RopeDisks = "intermediate"
-    regularisation: float = 1e-10
+    regularisation: float = 1e-9
 
     def __post_init__(self) -> None:
         for name in ("coefficient", "spring_tension"):

@@ -301,7 +301,8 @@ def _friction(root: _Table, robot: Robot) -> Friction | None:
     table = root.table("friction")
     enabled = table.boolean("enabled", True)
     if not enabled:
-        table.finish()  # only 'enabled' may be given, so a disabled table cannot hide settings
+        # the other settings stay in the file for when it is switched back on (--set friction.enabled=false)
+        table.used.update(table.data)
         return None
     if table.has("spring_tension") and (table.has("spring_stiffness") or table.has("spring_extension")):
         raise ProblemError(table.where("spring_tension"), "give either spring_tension or spring_stiffness "

@@ -91,6 +91,19 @@ class ChordNewton:
         except RuntimeError:  # exactly singular Jacobian
             self._lu = None
 
+    def _damped(self, x: np.ndarray, step: np.ndarray, error: float,
+                halvings: int = 8) -> tuple[np.ndarray, np.ndarray, float]:
+        """Backtrack along a Newton `step` until max |g| falls below `error` (or give the last try)."""
+        fraction = 1.0
+        for _ in range(halvings):
+            fraction /= 2.0
+            candidate = x - fraction * step
+            g = self._residual(candidate)
+            value = float(np.abs(g).max(initial=0.0))
+            if value < error:
+                break
+        return candidate, g, value
+
     def solve(self, x0: np.ndarray, p: np.ndarray, max_iterations: int = 30) -> NewtonOutcome:
         """Iterate from `x0` with parameters `p` until max |g| <= tolerance."""
         self._p[:] = p
@@ -106,9 +119,13 @@ class ChordNewton:
                 return NewtonOutcome(x, True, iteration, factorisations, error)
             if self._lu is None:
                 break
-            candidate = x - self._lu.solve(g)
+            step = self._lu.solve(g)
+            candidate = x - step
             g_candidate = self._residual(candidate)
             error_candidate = float(np.abs(g_candidate).max(initial=0.0))
+            if fresh and not error_candidate <= error:
+                # a fresh Newton step that overshoots (a friction sign flipping, say): damp it
+                candidate, g_candidate, error_candidate = self._damped(x, step, error)
             if not np.isfinite(error_candidate) or (error_candidate > error and not fresh):
                 if fresh:
                     break  # a fresh factorisation that does not descend: leave it to Ipopt

@@ -67,12 +67,17 @@ def constant_curvature_guess(nlp: StaticsNLP, rod_lengths: np.ndarray) -> np.nda
 
 
 def friction_start(nlp: StaticsNLP, x: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """`x` with the friction unknowns set consistently with the slip at `x`.
+    """`x` with the friction unknowns of every crossing made a valid point of the relaxed law.
 
-    The relaxed law's unknowns (sign s, slips ahead and back) are given the
-    values that solve its slip and complementarity equations exactly for the
-    slip that `x` and the parameters `p` imply. Starting them anywhere else
-    (for example at zero) can put Newton where the law's Jacobian is singular.
+    Where `x` already satisfies a crossing's complementarity equations at the
+    relaxation of `p` (it is a solution, as at the start of a path step) the
+    unknowns are kept: a rod that was slipping is then predicted to go on
+    slipping by as much as in the last step, one that stuck to go on
+    sticking, which is where Newton converges fastest. Elsewhere (a cold
+    guess, or a solution at another relaxation) the sign s and the slips
+    ahead and back are set to the values that solve the slip and
+    complementarity equations exactly for the slip at `x`. Starting them at
+    zero instead puts Newton where the law's Jacobian is singular.
     Returns a copy; without friction, `x` itself.
     """
     if not nlp.friction_crossings:
@@ -84,9 +89,11 @@ def friction_start(nlp: StaticsNLP, x: np.ndarray, p: np.ndarray) -> np.ndarray:
     for crossing, slip in zip(nlp.friction_crossings, slips):
         rod = nlp.topology.rods[crossing.rod]
         name = f"{rod.name}.disk{crossing.disk}"
+        where = [blocks[f"{name}.{part}"] for part in ("friction_sign", "slip_ahead", "slip_back")]
+        sign, ahead, back = (float(x[w][0]) for w in where)
+        if np.allclose([ahead * (1 - sign), back * (1 + sign)], relaxation, rtol=1e-3) and abs(sign) < 1:
+            continue
         # ahead - back = slip with ahead (1 - s) = back (1 + s) = eps^2 gives slip (1 - s^2) = 2 eps^2 s
         sign = slip / (relaxation + np.sqrt(relaxation**2 + slip**2))
-        x[blocks[f"{name}.friction_sign"]] = sign
-        x[blocks[f"{name}.slip_ahead"]] = relaxation / (1.0 - sign)
-        x[blocks[f"{name}.slip_back"]] = relaxation / (1.0 + sign)
+        x[where[0]], x[where[1]], x[where[2]] = sign, relaxation / (1.0 - sign), relaxation / (1.0 + sign)
     return x

@@ -199,6 +199,12 @@ class StaticsResult:
                  + "], x axis [" + ", ".join(f"{v:+.5f}" for v in self.tip_rotation[:, 0]) + "]"]
         forces = "  ".join(f"{rod.name}={rod.base_axial_force:+.3f}" for rod in self.actuation_rods)
         lines.append(f"rod base forces [N, tension +]: {forces}")
+        contacts = [c for rod in self.actuation_rods for c in rod.contact]
+        if any(c in ("stick", "slip_distal", "slip_proximal") for c in contacts):
+            largest = max(float(np.abs(rod.friction_force).max()) for rod in self.actuation_rods)
+            lines.append(f"friction: {contacts.count('stick')} crossings stick, "
+                         f"{contacts.count('slip_distal')} slip toward the rod ends, "
+                         f"{contacts.count('slip_proximal')} toward the base; largest {largest:.3f} N")
         lines.append(f"residuals: scaled {self.max_residual:.2e}, force {self.force_residual:.2e} N, "
                      f"moment {self.moment_residual:.2e} N m; re-integration deviation "
                      f"{self.verification_deviation:.2e} m")

@@ -291,18 +291,32 @@ class ForwardSolver:
         """Solve g(x; params) = 0 from `x0`: chord Newton first if asked, then Ipopt.
 
         With friction the law's unknowns are first made consistent with the
-        slip at `x0` (:func:`friction_start`); a solve that still fails goes
-        through looser relaxations of the friction law, each solved from the
-        last, because Coulomb's law is nearly non-smooth at the default one.
+        slip at `x0` (:func:`friction_start`). If the direct attempt fails
+        (for a warm start: chord Newton alone), the solve goes through looser
+        relaxations of the friction law, each solved from the last, because
+        Coulomb's law is nearly non-smooth at the default relaxation: a
+        crossing that starts a path step at zero slip is nearly indifferent to
+        its friction sign, which a direct Newton step overshoots.
         """
         x0 = friction_start(self.nlp, x0, params)
-        attempt = self._single(x0, params, newton_first)
-        if attempt.success or not self.nlp.friction_crossings:
+        if not self.nlp.friction_crossings:
+            return self._single(x0, params, newton_first)
+        if newton_first:
+            outcome = self._newton.solve(x0, params)
+            attempt = _Attempt(outcome.x, np.zeros(self.nlp.variable_count), outcome.converged, outcome.iterations,
+                               "Newton_Converged", f"warm start: chord Newton, {outcome.iterations} iterations, "
+                               f"{outcome.factorisations} factorisations" + ("" if outcome.converged else
+                                                                             " did not converge"))
+        else:
+            attempt = self._single(x0, params, newton_first=False)
+        if attempt.success:
             return attempt
         x, iterations, notes = x0, attempt.iterations, [attempt.message]
         levels = self._relaxation_levels(params)
         for level, p in enumerate(levels):
-            attempt = self._single(x, p, newton_first=level > 0)
+            if level == 0:
+                x = friction_start(self.nlp, x, p)
+            attempt = self._single(x, p, newton_first=newton_first or level > 0)
             iterations += attempt.iterations
             if not attempt.success:
                 break
