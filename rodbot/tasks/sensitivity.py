@@ -51,8 +51,29 @@ class TipSensitivity:
 
 
 @lru_cache(maxsize=8)
-def _parameter_jacobian(nlp: StaticsNLP) -> ca.Function:
+def parameter_jacobian(nlp: StaticsNLP) -> ca.Function:
+    """(x, p) -> dg/dp, the scaled equations' derivative by the parameters (built once per NLP)."""
     return ca.Function("jac_g_p", [nlp.x, nlp.p], [ca.jacobian(nlp.g, nlp.p)])
+
+
+def rotation_increment(q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+    """Small rotation vectors dtheta (world frame, dR = [dtheta]x R) of quaternion changes.
+
+    Parameters
+    ----------
+    q : numpy.ndarray
+        Unit quaternion (w, x, y, z), shape (4,).
+    dq : numpy.ndarray
+        Its first-order changes, shape (4, m).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (3, m) [rad]: (0, dtheta) = 2 dq * conj(q).
+    """
+    w, v = q[0], q[1:]
+    dw, dv = dq[0], dq[1:]
+    return 2.0 * (w * dv - dw[None, :] * v[:, None] - np.cross(dv.T, v).T) / float(q @ q)
 
 
 def state_derivative(solver: ForwardSolver, problem: Problem, result: StaticsResult,
@@ -62,7 +83,7 @@ def state_derivative(solver: ForwardSolver, problem: Problem, result: StaticsRes
         raise ValueError("result: sensitivities need a converged equilibrium")
     params = solver.parameter_values(problem)
     _, jac_x = solver.constraint_jacobian()(result.solution, params)
-    jac_p = _parameter_jacobian(solver.nlp)(result.solution, params)
+    jac_p = parameter_jacobian(solver.nlp)(result.solution, params)
     rhs = np.asarray(ca.densify(jac_p[:, list(map(int, columns))]))
     try:
         lu = spla.splu(sp.csc_matrix(jac_x.sparse()), permc_spec="COLAMD")
@@ -77,12 +98,7 @@ def tip_twist(nlp: StaticsNLP, result: StaticsResult, dx: np.ndarray) -> np.ndar
     p_slice, q_slice = nlp.disk_pose_slices(tip)
     dp = nlp.x_scale[p_slice, None] * dx[p_slice]
     q = result.solution[q_slice] * nlp.x_scale[q_slice]
-    dq = dx[q_slice]
-    # dq = 1/2 (0, dtheta) * q  =>  (0, dtheta) = 2 dq * conj(q) for a unit q
-    w, v = q[0], q[1:]
-    dw, dv = dq[0], dq[1:]
-    dtheta = 2.0 * (w * dv - dw[None, :] * v[:, None] - np.cross(dv.T, v).T)
-    return np.vstack([dp, dtheta])
+    return np.vstack([dp, rotation_increment(q, dx[q_slice])])
 
 
 def tip_sensitivity(solver: ForwardSolver, result: StaticsResult, problem: Problem | None = None) -> TipSensitivity:

@@ -1,0 +1,248 @@
+"""Elastic stability of a solved equilibrium (frictionless, conservative loads).
+
+Criterion
+---------
+A conservative elastic system is in stable equilibrium when its potential
+energy has a strict local minimum on the constraint manifold, i.e. when the
+reduced Hessian ``H`` (second variation of the energy on the tangent space of
+the constraints) is positive definite; the number of its negative eigenvalues
+(the Morse index) counts the unstable modes.
+
+The collocation NLP is a mixed formulation (poses *and* internal moments and
+forces are unknowns), so its square Jacobian is not a stiffness matrix and the
+sign of its determinant says nothing about double eigenvalues (a round rod
+buckles in two planes at once). Instead this module measures the *flexibility*
+of the equilibrium, the symmetric matrix that is the inverse of ``H`` seen
+through a complete set of probe loads:
+
+    G = D^T H^-1 D
+
+where the columns of ``D`` are generalised probe forces: a concentrated moment
+at every collocation point of every rod (conjugate to the small rotation of
+the cross-section there) and a force and a moment on every disk (conjugate to
+its translation and rotation). ``G`` is obtained from the implicit function
+theorem on the solved system, dx = -(dg/dx)^-1 (dg/dQ) dQ, with one sparse LU,
+then mapped to the conjugate displacements. By Sylvester's law of inertia,
+``G`` has exactly as many negative eigenvalues as ``H`` when the probes span
+the rotational degrees of freedom of the discretised rods and the disk poses;
+the remaining unknowns (shear and extension strains of Cosserat rods, the
+arc lengths at which rods cross disks) are eliminated at positive definite
+stiffness (a Schur complement), which does not change the count.
+
+Two checks come with the answer:
+
+- ``asymmetry``: a conservative system has a symmetric flexibility
+  (Maxwell-Betti). Its relative asymmetry measures how far the discrete
+  system is from that (discretisation error, or a non-conservative load such as
+  a moment fixed in the world frame).
+- ``G`` blows up near a critical point; ``dg/dx`` is singular exactly at it,
+  which is reported as not stable (``critical``).
+
+Probe moments are scaled by the robot's moment scale ``F L`` and disk forces
+by ``F``, translations by ``L``, so ``G`` is dimensionless; a congruence does
+not change the inertia.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from rodbot.description.problem import Problem
+from rodbot.formulation.statics_nlp import StaticsNLP
+from rodbot.model.rod import MOMENT, QUATERNION
+from rodbot.results.result import StaticsResult
+from rodbot.tasks.forward import ForwardSolver
+from rodbot.tasks.sensitivity import parameter_jacobian, rotation_increment
+
+
+@dataclass(frozen=True)
+class StabilityReport:
+    """Whether a solved equilibrium is stable.
+
+    Attributes
+    ----------
+    stable : bool
+        True if the flexibility has no negative eigenvalue (a strict energy
+        minimum on the constraint manifold).
+    unstable_modes : int
+        Number of negative eigenvalues (the Morse index; 2 for a round rod
+        buckled in both planes).
+    critical : bool
+        The Jacobian of the equilibrium equations is singular: a bifurcation
+        or fold point (neither stable nor unstable can be claimed).
+    smallest_eigenvalue, largest_eigenvalue : float
+        Extreme eigenvalues of the dimensionless symmetric flexibility ``G``
+        (compliance per probe load, scaled by F and L). Negative means
+        unstable; ``1 / largest_eigenvalue`` estimates the softest stiffness.
+    asymmetry : float
+        ``|G - G^T| / |G|`` (Frobenius): small for a conservative system.
+    probes : int
+        Number of probe loads (columns of ``G``).
+    message : str
+        One line for humans.
+    """
+
+    stable: bool
+    unstable_modes: int
+    critical: bool
+    smallest_eigenvalue: float
+    largest_eigenvalue: float
+    asymmetry: float
+    probes: int
+    message: str
+
+    def summary(self) -> str:
+        """One line for the terminal."""
+        return f"stability: {self.message}"
+
+
+@dataclass(frozen=True)
+class _Probes:
+    """Probe loads of a NLP: dg/dQ (rows of x) and where the conjugate displacements sit."""
+
+    equation_rows: np.ndarray        # (m,) row of g per moment probe component
+    equation_weights: np.ndarray     # (m,) dg/dQ entry (dimensionless probe moments)
+    rotation_nodes: list[slice]      # per probe node: quaternion slice in x
+    disks: list[tuple[slice, slice]]  # per disk >= 1: position and quaternion slices in x
+
+
+@lru_cache(maxsize=8)
+def _probes(nlp: StaticsNLP) -> _Probes:
+    """Moment probes at every collocation point, and the disks.
+
+    A concentrated moment ``Q_j`` at collocation point j of an element of
+    length ``h l`` stands for the distributed moment ``l_j = Q_j / (b_j h l)``
+    (``b_j`` the Gauss weight), so that the quadrature of the element's moment
+    balance receives exactly ``Q_j``. In the collocation equation of ``m``,
+    ``(slope - h l (-p' x n - l_j)) / (F L)``, it enters as ``+Q_j / (b_j F L)``.
+    """
+    d = nlp.scheme.degree
+    _, gauss_weights = np.polynomial.legendre.leggauss(d)
+    weights = gauss_weights / 2.0  # on [0, 1]
+    rows_of = {name: start for name, start, _ in nlp.equation_blocks()}
+    blocks = nlp.variable_blocks()
+    equation_rows, equation_weights, nodes = [], [], []
+    for element in nlp.elements:
+        rod = nlp.topology.rods[element.rod].name
+        prefix = f"{rod}.seg{element.segment}.el{element.element}"
+        for j in range(1, d + 1):
+            start = rows_of[f"{prefix}.collocation{j}"]
+            equation_rows.extend(range(start + MOMENT.start, start + MOMENT.stop))
+            equation_weights.extend([1.0 / weights[j - 1]] * 3)
+            offset = blocks[f"{prefix}.x{j}"].start
+            nodes.append(slice(offset + QUATERNION.start, offset + QUATERNION.stop))
+    disks = [nlp.disk_pose_slices(disk) for disk in range(1, nlp.topology.disk_count)]
+    return _Probes(np.array(equation_rows), np.array(equation_weights), nodes, disks)
+
+
+def _conjugate_displacements(nlp: StaticsNLP, probes: _Probes, x: np.ndarray, dx: np.ndarray) -> np.ndarray:
+    """Rotations at the probe nodes, then translation and rotation of every disk (dimensionless)."""
+    rows = [rotation_increment(x[q], dx[q]) for q in probes.rotation_nodes]
+    for p_slice, q_slice in probes.disks:
+        rows.append(dx[p_slice])  # scaled x: positions are already in robot lengths
+        rows.append(rotation_increment(x[q_slice] * nlp.x_scale[q_slice], dx[q_slice]))
+    return np.vstack(rows)
+
+
+def flexibility(solver: ForwardSolver, result: StaticsResult, problem: Problem | None = None) -> np.ndarray:
+    """Dimensionless flexibility ``G`` of a solved equilibrium, shape (probes, probes).
+
+    Raises
+    ------
+    ValueError
+        If `result` did not converge or its Jacobian is singular.
+    """
+    if not result.success:
+        raise ValueError("result: stability needs a converged equilibrium")
+    problem = problem or solver.problem
+    nlp = solver.nlp
+    n = nlp.variable_count
+    params = solver.parameter_values(problem)
+    probes = _probes(nlp)
+    moments = sp.csc_matrix((probes.equation_weights, (probes.equation_rows, np.arange(probes.equation_rows.size))),
+                            shape=(n, probes.equation_rows.size))
+    slices = nlp.parameter_slices()
+    wrench_columns = slices["disk_wrenches"].start + 6 + np.arange(6 * (nlp.topology.disk_count - 1))
+    jac_p = parameter_jacobian(nlp)(result.solution, params)
+    wrench_scale = np.tile(np.r_[np.full(3, nlp.scales.force), np.full(3, nlp.scales.moment)],
+                           nlp.topology.disk_count - 1)
+    disks = sp.csc_matrix(jac_p[:, list(map(int, wrench_columns))].sparse()) @ sp.diags(wrench_scale)
+    rhs = sp.hstack([moments, disks]).toarray()
+    _, jac_x = solver.constraint_jacobian()(result.solution, params)
+    try:
+        lu = spla.splu(sp.csc_matrix(jac_x.sparse()), permc_spec="COLAMD")
+    except RuntimeError as error:
+        raise ValueError("result: the equilibrium is singular (a bifurcation or fold point)") from error
+    dx = -lu.solve(rhs)
+    return _conjugate_displacements(nlp, probes, result.solution, dx)
+
+
+def _spectral_norm(matrix: np.ndarray) -> float:
+    """Largest singular value of a dense matrix (a few Lanczos steps, not a full SVD)."""
+    if not np.any(matrix):
+        return 0.0
+    if min(matrix.shape) < 3:
+        return float(np.linalg.norm(matrix, 2))
+    return float(spla.svds(matrix, k=1, return_singular_vectors=False)[0])
+
+
+def stability(solver: ForwardSolver, result: StaticsResult, problem: Problem | None = None,
+              tolerance: float = 1e-8, neutral_flexibility: float = 1e8) -> StabilityReport:
+    """Stability of a converged `result` of `solver` (see the module docstring).
+
+    Parameters
+    ----------
+    solver : ForwardSolver
+        The solver that produced `result`.
+    result : StaticsResult
+        A converged equilibrium.
+    problem : Problem, optional
+        The problem that was solved (default: the solver's own).
+    tolerance : float
+        An eigenvalue of ``G`` counts as negative below ``-max(tolerance *
+        max|eig|, |G_skew|_2)``: ``G`` has exact zeros (probes that only load
+        the supports), and its symmetric part is only as certain as the
+        discrete system is conservative (the spectral norm of its skew part).
+    neutral_flexibility : float
+        A dimensionless flexibility eigenvalue above this (a stiffness below
+        its inverse, in units of F/L) is a critical or neutral mode.
+
+    Returns
+    -------
+    StabilityReport
+    """
+    try:
+        matrix = flexibility(solver, result, problem)
+    except ValueError as error:
+        if not result.success:
+            raise
+        return StabilityReport(False, 0, True, float("nan"), float("nan"), float("nan"), 0,
+                               f"critical: {error}")
+    symmetric = 0.5 * (matrix + matrix.T)
+    skew = 0.5 * (matrix - matrix.T)
+    eigenvalues = np.linalg.eigvalsh(symmetric)
+    scale = float(np.abs(eigenvalues).max(initial=0.0))
+    asymmetry = float(np.linalg.norm(skew) / max(np.linalg.norm(symmetric), 1e-300))
+    # the symmetric part is as uncertain as the discrete system is non-conservative:
+    # eigenvalues within the skew part's norm of zero are not counted
+    noise = max(tolerance * scale, _spectral_norm(skew))
+    negative = int(np.sum(eigenvalues < -noise))
+    smallest, largest = float(eigenvalues[0]), float(eigenvalues[-1])
+    # a (near-)zero stiffness: a critical point, or a continuous family of equilibria
+    # (a perfectly round buckled rod may turn about its load axis)
+    critical = largest > neutral_flexibility
+    stable = negative == 0 and not critical
+    if negative:
+        message = (f"UNSTABLE: {negative} unstable mode{'s' if negative > 1 else ''} "
+                   f"(smallest flexibility eigenvalue {smallest:.3g}; asymmetry {asymmetry:.1e})")
+    elif critical:
+        message = (f"critical or neutral: a near-zero stiffness mode (flexibility {largest:.3g}); "
+                   "no negative mode")
+    else:
+        message = (f"stable (softest stiffness ~ {1.0 / largest:.3g} in units of F/L; asymmetry {asymmetry:.1e})")
+    return StabilityReport(stable, negative, critical, smallest, largest, asymmetry, matrix.shape[1], message)

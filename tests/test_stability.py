@@ -1,0 +1,103 @@
+"""Stability of solved equilibria: Euler's column against its closed form, and the paper's robot."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+from scipy.special import ellipk
+
+from rodbot import ForwardSolver
+from rodbot.tasks.stability import stability
+from tests.factories import PAPER_CONFIGURATIONS, cantilever, configured, paper_solver, with_tip_wrench
+
+
+@pytest.fixture(scope="module")
+def column():
+    """A clamped-free steel column and its Euler load pi^2 EI / (4 L^2) [N]."""
+    problem = cantilever()
+    ei = problem.robot.backbone.bending_stiffness[0]
+    return ForwardSolver(problem), np.pi**2 * ei / (4 * problem.robot.length**2)
+
+
+@pytest.mark.parametrize("load, modes", [(0.5, 0), (0.97, 0), (1.03, 2), (3.0, 2), (10.0, 4)])
+def test_straight_column_loses_stability_at_the_euler_loads(column, load, modes) -> None:
+    """The straight state solves the equations at any axial load (by symmetry); it is stable
+    below P_cr and has two unstable modes (a round rod buckles in two planes) per Euler load
+    (2k - 1)^2 P_cr passed: 9 P_cr is the second."""
+    solver, critical = column
+    problem = with_tip_wrench(solver.problem, force=(0.0, 0.0, -load * critical))
+    result = solver.solve(problem)
+    assert result.success
+    assert np.linalg.norm(result.tip_position[:2]) < 1e-12  # still straight
+    report = stability(solver, result, problem)
+    assert report.unstable_modes == modes
+    assert report.stable == (modes == 0)
+    assert not report.critical
+
+
+def test_buckled_column_is_stable_and_is_the_elastica(column) -> None:
+    """Past P_cr, continuation with a small lateral force reaches the buckled branch: stable
+    with the imperfection, and without it the elastica's tip deflection 2 k / sqrt(P / EI)
+    (K(k) = sqrt(P / EI) L). Without the imperfection the buckled shape may turn freely about
+    the load axis: a neutral mode, reported as critical, with no negative mode."""
+    solver, critical = column
+    lateral = 0.02 * critical
+    result = None
+    for load in np.arange(0.8, 1.201, 0.05):
+        problem = with_tip_wrench(solver.problem, force=(lateral, 0.0, -load * critical))
+        result = solver.solve(problem, warm_start=result)
+        assert result.success
+    report = stability(solver, result, problem)
+    assert report.stable, report.message
+    straight = with_tip_wrench(solver.problem, force=(lateral, 0.0, -1.2 * critical))
+    assert not stability(solver, solver.solve(straight), straight).stable  # the near-straight state
+
+    perfect = with_tip_wrench(solver.problem, force=(0.0, 0.0, -1.2 * critical))
+    buckled = solver.solve(perfect, warm_start=result)
+    assert buckled.success
+    ei = solver.problem.robot.backbone.bending_stiffness[0]
+    wavenumber = np.sqrt(1.2 * critical / ei)
+    k = brentq(lambda k: ellipk(k**2) - wavenumber * solver.problem.robot.length, 1e-6, 0.999)
+    assert buckled.tip_position[0] == pytest.approx(2 * k / wavenumber, rel=1e-5)
+    neutral = stability(solver, buckled, perfect)
+    assert neutral.unstable_modes == 0 and not neutral.stable
+
+
+@pytest.mark.parametrize("name", sorted(PAPER_CONFIGURATIONS))
+def test_paper_configurations_are_stable(name) -> None:
+    solver = paper_solver(4)
+    problem = configured(solver.problem, PAPER_CONFIGURATIONS[name], tip_mass=0.1)
+    result = solver.solve(problem)
+    assert result.success
+    report = stability(solver, result, problem)
+    assert report.stable, report.message
+
+
+def test_rods_pushed_past_their_buckling_load_are_flagged() -> None:
+    """Module 1's rods pushed together on the straight, weightless robot: the robot stays
+    straight by symmetry, the rods' compression grows, and each 60 mm segment between disks
+    buckles between the hinged (pi^2 EI / l^2) and clamped (4 pi^2 EI / l^2) Euler loads."""
+    solver = paper_solver(4)
+    base = replace(solver.problem, gravity=np.zeros(3), loads=())
+    reference = base.robot.reference_rod_lengths()
+    rod = base.robot.modules[0].rods.section
+    segment = base.robot.modules[0].length / base.robot.modules[0].disks
+    hinged = np.pi**2 * rod.bending_stiffness[0] / segment**2
+    for push, stable in [(60e-6, True), (400e-6, False)]:
+        change = np.zeros_like(reference)
+        change[:3] = push
+        problem = base.with_rod_lengths(reference + change)
+        result = solver.solve(problem)
+        assert result.success
+        compression = -result.actuation_rods[0].base_axial_force
+        report = stability(solver, result, problem)
+        if stable:
+            assert compression < 0.9 * hinged
+            assert report.stable, report.message
+        else:
+            assert compression > 1.1 * 4 * hinged
+            # every segment of the three rods, in two planes
+            assert report.unstable_modes >= 2 * 3 * base.robot.modules[0].disks, report.message
