@@ -23,8 +23,9 @@ from rodbot.description.robot import ActuationRods, Material, Module, Robot, Rod
 from rodbot.model.constant_curvature import configuration_to_rod_lengths  # noqa: E402
 from rodbot.results.result import RodResult, StaticsResult  # noqa: E402
 from rodbot.tasks.forward import ForwardSolver, SolverOptions  # noqa: E402
+from rodbot.tasks.stability import StabilityReport, stability  # noqa: E402
 
 __all__ = ["ActuationRods", "DiskLoad", "Discretization", "ForwardSolver", "Material", "Module", "Problem",
-           "ProblemError", "Robot", "RodResult", "RodSection", "SolverOptions", "StaticsResult",
-           "configuration_to_rod_lengths", "load_problem", "problem_from_dict"]
+           "ProblemError", "Robot", "RodResult", "RodSection", "SolverOptions", "StabilityReport", "StaticsResult",
+           "configuration_to_rod_lengths", "load_problem", "problem_from_dict", "stability"]
 __version__ = "0.1.0"

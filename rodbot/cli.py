@@ -18,10 +18,19 @@ def _solve(args: argparse.Namespace) -> int:
         from rodbot.tasks.shooting import ShootingSolver
 
         result = ShootingSolver(problem).solve()
+        report = None
     else:
-        result = ForwardSolver(problem, SolverOptions(print_level=5 if args.verbose else 0)).solve()
+        solver = ForwardSolver(problem, SolverOptions(print_level=5 if args.verbose else 0))
+        result = solver.solve()
+        report = None
+        if result.success and not args.no_stability:
+            from rodbot.tasks.stability import stability
+
+            report = stability(solver, result, problem)
     print(f"problem: {problem.name} ({problem.robot.disk_count - 1} disks, {problem.robot.rod_count} rods)")
     print(result.summary())
+    if report is not None:
+        print(report.summary())
     if args.json:
         result.write_json(args.json)
         print(f"result written to {args.json}")
@@ -82,6 +91,8 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--method", choices=("collocation", "shooting"), default="collocation",
                        help="collocation NLP (default), or the paper's shooting method (slow; see docs/benchmarks.md)")
     solve.add_argument("--verbose", action="store_true", help="show Ipopt's iteration log")
+    solve.add_argument("--no-stability", action="store_true",
+                       help="skip the stability check of the solved equilibrium (collocation only)")
     solve.set_defaults(run=_solve)
     inverse = commands.add_parser("ik", help="inverse kinematics: rod lengths for a tip target")
     inverse.add_argument("problem", help="TOML problem file (loads, gravity; its actuation is the start)")

@@ -101,3 +101,12 @@ def test_rods_pushed_past_their_buckling_load_are_flagged() -> None:
             assert compression > 1.1 * 4 * hinged
             # every segment of the three rods, in two planes
             assert report.unstable_modes >= 2 * 3 * base.robot.modules[0].disks, report.message
+
+
+def test_solve_command_flags_an_unstable_equilibrium(capsys) -> None:
+    from rodbot.cli import main
+    from tests.factories import PROBLEMS
+
+    # 3 N of compression on the 0.5 m steel cantilever: twice its Euler load
+    assert main(["solve", str(PROBLEMS / "cantilever.toml"), "--set", "loads[0].force=[0.0, 0.0, -3.0]"]) == 0
+    assert "stability: UNSTABLE: 2 unstable modes" in capsys.readouterr().out

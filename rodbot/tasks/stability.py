@@ -197,12 +197,9 @@ def stability(solver: ForwardSolver, result: StaticsResult, problem: Problem | N
 
     Parameters
     ----------
-    solver : ForwardSolver
-        The solver that produced `result`.
-    result : StaticsResult
-        A converged equilibrium.
-    problem : Problem, optional
-        The problem that was solved (default: the solver's own).
+    solver, result, problem
+        As for :func:`rodbot.tasks.sensitivity.tip_sensitivity`: the solver,
+        its converged result, and the problem solved (default: the solver's).
     tolerance : float
         An eigenvalue of ``G`` counts as negative below ``-max(tolerance *
         max|eig|, |G_skew|_2)``: ``G`` has exact zeros (probes that only load
