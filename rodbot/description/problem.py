@@ -73,6 +73,10 @@ class Friction:
         Relaxation length of the complementarity law [m]: a sticking crossing
         creeps by at most a few times this. Smaller is closer to Coulomb's law
         and harder for Newton.
+    contact_friction : bool
+        Whether the disk's lateral contact reaction adds to the normal force
+        (True, the default) or only the rope's clamping does (False: the
+        paper's Table 1 reads the friction as "provided by winding ropes").
     """
 
     coefficient: float
@@ -80,6 +84,7 @@ class Friction:
     rope_wrap_angle: float = math.pi
     rope_disks: RopeDisks = "intermediate"
     regularisation: float = 1e-9
+    contact_friction: bool = True
 
     def __post_init__(self) -> None:
         for name in ("coefficient", "spring_tension"):
@@ -91,6 +96,8 @@ class Friction:
             raise ProblemError("rope_wrap_angle", f"must be an angle in [0, 2 pi] rad, got {self.rope_wrap_angle!r}")
         if self.rope_disks not in ("intermediate", "all"):
             raise ProblemError("rope_disks", f"must be 'intermediate' or 'all', got {self.rope_disks!r}")
+        if not isinstance(self.contact_friction, bool):
+            raise ProblemError("contact_friction", f"must be true or false, got {self.contact_friction!r}")
         if not (isinstance(self.regularisation, (int, float)) and 0 < self.regularisation <= 1e-4):
             raise ProblemError("regularisation", f"must be a length in (0, 1e-4] m, got {self.regularisation!r}")
 

@@ -314,7 +314,8 @@ def _friction(root: _Table, robot: Robot) -> Friction | None:
     fields = dict(coefficient=table.non_negative("coefficient"), spring_tension=tension,
                   rope_wrap_angle=table.number("rope_wrap_angle", Friction.rope_wrap_angle),
                   rope_disks=table.string("rope_disks", Friction.rope_disks, ("intermediate", "all")),
-                  regularisation=table.positive("regularisation", Friction.regularisation))
+                  regularisation=table.positive("regularisation", Friction.regularisation),
+                  contact_friction=table.boolean("contact_friction", Friction.contact_friction))
     try:
         friction = Friction(**fields)
     except ProblemError as error:

@@ -170,28 +170,32 @@ class StaticsNLP:
         crossings = sum(rod.segment_count - 1 for rod in self.topology.rods if rod.sliding) if self.friction else 0
         self.p_friction_coefficients = ca.SX.sym("friction_coefficients", crossings)
         self.p_clamping_forces = ca.SX.sym("clamping_forces", crossings)
+        self.p_contact_factors = ca.SX.sym("contact_factors", crossings)
         self.p_slip_references = ca.SX.sym("slip_references", crossings)
         self.p_relaxation = ca.SX.sym("relaxation", 1 if self.friction else 0)
         self.p = ca.vertcat(self.p_rod_lengths, self.p_gravity, ca.vec(self.p_wrenches), self.p_disk_masses,
-                            self.p_friction_coefficients, self.p_clamping_forces, self.p_slip_references,
+                            self.p_friction_coefficients, self.p_clamping_forces, self.p_contact_factors,
+                            self.p_slip_references,
                             self.p_relaxation)
 
     def parameter_vector(self, rod_lengths: np.ndarray, gravity: np.ndarray, disk_wrenches: np.ndarray,
                          disk_masses: np.ndarray, friction_coefficients: np.ndarray | None = None,
-                         clamping_forces: np.ndarray | None = None, slip_references: np.ndarray | None = None,
-                         relaxation: float | None = None) -> np.ndarray:
+                         clamping_forces: np.ndarray | None = None, contact_factors: np.ndarray | None = None,
+                         slip_references: np.ndarray | None = None, relaxation: float | None = None) -> np.ndarray:
         """Pack parameter values in the order of :attr:`p` (column-major wrenches).
 
-        The friction entries (one per :attr:`friction_crossings`, and the
-        relaxation length [m]) are needed exactly when the NLP has friction.
+        The friction entries (one per :attr:`friction_crossings`: coefficient,
+        rope clamping force [N], weight of the contact reaction in the normal
+        force (1 or 0), slip reference [m]; and the relaxation length [m]) are
+        needed exactly when the NLP has friction.
         """
         parts = [np.ravel(rod_lengths), np.ravel(gravity), np.ravel(disk_wrenches, order="F"), np.ravel(disk_masses)]
         if self.friction:
             if relaxation is None:
                 raise ValueError("this NLP has friction: give friction_coefficients, clamping_forces, "
                                  "slip_references and relaxation")
-            parts += [np.ravel(friction_coefficients), np.ravel(clamping_forces), np.ravel(slip_references),
-                      [relaxation]]
+            parts += [np.ravel(friction_coefficients), np.ravel(clamping_forces), np.ravel(contact_factors),
+                      np.ravel(slip_references), [relaxation]]
         return np.concatenate(parts)
 
     # ------------------------------------------------------------------ helpers
@@ -383,7 +387,8 @@ class StaticsNLP:
         axial = ca.dot(normal, push)
         lateral = push - axial * normal
         # smooth |lateral| (a tiny floor keeps its derivative finite when the rod runs straight)
-        normal_force = ca.sqrt(ca.sumsqr(lateral) + (1e-9 * scales.force) ** 2) + self.p_clamping_forces[c]
+        contact = ca.sqrt(ca.sumsqr(lateral) + (1e-9 * scales.force) ** 2)
+        normal_force = self.p_contact_factors[c] * contact + self.p_clamping_forces[c]
         friction = -axial
         slip = beyond - self.p_slip_references[c]
         sign = self._vars.new(f"{name}.friction_sign", 1.0, 1)
@@ -427,6 +432,7 @@ class StaticsNLP:
                  ("disk_wrenches", self.p_wrenches.numel()), ("disk_masses", self.p_disk_masses.numel()),
                  ("friction_coefficients", self.p_friction_coefficients.numel()),
                  ("clamping_forces", self.p_clamping_forces.numel()),
+                 ("contact_factors", self.p_contact_factors.numel()),
                  ("slip_references", self.p_slip_references.numel()), ("relaxation", self.p_relaxation.numel())]
         slices, start = {}, 0
         for name, size in sizes:

@@ -283,6 +283,7 @@ class ForwardSolver:
             roped = [problem.friction.rope_disks == "all" or not robot.is_end_disk(c.disk) for c in crossings]
             friction = dict(friction_coefficients=np.full(len(crossings), problem.friction.coefficient),
                             clamping_forces=problem.friction.clamping_force * np.array(roped, dtype=float),
+                            contact_factors=np.full(len(crossings), float(problem.friction.contact_friction)),
                             slip_references=slip_references, relaxation=problem.friction.regularisation)
         return self.nlp.parameter_vector(lengths, fraction * problem.gravity, fraction * problem.disk_wrenches(),
                                          masses, **friction)
