@@ -242,4 +242,9 @@ def stability(solver: ForwardSolver, result: StaticsResult, problem: Problem | N
                    "no negative mode")
     else:
         message = (f"stable (softest stiffness ~ {1.0 / largest:.3g} in units of F/L; asymmetry {asymmetry:.1e})")
+    friction = (problem or solver.problem).friction
+    if friction is not None and friction.coefficient > 0:
+        # friction is not conservative: there is no energy whose Hessian this measures
+        message += ("; with friction this linearises the friction law at this state (slipping crossings go "
+                    "on slipping, sticking ones stick), so it is indicative only (docs/stability.md)")
     return StabilityReport(stable, negative, critical, smallest, largest, asymmetry, matrix.shape[1], message)
