@@ -4,7 +4,8 @@ Cold solves (constant-curvature guess, continuation if that fails) over a grid o
 bending angles beta_1, beta_2 in {0, pi/4, pi/2}, with bending-plane angles phi_1,
 phi_2 drawn over the circle and tip loads of 0-500 g in random directions (seeded,
 so every run draws the same cases). Prints, for the frictionless model and for
-the model with the problem file's friction (docs/friction.md), the share that
+the model with the problem file's friction (docs/friction.md), also with the
+normal force from the rope's clamping only, the share that
 converges, how many needed continuation, and the median and largest solve time.
 
     python scripts/bench_robustness.py [--cases-per-pair 4] [--disks 8] [--no-friction]
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -68,6 +70,8 @@ def main() -> None:
     if not args.no_friction:
         name = f"collocation, friction {problem.friction.coefficient:g}"
         lines.append(collocation_column(name, problem, grid(problem, args.cases_per_pair)))
+        rope_only = problem.with_friction(replace(problem.friction, contact_friction=False))
+        lines.append(collocation_column(name + ", rope only", rope_only, grid(rope_only, args.cases_per_pair)))
     print(f"\ncold solves, paper robot with {args.disks} disks per module")
     print(f"{'method':<32} {'cases':>5}  {'success':>7}  {'continuation':>12}  {'median':>11}  {'largest':>10}")
     print("\n".join(lines))

@@ -23,6 +23,7 @@ from rodbot.formulation.chord_newton import ChordNewton
 from rodbot.formulation.extraction import NlpValues, dense_segment, evaluate, rotations
 from rodbot.formulation.initial_guess import constant_curvature_guess, friction_start
 from rodbot.formulation.statics_nlp import StaticsNLP
+from rodbot.model.constant_curvature import rod_lengths_to_configuration
 from rodbot.model.topology import build_topology
 from rodbot.results.result import RodResult, StaticsResult
 from rodbot.results.verification import reintegration_deviation
@@ -33,6 +34,20 @@ from rodbot.results.verification import reintegration_deviation
 STICK_LIMIT = 0.99
 # Looser relaxation lengths [m] of the friction law, tried in turn before the requested one
 RELAXATION_LEVELS = (1e-4, 1e-6, 1e-8)
+
+
+def _jamming_hint(problem: Problem) -> str:
+    """Why a solve with contact friction may have no solution: the capstan growth of rod forces."""
+    friction = problem.friction
+    if friction is None or friction.coefficient == 0 or not friction.contact_friction:
+        return ""
+    beta = np.abs(rod_lengths_to_configuration(problem.robot, problem.rod_lengths)[:, 0])
+    factor = float(np.exp(friction.coefficient * np.cumsum(beta)).max(initial=1.0))
+    if factor < 5.0:
+        return ""
+    return (f"; note: with friction on the contact reaction, rod forces grow along the rods like a capstan's, "
+            f"here by up to exp(mu * total bending) = {factor:.0f} times, and the rods may jam (no equilibrium "
+            f"of the frictional model near this actuation; docs/friction.md)")
 
 
 @dataclass(frozen=True)
@@ -241,6 +256,8 @@ class ForwardSolver:
                            f"state in {steps} steps")
             else:
                 message = f"direct solve failed ({message}); continuation from the straight state failed too"
+        if not success:
+            message += _jamming_hint(problem)
         solve_time = time.perf_counter() - start
         return self._result(problem, x, lam, params, success, status, message,
                             int(iterations), solve_time, steps)
