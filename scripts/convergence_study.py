@@ -25,9 +25,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--configuration", default="Conf2", choices=sorted(CONFIGURATIONS))
     parser.add_argument("--disks", type=int, default=8)
+    parser.add_argument("--friction", action="store_true",
+                        help="keep the file's friction (default off: the study isolates the discretisation "
+                             "error from the friction law's relaxation)")
     args = parser.parse_args()
-    problem = load_problem(PROBLEM, [f"modules[0].disks={args.disks}", f"modules[1].disks={args.disks}",
-                                     f"actuation.configuration={CONFIGURATIONS[args.configuration]}"])
+    overrides = [f"modules[0].disks={args.disks}", f"modules[1].disks={args.disks}",
+                 f"actuation.configuration={CONFIGURATIONS[args.configuration]}"]
+    problem = load_problem(PROBLEM, overrides + ([] if args.friction else ["friction.enabled=false"]))
     length = problem.robot.length
     reference = ForwardSolver(replace(problem, discretization=Discretization(6, 64)),
                               SolverOptions(verify=False)).solve()
