@@ -3,6 +3,11 @@
 Each study sweeps actuation or loads on one built solver, warm-starting every
 solve from the previous one. Configurations are quadruples
 ``[beta_1, phi_1, beta_2, phi_2]`` (the paper's printed order, MODEL_NOTES.md).
+
+With friction the order of events matters, and the studies follow the
+experiments': a configuration is reached from the straight robot unloaded,
+then the weight is hung on it (a second step of a quasi-static path whose
+slip reference is the unloaded state).
 """
 
 from __future__ import annotations
@@ -41,9 +46,19 @@ def configured(problem: Problem, quadruple: tuple[float, ...], tip_mass: float =
     return replace(problem, rod_lengths=configuration_to_rod_lengths(problem.robot, configuration), loads=(load,))
 
 
-def _solve(solver: ForwardSolver, problem: Problem, previous: StaticsResult | None) -> StaticsResult:
-    result = solver.solve(problem, warm_start=previous if previous is not None and previous.success else None)
-    return result if result.success else solver.solve(problem)  # a failed warm path: retry cold
+def _solve(solver: ForwardSolver, problem: Problem, previous: StaticsResult | None,
+           history: StaticsResult | None = None) -> StaticsResult:
+    """Solve warm from `previous` if it converged, cold if that fails; friction slips from `history`."""
+    warm = previous if previous is not None and previous.success else None
+    result = solver.solve(problem, warm_start=warm, history=history)
+    return result if result.success or warm is None else solver.solve(problem, history=history)
+
+
+def _hang(solver: ForwardSolver, unloaded: StaticsResult, problem: Problem) -> StaticsResult:
+    """The configured robot `unloaded` with the load of `problem` hung on it."""
+    if not unloaded.success:
+        return unloaded
+    return _solve(solver, problem, unloaded, history=unloaded)
 
 
 def in_plane_deflection(solver: ForwardSolver, betas: np.ndarray, tip_mass: float = 0.1,
@@ -62,7 +77,7 @@ def in_plane_deflection(solver: ForwardSolver, betas: np.ndarray, tip_mass: floa
             for j, beta_2 in enumerate(betas):
                 quadruple = (beta_1, plane + offset_1, beta_2, plane + offset_2)
                 unloaded = _solve(solver, configured(solver.problem, quadruple), previous)
-                loaded = _solve(solver, configured(solver.problem, quadruple, tip_mass), unloaded)
+                loaded = _hang(solver, unloaded, configured(solver.problem, quadruple, tip_mass))
                 if unloaded.success and loaded.success:
                     deflection[i, j] = loaded.tip_position[0] - unloaded.tip_position[0]
                 previous = unloaded
@@ -89,9 +104,8 @@ def configurations_under_loads(solver: ForwardSolver) -> dict[str, list[tuple[fl
     """Conf1-Conf6 under the paper's tip loads (Figs. 7-9): (tip mass [kg], result) per configuration."""
     out = {}
     for name, quadruple in PAPER_CONFIGURATIONS.items():
-        previous, results = None, []
-        for mass in PAPER_LOADS[name]:
-            previous = _solve(solver, configured(solver.problem, quadruple, mass), previous)
-            results.append((mass, previous))
+        unloaded = _solve(solver, configured(solver.problem, quadruple), None)
+        results = [(mass, _hang(solver, unloaded, configured(solver.problem, quadruple, mass)) if mass else unloaded)
+                   for mass in PAPER_LOADS[name]]
         out[name] = results
     return out
