@@ -88,19 +88,35 @@ class ShootingOptions:
         Relative and absolute (scaled state) tolerance of ``solve_ivp``.
     integrator : str
         ``solve_ivp`` method.
+    variant : str
+        ``"single"``: the paper's single shooting (Table 2 unknowns; every rod
+        is integrated from the base to its end disk, its pose carried through
+        the crossings). ``"reset"``: shooting reset at every intermediate
+        crossing (multiple shooting at the disks): a rod restarts at its hole,
+        perpendicular to the disk, with unknown twist, force and moment, and
+        the crossing equations become continuity of pose and of the axial
+        force and moment (see the module docstring).
     root_method : str
-        :func:`scipy.optimize.root` method: ``"hybr"`` (MINPACK's Powell
+        ``"newton"``: damped Newton with the exact Jacobian at every iterate;
+        or a :func:`scipy.optimize.root` method: ``"hybr"`` (MINPACK's Powell
         hybrid method: exact Jacobian at the start, Broyden updates after) or
         ``"lm"`` (Levenberg-Marquardt, exact Jacobian every iteration).
     max_evaluations : int
-        Limit on residual evaluations per root solve.
+        Limit on Newton iterations (``"newton"``) or residual evaluations
+        (scipy methods) of the direct solve.
+    continuation_tolerance, continuation_iterations, continuation_rtol :
+        Scaled residual to which intermediate continuation steps are solved, the
+        iteration limit of each step, and the ``solve_ivp`` rtol of those steps
+        (the final step uses ``tolerance`` and ``rtol``).
     continuation : bool
         Ramp actuation and loads from the straight state if a cold solve fails
         (as the collocation solver does).
     continuation_steps : int
         Initial number of equal ramp steps.
     max_halvings : int
-        Failed continuation steps allowed before giving up.
+        Consecutive failed (halved) continuation steps allowed before giving up.
+    verbose : bool
+        Print the continuation steps.
     max_rhs_calls : int
         Right-hand side evaluations allowed per segment integration; a wild
         iterate that exceeds them counts as a failed evaluation.
@@ -110,12 +126,17 @@ class ShootingOptions:
     rtol: float = 1e-10
     atol: float = 1e-12
     integrator: str = "DOP853"
-    root_method: str = "hybr"
-    max_evaluations: int = 60
+    variant: str = "reset"
+    root_method: str = "newton"
+    max_evaluations: int = 30
+    continuation_tolerance: float = 1e-6
+    continuation_iterations: int = 6
+    continuation_rtol: float = 1e-8
+    verbose: bool = False
     max_rhs_calls: int = 20000
     max_halvings: int = 8
     continuation: bool = True
-    continuation_steps: int = 10
+    continuation_steps: int = 8
 
 
 # ---------------------------------------------------------------------------- CasADi pieces
@@ -186,6 +207,41 @@ def _crossing_function(length_scale: float, force_scale: float) -> ca.Function:
 
 
 @lru_cache(maxsize=None)
+def _reset_crossing_function(length_scale: float, force_scale: float) -> ca.Function:
+    """A sliding rod crossing an intermediate disk, its state reset there (``variant="reset"``).
+
+    Inputs: rod state x (10) and force n (3) arriving at the disk, disk (backbone) state
+    xd (10), hole (3), scaled unknowns c (7) = [twist angle gamma, force after / F (3),
+    moment after / (F L) (3)] (world frame). The rod leaves the disk at its hole with
+    orientation R_disk Rz(gamma). Outputs: residual (8: arriving position - hole / L (3),
+    vector part of the relative quaternion of the arriving and leaving orientations (3),
+    continuity of the axial force / F and moment / (F L) in the disk frame (2)), the state
+    after the crossing (10), the force after (3), the force (3) and moment about the disk
+    centre (3) the rod applies to the disk; then the Jacobians of each output with respect
+    to [x, n, xd, c] (the hole is a constant).
+    """
+    x = ca.SX.sym("x", STATE_SIZE)
+    n = ca.SX.sym("n", 3)
+    xd = ca.SX.sym("xd", STATE_SIZE)
+    hole = ca.SX.sym("hole", 3)
+    c = ca.SX.sym("c", 7)
+    qd = xd[3:7] / ca.norm_2(xd[3:7])
+    rd = quaternion_to_matrix(qd)
+    q_after = quaternion_product(qd, twist_quaternion(c[0]))
+    n_after = c[1:4] * force_scale
+    m_after = c[4:7] * (force_scale * length_scale)
+    dn, dm = n_after - n, m_after - x[7:10]
+    residual = ca.vertcat((x[0:3] - xd[0:3] - rd @ hole) / length_scale,
+                          quaternion_product(quaternion_conjugate(q_after), x[3:7])[1:4],
+                          rd[:, 2].T @ dn / force_scale, rd[:, 2].T @ dm / (force_scale * length_scale))
+    x_after = ca.vertcat(xd[0:3] + rd @ hole, q_after, m_after)
+    disk_moment = dm + ca.cross(x[0:3] - xd[0:3], dn)
+    stacked = ca.vertcat(x, n, xd, c)
+    outs = [residual, x_after, n_after, dn, disk_moment]
+    return ca.Function("reset_crossing", [x, n, xd, hole, c], outs + [ca.jacobian(o, stacked) for o in outs])
+
+
+@lru_cache(maxsize=None)
 def _clamp_function(length_scale: float) -> ca.Function:
     """A rod clamped at its end disk: position (3) / L and orientation (3) residuals.
 
@@ -217,7 +273,8 @@ class _RodLayout:
     force: slice                # base force (3)
     moment: slice               # base moment: 3 (clamped) or m_x, m_y (2, twist free)
     twist: int | None           # base twist angle (free twist only)
-    jumps: list[slice]          # per intermediate crossing k = 1..K-1: [n_x, n_y, m_x, m_y]
+    jumps: list[slice]          # per intermediate crossing k = 1..K-1: [n_x, n_y, m_x, m_y] (single)
+    #                             or [gamma, n (3), m (3)] after the crossing (reset)
     arcs: list[int]             # per intermediate crossing k = 1..K-1: arc length s_k / L
 
 
@@ -259,8 +316,12 @@ class ShootingSolver:
             raise ValueError("shooting needs a backbone from the base through every disk to the tip "
                              "(robots without a backbone are not supported)")
         self.scales = Scales.of(self.topology)
+        if self.options.variant not in ("single", "reset"):
+            raise ValueError(f"options.variant: {self.options.variant!r}; valid: 'single', 'reset'")
+        self._reset = self.options.variant == "reset"
         self._build_layout()
         self._crossing = _crossing_function(self.scales.length, self.scales.force)
+        self._reset_crossing = _reset_crossing_function(self.scales.length, self.scales.force)
         self._clamp = _clamp_function(self.scales.length)
         # rods active in each step from disk d to d + 1 (all rods start at the base)
         self._active = [[r for r, rod in enumerate(rods) if rod.disks[-1] > d] for d in range(last)]
@@ -284,10 +345,11 @@ class ShootingSolver:
             if free:
                 twist, size = size, size + 1
             jumps, arcs = [], []
+            block = 7 if self._reset else 4
             for _ in range(1, rod.segment_count):
-                jumps.append(slice(size, size + 4))
-                arcs.append(size + 4)
-                size += 5
+                jumps.append(slice(size, size + block))
+                arcs.append(size + block)
+                size += block + 1
             self._layout.append(_RodLayout(r, force, moment, twist, jumps, arcs))
         self.unknown_count = size
         self._scale = np.ones(size)
@@ -297,7 +359,8 @@ class ShootingSolver:
             self._scale[lay.force] = self.scales.force
             self._scale[lay.moment] = self.scales.moment
             for j in lay.jumps:
-                self._scale[j] = np.repeat([self.scales.force, self.scales.moment], 2)
+                self._scale[j] = np.concatenate([[1.0], np.repeat([self.scales.force, self.scales.moment], 3)]) \
+                    if self._reset else np.repeat([self.scales.force, self.scales.moment], 2)
             for a in lay.arcs:
                 self._scale[a] = self.scales.length
 
@@ -329,7 +392,7 @@ class ShootingSolver:
             z0 = self.initial_guess(problem)
         setup = self._setup(problem, 1.0)
         z, ok, status, iterations = self._root(z0, setup)
-        message = f"scipy.optimize.root({self.options.root_method}): {status}"
+        message = f"{self.options.root_method}: {status}"
         steps = 0
         if not ok and self.options.continuation:
             z_c, ok_c, steps, its = self._continuation(problem)
@@ -478,7 +541,7 @@ class ShootingSolver:
             if dense:
                 points = [rods[r].elements[d] * self.problem.discretization.samples_per_element for r in active]
                 t_eval = np.linspace(0.0, 1.0, max(points) + 1)
-            sol = solve_ivp(fun, (0.0, 1.0), y0, method=self.options.integrator, rtol=self.options.rtol,
+            sol = solve_ivp(fun, (0.0, 1.0), y0, method=self.options.integrator, rtol=setup.get("rtol", self.options.rtol),
                             atol=atol, t_eval=t_eval)
             if not sol.success or not np.all(np.isfinite(sol.y[:, -1])):
                 raise _IntegrationFailure(f"integration of the segments from disk {d} to {d + 1} failed: "
@@ -522,6 +585,24 @@ class ShootingSolver:
                         dmoment += _chain(jm, chain)
                     if dense:
                         crossing_data[r].append((n[r].copy(), x[r][7:10].copy(), "end"))
+                elif self._reset:
+                    k = disk
+                    block = lay.jumps[k - 1]
+                    out = self._reset_crossing(x[r], n[r], xd, hole, z[block])
+                    res, x_after, n_after, f_disk, m_disk = (np.asarray(o).ravel() for o in out[:5])
+                    residuals.append(res)
+                    if jacobian:
+                        jres, jx, jn, jf, jm = (np.asarray(o) for o in out[5:])
+                        ec = np.zeros((7, nz))
+                        ec[:, block] = np.eye(7)
+                        chain = [dx[r], dn[r], dxd, ec]
+                        jac_rows.append(_chain(jres, chain))
+                        dforce += _chain(jf, chain)
+                        dmoment += _chain(jm, chain)
+                        dx[r], dn[r] = _chain(jx, chain), _chain(jn, chain)
+                    if dense:
+                        crossing_data[r].append((n_after - n[r], x_after[7:10] - x[r][7:10]))
+                    x[r], n[r] = x_after, n_after
                 else:
                     k = disk  # crossing index of this rod (all rods start at the base)
                     jumps = z[lay.jumps[k - 1]]
@@ -575,8 +656,20 @@ class ShootingSolver:
         return out
 
     # ------------------------------------------------------------------ root finding
-    def _root(self, z0: np.ndarray, setup: dict) -> tuple[np.ndarray, bool, str, int]:
-        """Solve residual(z) = 0 from z0; returns (z, success, status, iterations)."""
+    def _root(self, z0: np.ndarray, setup: dict, tolerance: float | None = None,
+              max_iterations: int | None = None) -> tuple[np.ndarray, bool, str, int]:
+        """Solve residual(z) = 0 from z0; returns (z, success, status, Jacobian evaluations).
+
+        ``root_method="newton"``: Newton's method with the exact Jacobian at every
+        iterate and an Armijo backtracking line search on the 2-norm of the scaled
+        residual (a trial point whose integration fails counts as no decrease).
+        ``"hybr"`` and ``"lm"``: :func:`scipy.optimize.root` (MINPACK).
+        """
+        tolerance = self.options.tolerance if tolerance is None else tolerance
+        max_iterations = self.options.max_evaluations if max_iterations is None else max_iterations
+        if self.options.root_method == "newton":
+            return self._newton(z0, setup, tolerance, max_iterations)
+
         def fun(z):
             try:
                 return self._evaluate(z, setup, jacobian=False)["residual"]
@@ -589,54 +682,103 @@ class ShootingSolver:
             except _IntegrationFailure:
                 return np.eye(self.unknown_count)
 
+        before = self.jacobian_evaluations
         try:
             if self.options.root_method == "lm":
                 sol = root(fun, z0, jac=jac, method="lm",
-                           options={"maxiter": self.options.max_evaluations, "xtol": 1e-14, "ftol": 1e-14})
+                           options={"maxiter": max_iterations, "xtol": 1e-14, "ftol": 1e-14})
             else:
-                sol = root(fun, z0, jac=jac, method="hybr",
-                           options={"maxfev": self.options.max_evaluations, "xtol": 1e-13})
+                sol = root(fun, z0, jac=jac, method="hybr", options={"maxfev": max_iterations, "xtol": 1e-13})
         except Exception as error:  # noqa: BLE001 - a failed solve is returned, not raised
-            return z0, False, f"root finding raised {type(error).__name__}: {error}", self.jacobian_evaluations
+            return z0, False, f"root finding raised {type(error).__name__}: {error}", 0
         z = np.asarray(sol.x, dtype=float)
         residual = fun(z) if np.all(np.isfinite(z)) else np.full(self.unknown_count, np.inf)
-        ok = bool(np.all(np.isfinite(residual)) and np.max(np.abs(residual), initial=0.0) <= self.options.tolerance)
-        status = f"{sol.message.strip()} (max scaled residual {np.max(np.abs(residual), initial=0.0):.2e})"
-        return z, ok, status, int(sol.get("nfev", 0))
+        worst = np.max(np.abs(residual), initial=0.0)
+        ok = bool(np.all(np.isfinite(residual)) and worst <= tolerance)
+        return z, ok, f"{sol.message.strip()} (max scaled residual {worst:.2e})", \
+            self.jacobian_evaluations - before
+
+    def _newton(self, z: np.ndarray, setup: dict, tolerance: float,
+                max_iterations: int) -> tuple[np.ndarray, bool, str, int]:
+        """Damped Newton iteration (see :meth:`_root`)."""
+        try:
+            out = self._evaluate(z, setup, jacobian=True)
+        except _IntegrationFailure as error:
+            return z, False, f"the start could not be integrated: {error}", 1
+        residual, evaluations = out["residual"], 1
+        for _ in range(max_iterations):
+            worst = np.max(np.abs(residual), initial=0.0)
+            if worst <= tolerance:
+                return z, True, f"Newton converged (max scaled residual {worst:.2e})", evaluations
+            try:
+                step = np.linalg.solve(out["jacobian"], -residual)
+            except np.linalg.LinAlgError:
+                return z, False, f"singular shooting Jacobian (max scaled residual {worst:.2e})", evaluations
+            norm, damping = np.linalg.norm(residual), 1.0
+            while True:
+                try:
+                    trial = self._evaluate(z + damping * step, setup, jacobian=True)
+                    evaluations += 1
+                    if np.linalg.norm(trial["residual"]) <= (1.0 - 1e-4 * damping) * norm:
+                        break
+                except _IntegrationFailure:
+                    evaluations += 1
+                damping /= 4.0
+                if damping < 1e-3:
+                    return z, False, f"line search failed (max scaled residual {worst:.2e})", evaluations
+            z, out, residual = z + damping * step, trial, trial["residual"]
+        worst = np.max(np.abs(residual), initial=0.0)
+        ok = worst <= tolerance
+        return z, bool(ok), f"Newton {'converged' if ok else 'iteration limit'} (max scaled residual " \
+            f"{worst:.2e})", evaluations
 
     def _continuation(self, problem: Problem) -> tuple[np.ndarray, bool, int, int]:
         """Ramp actuation and loads from the straight robot to `problem`.
 
-        Each step starts from a tangent predictor, z + dz/dlambda * step with
-        dz/dlambda = -J^-1 dr/dlambda (dr/dlambda by a finite difference in lambda);
-        the step grows by 1.5 after a success and is halved after a failure.
+        Each step starts from a predictor (the tangent -J^-1 dr/dlambda, by a finite
+        difference in lambda, for the first step; the secant through the last two
+        solutions after that) and is corrected to ``continuation_tolerance`` (the final
+        step to ``tolerance``); the step grows by 1.3 after a success and is halved
+        after a failure (at most ``max_halvings`` times in a row). Returns (z, success, steps, Jacobian evaluations).
         """
         fraction = 0.0
         z = self.initial_guess(problem, fraction=0.0)
-        step, steps, iterations, halvings = 1.0 / self.options.continuation_steps, 0, 0, 0
+        step, steps, evaluations, halvings = 1.0 / self.options.continuation_steps, 0, 0, 0
+        previous: tuple[float, np.ndarray] | None = None
         while fraction < 1.0:
             target = min(1.0, fraction + step)
-            try:
-                setup = self._setup(problem, fraction)
-                out = self._evaluate(z, setup, jacobian=True)
-                h = 1e-6
-                shifted = self._evaluate(z, self._setup(problem, fraction + h), jacobian=False)["residual"]
-                tangent = -np.linalg.solve(out["jacobian"], (shifted - out["residual"]) / h)
-                guess = z + (target - fraction) * tangent
-            except (_IntegrationFailure, np.linalg.LinAlgError):
-                guess = z
-            z_new, ok, _, its = self._root(guess, self._setup(problem, target))
-            iterations += its
+            if previous is not None:
+                guess = z + (target - fraction) / (fraction - previous[0]) * (z - previous[1])
+            else:
+                try:
+                    out = self._evaluate(z, self._setup(problem, fraction), jacobian=True)
+                    h = 1e-6
+                    shifted = self._evaluate(z, self._setup(problem, fraction + h), jacobian=False)["residual"]
+                    guess = z + (target - fraction) * -np.linalg.solve(out["jacobian"],
+                                                                      (shifted - out["residual"]) / h)
+                    evaluations += 1
+                except (_IntegrationFailure, np.linalg.LinAlgError):
+                    guess = z
+            final = target >= 1.0
+            setup = self._setup(problem, target)
+            if not final:
+                setup["rtol"] = self.options.continuation_rtol
+            z_new, ok, _, its = self._root(guess, setup, self.options.tolerance if final else
+                                           self.options.continuation_tolerance, self.options.continuation_iterations)
+            evaluations += its
             steps += 1
+            if self.options.verbose:
+                print(f"continuation {fraction:.3f} -> {target:.3f}: {'ok' if ok else 'failed'}, {its} evaluations")
             if ok:
+                previous = (fraction, z)
                 z, fraction = z_new, target
-                step *= 1.5
+                step, halvings = step * 1.3, 0
             else:
                 halvings += 1
                 step /= 2.0
                 if halvings > self.options.max_halvings:
-                    return z, False, steps, iterations
-        return z, True, steps, iterations
+                    return z, False, steps, evaluations
+        return z, True, steps, evaluations
 
     # ------------------------------------------------------------------ initial guess
     def initial_guess(self, problem: Problem | None = None, fraction: float = 1.0) -> np.ndarray:
@@ -729,7 +871,12 @@ class ShootingSolver:
                 jump_n = rotation.T @ (tension[i] * (chords[:, k] - chords[:, k - 1]))
                 jump_m = rod.section.bending_stiffness * (shape.curvature(s_disk + 1e-9)
                                                           - shape.curvature(s_disk - 1e-9))
-                z[lay.jumps[k - 1]] = np.concatenate([jump_n[:2] / scales.force, jump_m[:2] / scales.moment])
+                if self._reset:  # the state after the crossing: untwisted, force along the next chord
+                    moment_after = rotation @ (rod.section.bending_stiffness * shape.curvature(s_disk + 1e-9))
+                    z[lay.jumps[k - 1]] = np.concatenate([[0.0], tension[i] * chords[:, k] / scales.force,
+                                                          moment_after / scales.moment])
+                else:
+                    z[lay.jumps[k - 1]] = np.concatenate([jump_n[:2] / scales.force, jump_m[:2] / scales.moment])
         # backbone: what the rods do not carry at the base
         z[0:3] = (total_force - base_force_sum) / scales.force
         z[3:6] = (total_moment - base_moment_sum) / scales.moment
@@ -740,8 +887,8 @@ class ShootingSolver:
                 iterations: int, solve_time: float, steps: int) -> StaticsResult:
         topology = self.topology
         disk_count = topology.disk_count
-        try:
-            out = self._evaluate(z, setup, jacobian=False, dense=True)
+        try:  # the same integration (with sensitivities) as the converged iterate, so the same residual
+            out = self._evaluate(z, setup, jacobian=True, dense=True)
         except _IntegrationFailure as error:
             return self._failed(problem, z, f"{message}; {error}", iterations, solve_time, steps)
         residual = out["residual"]
