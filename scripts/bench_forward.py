@@ -1,13 +1,17 @@
-"""Benchmark of the forward statics solver on the paper's robot.
+"""Benchmark of the forward statics solvers on the paper's robot: collocation against shooting.
 
 For 4, 8 and 16 disks per module (gravity along +x, a 100 g tip weight, Conf1):
 NLP size, build time, cold solve (constant-curvature guess) and warm re-solve
 after a 10 g load change (medians of repeats), Ipopt iterations, and where the
 time of a solve goes (CasADi function evaluations vs. Ipopt + MUMPS linear
 algebra). The baseline, run in the same process, is the same NLP with Ipopt's
-default settings (exact Hessian, automatic MUMPS ordering and scaling).
+default settings (exact Hessian, automatic MUMPS ordering and scaling). Then the
+side-by-side table of issue 3: the shooting solver (the paper's method,
+rodbot.tasks.shooting) on the same problems, cold and warm, against collocation.
 
-    python scripts/bench_forward.py [--repeats 7] [--disks 4 8 16] [--no-baseline]
+    python scripts/bench_forward.py [--repeats 7] [--shooting-repeats 3] [--disks 4 8 16] [--no-baseline]
+    python scripts/bench_forward.py --quick      # 4 disks, one repeat, no Ipopt-default baseline
+    python scripts/bench_forward.py --no-shooting
     python scripts/bench_forward.py --ipopt-timing 8     # Ipopt's own timing split of one cold solve
 """
 
@@ -22,14 +26,20 @@ from pathlib import Path
 import numpy as np
 
 from rodbot import DiskLoad, ForwardSolver, SolverOptions, load_problem
+from rodbot.tasks.shooting import ShootingSolver
 
 PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "paper_robot.toml"
 
 
-def measure(disks: int, repeats: int, tuned: bool) -> dict:
+def _problems(disks: int):
+    """The benchmark problem with `disks` per module, and the same with 10 g more at the tip."""
     problem = load_problem(PROBLEM, [f"modules[0].disks={disks}", f"modules[1].disks={disks}"])
     tip = problem.robot.disk_count - 1
-    heavier = problem.with_loads((DiskLoad(tip, problem.loads[0].force * 1.1),))  # +10 g
+    return problem, problem.with_loads((DiskLoad(tip, problem.loads[0].force * 1.1),))
+
+
+def measure(disks: int, repeats: int, tuned: bool) -> dict:
+    problem, heavier = _problems(disks)
     solver = ForwardSolver(problem, SolverOptions(verify=False, tuned=tuned, continuation=False,
                                                   warm_newton=tuned))
     cold, cold_eval, warm_fresh, warm_stored = [], [], [], []
@@ -49,6 +59,41 @@ def measure(disks: int, repeats: int, tuned: bool) -> dict:
             "success": result.success and warmed.success, "tip": result.tip_position}
 
 
+def measure_shooting(disks: int, repeats: int) -> dict:
+    """Cold (constant-curvature guess, continuation fallback) and warm (10 g more) shooting solves."""
+    problem, heavier = _problems(disks)
+    solver = ShootingSolver(problem)
+    cold, warm, ok = [], [], True
+    for _ in range(repeats):
+        result = solver.solve(problem)
+        cold.append(result.solve_time)
+        warmed = solver.solve(heavier, warm_start=result)
+        warm.append(warmed.solve_time)
+        ok = ok and result.success and warmed.success
+    return {"unknowns": solver.unknown_count, "build": solver.build_time, "cold": np.median(cold),
+            "cold_steps": result.continuation_steps, "warm": np.median(warm), "success": ok,
+            "tip": result.tip_position}
+
+
+def _side_by_side(collocation: dict, shooting: dict) -> None:
+    """Print the comparison table of issue 3 (medians; ratio = shooting / collocation)."""
+    header = (f"{'disks/mod':>9} {'col unknowns':>12} {'shoot unknowns':>14} {'col cold ms':>11} "
+              f"{'shoot cold ms':>13} {'ratio':>7} {'col warm ms':>11} {'shoot warm ms':>13} {'ratio':>7} "
+              f"{'tip diff m':>10} {'ok':>3}")
+    print(header)
+    print("-" * len(header))
+    for disks, s in shooting.items():
+        c = collocation[disks]
+        ok = c["success"] and s["success"]
+        print(f"{disks:>9} {c['variables']:>12} {s['unknowns']:>14} {1e3 * c['cold']:>11.1f} "
+              f"{1e3 * s['cold']:>13.1f} {s['cold'] / c['cold']:>7.0f} {1e3 * c['warm_fresh']:>11.1f} "
+              f"{1e3 * s['warm']:>13.1f} {s['warm'] / c['warm_fresh']:>7.0f} "
+              f"{np.linalg.norm(s['tip'] - c['tip']):>10.1e} {'yes' if ok else 'NO':>3}")
+    print("\ncollocation: tuned settings; its warm time is warm1 (a fresh factorisation), the fairer match for a "
+          "shooting warm solve,\nwhich is Newton from the previous solution. shooting cold: damped Newton from the "
+          "constant-curvature guess,\nthen continuation from the straight state (variant 'reset', docs/benchmarks.md).")
+
+
 def _evaluation_time(stats: dict) -> float:
     return sum(v for k, v in stats.items() if k.startswith("t_wall_nlp_"))
 
@@ -58,9 +103,15 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--disks", type=int, nargs="+", default=[4, 8, 16])
     parser.add_argument("--no-baseline", action="store_true", help="skip Ipopt-default runs")
+    parser.add_argument("--shooting-repeats", type=int, default=3, help="repeats of the (slow) shooting solves")
+    parser.add_argument("--no-shooting", action="store_true", help="skip the shooting comparison")
+    parser.add_argument("--quick", action="store_true",
+                        help="4 disks per module, one repeat of each, no Ipopt-default baseline")
     parser.add_argument("--ipopt-timing", type=int, metavar="DISKS",
                         help="print Ipopt's timing statistics of one cold solve (tuned, then default) and stop")
     args = parser.parse_args()
+    if args.quick:
+        args.repeats, args.shooting_repeats, args.disks, args.no_baseline = 1, 1, [4], True
     if args.ipopt_timing:
         for tuned in (True, False):
             print(f"---- {'tuned' if tuned else 'default'} settings, {args.ipopt_timing} disks per module ----")
@@ -76,8 +127,10 @@ def main() -> None:
               f"{'it':>3} {'eval %':>6} {'warm1 ms':>9} {'warm ms':>8} {'it':>3} {'warm solver':>16} {'ok':>3}")
     print(header)
     print("-" * len(header))
+    tuned_rows = {}
     for disks in args.disks:
         rows = [("tuned", measure(disks, args.repeats, tuned=True))]
+        tuned_rows[disks] = rows[0][1]
         if not args.no_baseline:
             rows.append(("default", measure(disks, args.repeats, tuned=False)))
         for name, r in rows:
@@ -96,6 +149,10 @@ def main() -> None:
           "(a control loop).\n'eval %': share of the cold solve spent in CasADi function evaluations; the rest is "
           "Ipopt itself,\nalmost all of it MUMPS (analysis, factorisation, solves). 'default' is Ipopt with its "
           "default options\nand an exact Hessian for every solve, warm ones included.")
+    if not args.no_shooting:
+        print(f"\n---- collocation against shooting (the paper's method); shooting medians of "
+              f"{args.shooting_repeats} repeats ----")
+        _side_by_side(tuned_rows, {disks: measure_shooting(disks, args.shooting_repeats) for disks in args.disks})
 
 
 if __name__ == "__main__":

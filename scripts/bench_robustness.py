@@ -1,12 +1,15 @@
-"""Robustness of cold solves over the paper robot's configuration space.
+"""Robustness of cold solves over the paper robot's configuration space, per method.
 
 Cold solves (constant-curvature guess, continuation if that fails) over a grid of
 bending angles beta_1, beta_2 in {0, pi/4, pi/2}, with bending-plane angles phi_1,
 phi_2 drawn over the circle and tip loads of 0-500 g in random directions (seeded,
-so every run draws the same cases). Prints the share that converges, how many
-needed continuation, and the median and largest solve time.
+so every run draws the same cases). For each method (one column function each):
+the share that converges, how many needed continuation, and the median and largest
+solve time. Shooting solves are cut off after --shooting-time-limit seconds
+(reported as failures).
 
-    python scripts/bench_robustness.py [--cases-per-pair 4] [--disks 8]
+    python scripts/bench_robustness.py [--cases-per-pair 4] [--disks 8] [--methods collocation shooting]
+    python scripts/bench_robustness.py --quick     # 4 disks, beta in {0, pi/2}, one case per pair
 """
 
 from __future__ import annotations
@@ -14,43 +17,78 @@ from __future__ import annotations
 import argparse
 import itertools
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
-from rodbot import DiskLoad, ForwardSolver, SolverOptions, load_problem
+from rodbot import DiskLoad, ForwardSolver, Problem, SolverOptions, load_problem
+from rodbot.results.result import StaticsResult
 from rodbot.studies import configured
+from rodbot.tasks.shooting import ShootingOptions, ShootingSolver
 
 PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "paper_robot.toml"
+
+
+def cases(problem: Problem, betas: list[float], per_pair: int) -> list[tuple[str, Problem]]:
+    """The seeded grid: (label, problem) for every (beta_1, beta_2) pair and `per_pair` draws."""
+    rng = np.random.default_rng(0)
+    out = []
+    for beta_1, beta_2 in itertools.product(betas, repeat=2):
+        for _ in range(per_pair):
+            phi_1, phi_2 = rng.uniform(0.0, 2 * np.pi, 2)
+            mass = rng.choice([0.0, 0.2, 0.5])
+            direction = rng.normal(size=3)
+            case = configured(problem, (beta_1, phi_1, beta_2, phi_2))
+            load = DiskLoad(case.robot.disk_count - 1, mass * 9.80665 * direction / np.linalg.norm(direction))
+            label = f"beta=({beta_1:.3f}, {beta_2:.3f}) phi=({phi_1:.3f}, {phi_2:.3f}) {mass} kg"
+            out.append((label, case.with_loads((load,))))
+    return out
+
+
+def collocation_column(problem: Problem, args: argparse.Namespace) -> Callable[[Problem], StaticsResult]:
+    """Cold collocation solves (rodbot.tasks.forward)."""
+    return ForwardSolver(problem, SolverOptions(verify=False)).solve
+
+
+def shooting_column(problem: Problem, args: argparse.Namespace) -> Callable[[Problem], StaticsResult]:
+    """Cold shooting solves (the paper's method, rodbot.tasks.shooting)."""
+    return ShootingSolver(problem, ShootingOptions(max_time=args.shooting_time_limit)).solve
+
+
+COLUMNS = {"collocation": collocation_column, "shooting": shooting_column}
+
+
+def run_column(name: str, solve: Callable[[Problem], StaticsResult], grid: list[tuple[str, Problem]]) -> str:
+    """Solve every case cold with `solve`; the summary line of the column."""
+    rows = []
+    for label, case in grid:
+        result = solve(case)
+        rows.append((result.success, result.continuation_steps > 0, result.solve_time))
+        if not result.success:
+            print(f"{name} failed: {label}: {result.message}")
+    success = np.array([r[0] for r in rows])
+    continued = np.array([r[1] for r in rows])
+    times = np.array([r[2] for r in rows])
+    return (f"{name:>12}: {100 * success.mean():5.1f} % converged ({continued.sum()} by continuation); "
+            f"solve time median {1e3 * np.median(times):.0f} ms, largest {times.max():.1f} s")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--cases-per-pair", type=int, default=4)
     parser.add_argument("--disks", type=int, default=8)
+    parser.add_argument("--methods", nargs="+", choices=list(COLUMNS), default=list(COLUMNS))
+    parser.add_argument("--shooting-time-limit", type=float, default=600.0, help="seconds per shooting solve")
+    parser.add_argument("--quick", action="store_true", help="4 disks, beta in {0, pi/2}, one case per pair")
     args = parser.parse_args()
+    betas = [0.0, np.pi / 4, np.pi / 2]
+    if args.quick:
+        args.disks, args.cases_per_pair, betas = 4, 1, [0.0, np.pi / 2]
     problem = load_problem(PROBLEM, [f"modules[0].disks={args.disks}", f"modules[1].disks={args.disks}"])
-    solver = ForwardSolver(problem, SolverOptions(verify=False))
-    rng = np.random.default_rng(0)
-    rows = []
-    for beta_1, beta_2 in itertools.product([0.0, np.pi / 4, np.pi / 2], repeat=2):
-        for _ in range(args.cases_per_pair):
-            phi_1, phi_2 = rng.uniform(0.0, 2 * np.pi, 2)
-            mass = rng.choice([0.0, 0.2, 0.5])
-            direction = rng.normal(size=3)
-            case = configured(problem, (beta_1, phi_1, beta_2, phi_2))
-            load = DiskLoad(case.robot.disk_count - 1, mass * 9.80665 * direction / np.linalg.norm(direction))
-            result = solver.solve(case.with_loads((load,)))
-            rows.append((result.success, result.continuation_steps > 0, result.solve_time))
-            if not result.success:
-                print(f"failed: beta=({beta_1:.3f}, {beta_2:.3f}) phi=({phi_1:.3f}, {phi_2:.3f}) {mass} kg: "
-                      f"{result.message}")
-    success = np.array([r[0] for r in rows])
-    continued = np.array([r[1] for r in rows])
-    times = np.array([r[2] for r in rows])
-    print(f"collocation, {args.disks} disks per module, {len(rows)} cold solves: "
-          f"{100 * success.mean():.0f} % converged ({continued.sum()} by continuation); "
-          f"solve time median {1e3 * np.median(times):.0f} ms, largest {times.max():.1f} s")
-    print("shooting: not run (it does not converge on this robot yet; docs/benchmarks.md)")
+    grid = cases(problem, betas, args.cases_per_pair)
+    summaries = [run_column(name, COLUMNS[name](problem, args), grid) for name in args.methods]
+    print(f"\n{args.disks} disks per module, {len(grid)} cold solves per method")
+    print("\n".join(summaries))
 
 
 if __name__ == "__main__":

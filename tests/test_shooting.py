@@ -3,22 +3,24 @@
 Two independent discretisations of the same model must give the same disks: shooting
 integrates every segment with solve_ivp at rtol 1e-10, collocation solves one NLP.
 
-On the paper's robot (even with 2 disks per module) shooting does not converge yet, neither
-cold from the constant-curvature guess nor by continuation from the straight state, so there
-is no agreement test for it here (see the note on issue 3). The shooting equations themselves
-are checked on the 4- and 8-disk robots: the shooting residual at the collocation solution is
-small, so both solvers describe the same model with the same signs.
+On the paper's robot (4 disks per module) shooting (the default ``variant="reset"``, reset at
+every disk) converges by continuation from the straight state in 30-60 s per case, so two of
+the eight cases (Conf1 loaded, Conf2 unloaded) always run and the other six only with
+``RODBOT_SLOW=1``. The paper's single-shooting equations (``variant="single"``) are checked
+on the 4- and 8-disk robots: their residual at the collocation solution is small, so both
+solvers describe the same model with the same signs.
 """
 
 from __future__ import annotations
 
+import os
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from rodbot import Discretization, ForwardSolver, load_problem
-from rodbot.tasks.shooting import ShootingSolver
+from rodbot.tasks.shooting import ShootingOptions, ShootingSolver
 from tests.factories import PAPER_CONFIGURATIONS, PROBLEMS, configured, paper_problem
 
 AGREEMENT = 1e-6  # of the robot length
@@ -55,25 +57,40 @@ def test_single_module() -> None:
     np.testing.assert_allclose(forces, [rod.base_axial_force for rod in collocation.rods], atol=1e-3)
 
 
+SLOW = pytest.mark.skipif(not os.environ.get("RODBOT_SLOW"), reason="30-60 s each; set RODBOT_SLOW=1")
+PAPER_CASES = [pytest.param(name, mass, marks=() if (name, mass) in {("Conf1", 0.1), ("Conf2", 0.0)} else SLOW,
+                            id=f"{name}-{int(1000 * mass)}g")
+               for name in ("Conf1", "Conf2", "Conf3", "Conf4") for mass in (0.0, 0.1)]
+
+
+@pytest.mark.parametrize("name, mass", PAPER_CASES)
+def test_paper_robot(name: str, mass: float) -> None:
+    """Conf1-Conf4 of the paper's robot (4 disks per module), unloaded in zero gravity or with
+    gravity along +x and a 100 g tip weight."""
+    gravity = (9.80665, 0.0, 0.0) if mass else (0.0, 0.0, 0.0)
+    problem = configured(paper_problem(4), PAPER_CONFIGURATIONS[name], tip_mass=mass, gravity=gravity)
+    shooting, collocation = _agree(problem)
+    assert shooting.max_residual <= 1e-9
+
+
 @pytest.mark.parametrize("disks", [4, 8])
 def test_shooting_equations_hold_at_the_collocation_solution(disks: int) -> None:
     """The shooting residual of the collocation solution is its discretisation error: small."""
     problem = _fine(configured(paper_problem(disks), PAPER_CONFIGURATIONS["Conf2"]))
     collocation = ForwardSolver(problem).solve()
     assert collocation.success
-    solver = ShootingSolver(problem)
+    solver = ShootingSolver(problem, ShootingOptions(variant="single"))
     assert np.max(np.abs(solver.residual(unknowns_of(solver, collocation)))) < 1e-5
 
 
 def test_failure_is_returned() -> None:
     problem = load_problem(PROBLEMS / "single_module.toml")
-    from rodbot.tasks.shooting import ShootingOptions
     result = ShootingSolver(problem, ShootingOptions(max_evaluations=2, continuation=False)).solve()
     assert not result.success and result.method == "shooting"
 
 
 def unknowns_of(solver: ShootingSolver, result) -> np.ndarray:
-    """Scaled shooting unknowns (Table 2) read off a solved result."""
+    """Scaled single-shooting unknowns (Table 2) read off a solved result."""
     z = np.zeros(solver.unknown_count)
     backbone = result.rods[0]
     z[0:3], z[3:6] = backbone.base_force, backbone.moment[:, 0]

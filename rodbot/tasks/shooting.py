@@ -115,6 +115,9 @@ class ShootingOptions:
         Initial number of equal ramp steps.
     max_halvings : int
         Consecutive failed (halved) continuation steps allowed before giving up.
+    max_time : float, optional
+        Wall-clock limit [s] of one solve; the continuation stops (and the
+        solve fails) once it is exceeded. None: no limit.
     verbose : bool
         Print the continuation steps.
     max_rhs_calls : int
@@ -132,6 +135,7 @@ class ShootingOptions:
     continuation_tolerance: float = 1e-6
     continuation_iterations: int = 6
     continuation_rtol: float = 1e-8
+    max_time: float | None = None
     verbose: bool = False
     max_rhs_calls: int = 20000
     max_halvings: int = 8
@@ -745,7 +749,10 @@ class ShootingSolver:
         z = self.initial_guess(problem, fraction=0.0)
         step, steps, evaluations, halvings = 1.0 / self.options.continuation_steps, 0, 0, 0
         previous: tuple[float, np.ndarray] | None = None
+        started = time.perf_counter()
         while fraction < 1.0:
+            if self.options.max_time is not None and time.perf_counter() - started > self.options.max_time:
+                return z, False, steps, evaluations
             target = min(1.0, fraction + step)
             if previous is not None:
                 guess = z + (target - fraction) / (fraction - previous[0]) * (z - previous[1])
