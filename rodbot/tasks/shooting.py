@@ -4,7 +4,7 @@ An independent solver of the same model as the collocation NLP
 (:mod:`rodbot.formulation.statics_nlp`), and the baseline rodbot is measured
 against. It guesses the unknowns of the paper's Table 2, integrates every rod
 segment from disk to disk with :func:`scipy.integrate.solve_ivp`, and corrects
-the guess with :func:`scipy.optimize.root` until the disk equations hold. The
+the guess by Newton's method until the disk equations hold. The
 first guess is the paper's constant-curvature preprocessing (its Fig. 2).
 
 Unknowns (Table 2; frictionless, so the axial components of every jump vanish
@@ -38,16 +38,54 @@ through the crossings by the chain rule (forward mode). This replaces the
 finite-difference Jacobian of the plain method, which would cost one
 integration of the whole robot per unknown.
 
+Variants (``ShootingOptions.variant``):
+
+- ``"single"``: the paper's single shooting, as above. Every rod is integrated
+  from the base to its end disk, and its pose is carried through the crossings.
+- ``"reset"`` (default): shooting reset at every intermediate crossing, i.e.
+  multiple shooting at the disks. A rod restarts at its hole, perpendicular to
+  the disk. Its unknowns there are the twist angle gamma about its axis, the
+  force n and the moment m after the crossing (world frame), and the crossing
+  arc length s: 8 per crossing instead of the paper's 5. The equations are that
+  the arriving rod is at the hole (3) with the leaving orientation (3: Eq. 10
+  plus twist continuity), and that the axial force and moment are continuous
+  (2: frictionless). At a solution both variants give the same statics. The
+  reset variant differs from the paper in one way only: the integration restarts
+  at every disk instead of running along the whole rod.
+
+Why the reset: a rod under tension T behaves like a string with bending
+boundary layers, so its lateral modes grow like exp(sqrt(T / EI) s). With
+single shooting this growth runs along the whole rod. On the paper's robot
+(Conf1, 100 g, 4 disks per module) the Jacobian at the solution has a condition
+number of 8.4e12 (2.5e9 after row and column equilibration). Newton's basin
+shrinks with the tension: continuation from the straight state needs steps of
+1e-3 in the load fraction at 40 % load. With the reset the growth runs over one
+segment only: 3.3e9 (2.5e6 equilibrated), and continuation steps of 0.03-0.1.
+The smallest singular vector in both variants is the prestress mode of
+MODEL_NOTES.md: a uniform tension in one module's rods balanced by the backbone,
+which only the rods' axial compliance resists.
+
+Root finding (``root_method``): damped Newton with the exact Jacobian
+(default); MINPACK's hybr / lm are kept for comparison. A cold solve first runs
+Newton from the constant-curvature guess. On the paper's robot this fails: that
+guess puts the rods' tensions newtons away from the solution, and Newton's step
+along the prestress mode is enormous. The solve then continues from the straight
+state (actuation, gravity and loads ramped together, secant predictor, Newton
+corrector), as the collocation solver does when its direct solve fails. Neither
+column scaling (``least_squares(x_scale="jac")``, trf or lm) nor Powell's hybrid
+method got there from the constant-curvature guess in 100-200 evaluations.
+
 Only robots whose backbone runs from the base through every disk to the tip
 are supported (not a parallel robot without a backbone).
 
-Status: it converges on the cantilever and on a single module, where it agrees
-with collocation to 1e-10 of the length, but not yet on the paper's two-module
-robot: there the shooting Jacobian has a condition number of 1e11 to 1e12
-(geometry is shot along whole rods, and rod forces are very sensitive to rod
-lengths), and neither Powell's hybrid method nor a damped Newton
-iteration makes progress from the constant-curvature guess. Such solves are
-reported as failures (``success`` False), never as results.
+Status: it agrees with collocation to about 1e-10 of the length on the
+cantilever, the single module and the paper's robot. The paper's robot was
+checked in Conf1-Conf4 at 4 disks per module, with and without gravity and a
+100 g tip weight (tests/test_shooting.py). A cold solve there takes 30-60 s,
+against 0.1-0.3 s for collocation (docs/benchmarks.md). A solve that does not
+meet ``tolerance`` is reported as a failure (``success`` False), never as a
+result. ``iterations`` counts Jacobian evaluations (one integration of the
+robot with its variational equations each).
 """
 
 from __future__ import annotations
