@@ -25,7 +25,9 @@ def main() -> None:
     parser.add_argument("--disks", type=int, default=8)
     parser.add_argument("--points", type=int, default=10)
     args = parser.parse_args()
-    problem = load_problem(PROBLEM, [f"modules[0].disks={args.disks}", f"modules[1].disks={args.disks}"])
+    # frictionless: with friction the statics depend on the path, and IK targets are poses, not paths
+    problem = load_problem(PROBLEM, [f"modules[0].disks={args.disks}", f"modules[1].disks={args.disks}",
+                                     "friction.enabled=false"])
     solver = InverseSolver(problem)
     start = solver.forward.solve(problem)
     known = solver.forward.solve(problem.with_rod_lengths(problem.rod_lengths + 1e-3 * np.array([1, -1, 0, 1, 0, -1])))

@@ -49,12 +49,16 @@ class ChordNewton:
         threshold as Ipopt's ``constr_viol_tol``).
     contraction : float
         Refactorise when a step reduces max |g| by less than this factor.
+    growth : float
+        An exact Newton step may raise max |g| by up to this factor before the
+        next step decides whether to keep it (see :meth:`solve`).
     """
 
     def __init__(self, residual: ca.Function, jacobian: ca.Function, tolerance: float,
-                 contraction: float = 0.3) -> None:
+                 contraction: float = 0.3, growth: float = 1e3) -> None:
         self.tolerance = tolerance
         self.contraction = contraction
+        self.growth = growth
         sparsity = jacobian.sparsity_out(1)
         self._size = sparsity.size1()
         self._pattern = (np.array(sparsity.row()), np.array(sparsity.colind()))
@@ -72,10 +76,29 @@ class ChordNewton:
         self._jacobian_buffer.set_res(0, memoryview(self._g))
         self._jacobian_buffer.set_res(1, memoryview(self._jac_values))
         self._lu: spla.SuperLU | None = None
+        self._factorised_at: np.ndarray | None = None  # the x of the stored factorisation
 
     def reset(self) -> None:
         """Forget the stored factorisation; the next solve factorises afresh."""
-        self._lu = None
+        self._lu, self._factorised_at = None, None
+
+    def factorise(self, x: np.ndarray, p: np.ndarray, reuse_within: float = 0.0) -> spla.SuperLU | None:
+        """Factorise dg/dx at (`x`, `p`) and keep it for the next :meth:`solve`.
+
+        Returns the LU factorisation (None if the Jacobian is exactly
+        singular), for callers that need dg/dx at a solution (the implicit
+        function theorem): the next warm solve from `x` then starts with an
+        exact Newton step instead of a stale factorisation. With
+        `reuse_within` > 0, the stored factorisation is returned as it is if it
+        was made within that distance of `x` (max norm, scaled x).
+        """
+        x = np.asarray(x, dtype=float)
+        if (reuse_within > 0 and self._lu is not None
+                and np.abs(self._factorised_at - x).max(initial=0.0) <= reuse_within):
+            return self._lu
+        self._p[:] = p
+        self._factorise(x)
+        return self._lu
 
     def _residual(self, x: np.ndarray) -> np.ndarray:
         self._x[:] = x
@@ -87,9 +110,9 @@ class ChordNewton:
         self._evaluate_jacobian()
         matrix = sp.csc_matrix((self._jac_values.copy(), *self._pattern), shape=(self._size, self._size))
         try:
-            self._lu = spla.splu(matrix, permc_spec="COLAMD")
+            self._lu, self._factorised_at = spla.splu(matrix, permc_spec="COLAMD"), self._x.copy()
         except RuntimeError:  # exactly singular Jacobian
-            self._lu = None
+            self._lu, self._factorised_at = None, None
 
     def _damped(self, x: np.ndarray, step: np.ndarray, error: float,
                 halvings: int = 8) -> tuple[np.ndarray, np.ndarray, float]:
@@ -104,40 +127,69 @@ class ChordNewton:
                 break
         return candidate, g, value
 
+    def _watchdog(self, candidate: np.ndarray, g_candidate: np.ndarray,
+                  error: float) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """Second Newton step from a full step that raised max |g|; kept only if it ends below `error`."""
+        self._factorise(candidate)
+        if self._lu is None:
+            return None
+        second = candidate - self._lu.solve(g_candidate)
+        g_second = self._residual(second)
+        error_second = float(np.abs(g_second).max(initial=0.0))
+        return (second, g_second, error_second) if error_second < error else None
+
     def solve(self, x0: np.ndarray, p: np.ndarray, max_iterations: int = 30) -> NewtonOutcome:
-        """Iterate from `x0` with parameters `p` until max |g| <= tolerance."""
+        """Iterate from `x0` with parameters `p` until max |g| <= tolerance.
+
+        A first step, or a step from a factorisation at the current point (an
+        exact Newton step), that raises max |g| by less than ``growth`` times is
+        tried one step
+        further (a watchdog): from a solved state with new parameters, the
+        first-order predictor often overshoots in the max norm and the next
+        Newton step converges quadratically (rod-length steps of a millimetre
+        on the paper's robot). Only if that second step does not end below the
+        starting residual does the step get damped.
+        """
         self._p[:] = p
         x = np.array(x0, dtype=float)
         g = self._residual(x)
         error = float(np.abs(g).max(initial=0.0))
-        factorisations, fresh, iteration = 0, False, 0
+        factorisations, iteration = 0, 0
         if self._lu is None:
             self._factorise(x)
-            factorisations, fresh = 1, True
+            factorisations = 1
         for iteration in range(max_iterations):
             if error <= self.tolerance:
                 return NewtonOutcome(x, True, iteration, factorisations, error)
             if self._lu is None:
                 break
+            exact = self._factorised_at is not None and np.array_equal(self._factorised_at, x)
             step = self._lu.solve(g)
             candidate = x - step
             g_candidate = self._residual(candidate)
             error_candidate = float(np.abs(g_candidate).max(initial=0.0))
-            if fresh and not error_candidate <= error:
-                # a fresh Newton step that overshoots (a friction sign flipping, say): damp it
+            if (exact or iteration == 0) and error < error_candidate < self.growth * error:
+                second = self._watchdog(candidate, g_candidate, error)
+                factorisations += 1
+                if second is not None:
+                    x, g, error = second
+                    continue
+                self._factorise(x)  # back to the exact Jacobian at x for a damped step
+                factorisations += 1
+            if exact and not error_candidate <= error:
+                # an exact Newton step that overshoots (a friction sign flipping, say): damp it
                 candidate, g_candidate, error_candidate = self._damped(x, step, error)
-            if not np.isfinite(error_candidate) or (error_candidate > error and not fresh):
-                if fresh:
-                    break  # a fresh factorisation that does not descend: leave it to Ipopt
+            if not np.isfinite(error_candidate) or (error_candidate > error and not exact):
+                if exact:
+                    break  # an exact Newton step that does not descend: leave it to Ipopt
                 # a stale factorisation made it worse: refactorise here and redo the step
                 self._factorise(x)
-                factorisations, fresh = factorisations + 1, True
+                factorisations += 1
                 continue
             if error_candidate > error:
                 break
-            fresh = False
             if error_candidate > self.contraction * error:
                 self._factorise(candidate)
-                factorisations, fresh = factorisations + 1, True
+                factorisations += 1
             x, g, error = candidate, g_candidate, error_candidate
         return NewtonOutcome(x, error <= self.tolerance, iteration, factorisations, error)

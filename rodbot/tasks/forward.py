@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
+import scipy.sparse.linalg as spla
 
 from rodbot.description.problem import Problem
 from rodbot.formulation.chord_newton import ChordNewton
@@ -252,6 +253,29 @@ class ForwardSolver:
     def constraint_jacobian(self) -> ca.Function:
         """(x, p) -> (g, dg/dx): the scaled equations and their Jacobian, as Ipopt uses them."""
         return self._solver.get_function("nlp_jac_g")
+
+    def factorise(self, state: np.ndarray, params: np.ndarray, reuse_within: float = 0.0) -> spla.SuperLU | None:
+        """LU of dg/dx at the scaled state `state` and parameters `params`, kept for the next warm solve.
+
+        None if the Jacobian is exactly singular. Sensitivities (implicit
+        function theorem) use this, so the warm solve that follows them reuses
+        the same factorisation. `reuse_within` > 0 accepts the stored
+        factorisation of a point within that distance (max norm, scaled) of
+        `state` instead (an approximate Jacobian, for iterations that correct
+        themselves such as IK).
+        """
+        return self._newton.factorise(state, params, reuse_within)
+
+    def converge(self, problem: Problem, state: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Solve `problem` from the scaled state `state` without building a result (inner loops such as IK).
+
+        Chord Newton with the stored factorisation first, then Ipopt; no
+        continuation. Returns the scaled solution, shape (nlp.variable_count,),
+        and whether it converged.
+        """
+        params = self.parameter_values(problem)
+        attempt = self._converge(np.asarray(state, dtype=float), params, self.options.warm_newton)
+        return attempt.x, attempt.success
 
     def discard_factorisation(self) -> None:
         """Make the next warm solve factorise the Jacobian afresh (benchmarks, or after a big jump)."""

@@ -44,9 +44,13 @@ from rodbot.description.problem import Problem
 from rodbot.formulation.statics_nlp import StaticsNLP
 from rodbot.results.result import StaticsResult
 from rodbot.tasks.forward import ForwardSolver, SolverOptions
-from rodbot.tasks.sensitivity import state_derivative, tip_twist
+from rodbot.formulation.extraction import rotations
+from rodbot.tasks.sensitivity import state_derivative_at, tip_twist
 
 LENGTH_SCALE = 1e-3  # m
+# Levenberg-Marquardt damping of the scaled step: cold start, and the least it falls to
+INITIAL_DAMPING = 1e-6
+SMALLEST_DAMPING = 1e-9
 
 
 @dataclass(frozen=True)
@@ -146,6 +150,13 @@ class IKResult:
         Gauss-Newton iterations.
     solve_time : float
         [s]
+    parameters : numpy.ndarray
+        NLP parameter vector of `statics` (rod lengths, loads, gravity), so that
+        a warm start from this result with an unchanged problem skips its re-solve.
+    damping : float
+        Levenberg-Marquardt damping at the end; a warm start from this result
+        continues from it (after a few successful steps it is small, and the
+        next point of a trajectory converges at the Gauss-Newton rate).
     """
 
     reached: bool
@@ -158,12 +169,14 @@ class IKResult:
     statics: StaticsResult
     iterations: int
     solve_time: float
+    parameters: np.ndarray
+    damping: float = INITIAL_DAMPING
 
 
 @lru_cache(maxsize=8)
 def _force_jacobians(nlp: StaticsNLP) -> ca.Function:
     forces = ca.vertcat(*[f for f, rod in zip(nlp.base_axial_forces, nlp.topology.rods) if rod.kind == "actuation"])
-    return ca.Function("force_jacobians", [nlp.x, nlp.p], [ca.jacobian(forces, nlp.x), ca.jacobian(forces, nlp.p)])
+    return ca.Function("force_jacobians", [nlp.x, nlp.p], [forces, ca.jacobian(forces, nlp.x), ca.jacobian(forces, nlp.p)])
 
 
 class InverseSolver:
@@ -179,12 +192,19 @@ class InverseSolver:
         ... and within this angle [rad], for a target with orientation.
     options : SolverOptions, optional
         Settings of the forward solves.
+    reuse_within : float
+        Linearise with the forward solver's stored factorisation of dg/dx when
+        it was made within this distance (max norm of the scaled NLP state) of
+        the current equilibrium, instead of factorising afresh (an approximate
+        tip Jacobian; a step it spoils is redone with the exact one). 0 always
+        factorises.
     """
 
     def __init__(self, problem: Problem, position_tolerance: float = 1e-7, orientation_tolerance: float = 1e-6,
-                 options: SolverOptions | None = None) -> None:
+                 options: SolverOptions | None = None, reuse_within: float = 1.0) -> None:
         start = time.perf_counter()
         self.problem = problem
+        self.reuse_within = reuse_within
         self.forward = ForwardSolver(problem, options or SolverOptions(verify=False))
         self.position_tolerance = position_tolerance
         self.orientation_tolerance = orientation_tolerance
@@ -220,82 +240,113 @@ class InverseSolver:
         start = time.perf_counter()
         problem = problem or self.problem
         bounds = bounds or self.default_bounds(problem)
-        if warm_start is not None and warm_start.statics.success:
-            lengths, statics = np.clip(warm_start.rod_lengths, bounds.length_lower, bounds.length_upper), warm_start.statics
-        else:
-            lengths, statics = np.clip(problem.rod_lengths, bounds.length_lower, bounds.length_upper), None
-        statics = self._forward(problem, lengths, statics)
-        if not statics.success:
-            return self._result(target, bounds, lengths, statics, False, 0, start,
-                                f"forward solve at the starting rod lengths failed: {statics.message}")
-        error = self._error(target, statics)
-        damping, iteration, stalled = 1e-6, 0, False
+        iterate = self._start(problem, bounds, warm_start)
+        if isinstance(iterate, StaticsResult):
+            return self._result(problem, target, bounds, iterate.rod_lengths, iterate, False, 0, start,
+                                f"forward solve at the starting rod lengths failed: {iterate.message}")
+        lengths, state = iterate
+        error = self._error(target, *self._tip_pose(state))
+        # Levenberg-Marquardt damping: a trajectory continues from the previous point's
+        damping = warm_start.damping if warm_start is not None else INITIAL_DAMPING
+        iteration, stalled, fresh_failures = 0, False, 0
         for iteration in range(1, max_iterations + 1):
-            if self._reached(target, statics):
+            if self._reached(target, *self._tip_pose(state)):
                 break
-            jacobian, forces, force_jacobian = self._linearisation(problem, target, statics)
+            # the stored LU of the last forward solve if it is close (exact again after a failed step)
+            reuse = self.reuse_within if fresh_failures == 0 else 0.0
+            jacobian, forces, force_jacobian = self._linearisation(problem, target, lengths, state, reuse)
             step = self._step(error, jacobian, lengths, forces, force_jacobian, bounds, damping)
             trial_lengths = np.clip(lengths + step, bounds.length_lower, bounds.length_upper)
-            trial = self._forward(problem, trial_lengths, statics)
-            trial_error = self._error(target, trial) if trial.success else np.full_like(error, np.inf)
-            if trial.success and np.linalg.norm(trial_error) < np.linalg.norm(error):
+            # from the linearised state: chord Newton's first step is the IFT predictor
+            trial_state, converged = self.forward.converge(problem.with_rod_lengths(trial_lengths), state)
+            trial_error = self._error(target, *self._tip_pose(trial_state)) if converged else np.full_like(
+                error, np.inf)
+            if converged and np.linalg.norm(trial_error) < np.linalg.norm(error):
                 gain = np.linalg.norm(error) - np.linalg.norm(trial_error)
-                lengths, statics, error = trial_lengths, trial, trial_error
-                damping = max(damping / 10.0, 1e-9)
+                lengths, state, error = trial_lengths, trial_state, trial_error
+                damping, fresh_failures = max(damping / 10.0, SMALLEST_DAMPING), 0
                 if gain <= 1e-12 * max(1.0, np.linalg.norm(error)) or np.abs(step).max() < 1e-12:
                     stalled = True
                     break
             else:
-                damping *= 10.0
+                # an approximate Jacobian may have caused it: the next one is exact, then damp
+                fresh_failures += 1
+                damping *= 10.0 if reuse == 0.0 else 1.0
                 if damping > 1e6:
                     stalled = True
                     break
-        reached = self._reached(target, statics)
+        # the one full result of this solve: the state is converged, so this only unpacks it
+        statics = self.forward.solve_from_state(problem.with_rod_lengths(lengths), state)
+        reached = statics.success and self._reached(target, statics.tip_position, statics.tip_rotation)
         converged = reached or stalled
         why = "target reached" if reached else ("closest pose found: no step within the bounds reduces the error"
                                                 if stalled else "iteration limit reached")
-        return self._result(target, bounds, lengths, statics, converged, iteration, start, why)
+        return self._result(problem, target, bounds, lengths, statics, converged, iteration, start, why, damping)
 
     # ------------------------------------------------------------------ internals
-    def _forward(self, problem: Problem, lengths: np.ndarray, previous: StaticsResult | None) -> StaticsResult:
-        return self.forward.solve(problem.with_rod_lengths(lengths), warm_start=previous)
+    def _start(self, problem: Problem, bounds: ActuationBounds,
+               warm_start: IKResult | None) -> tuple[np.ndarray, np.ndarray] | StaticsResult:
+        """Starting rod lengths and solved scaled state, or the failed forward result.
 
-    def _error(self, target: IKTarget, statics: StaticsResult) -> np.ndarray:
+        A warm start whose rod lengths lie within `bounds` and whose problem is
+        unchanged (the same NLP parameters) is used as it is, without a solve.
+        """
+        if warm_start is not None and warm_start.statics.success:
+            lengths = np.clip(warm_start.rod_lengths, bounds.length_lower, bounds.length_upper)
+            params = self.forward.parameter_values(problem.with_rod_lengths(lengths))
+            if np.array_equal(params, warm_start.parameters):
+                return lengths, warm_start.statics.solution
+            statics = self.forward.solve(problem.with_rod_lengths(lengths), warm_start=warm_start.statics)
+        else:
+            lengths = np.clip(problem.rod_lengths, bounds.length_lower, bounds.length_upper)
+            statics = self.forward.solve(problem.with_rod_lengths(lengths))
+        return (lengths, statics.solution) if statics.success else statics
+
+    def _tip_pose(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Tip position (3,) [m] and rotation (3, 3) of a scaled NLP state."""
+        nlp = self.forward.nlp
+        p_slice, q_slice = nlp.disk_pose_slices(nlp.topology.disk_count - 1)
+        return state[p_slice] * nlp.x_scale[p_slice], rotations(state[q_slice] * nlp.x_scale[q_slice])[:, :, 0]
+
+    def _error(self, target: IKTarget, position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
         """Weighted tip error [m]: position, then orientation times its weight (rotation vector)."""
-        position = target.position - statics.tip_position
+        offset = target.position - position
         if target.rotation is None:
-            return position
-        rotation = Rotation.from_matrix(target.rotation @ statics.tip_rotation.T).as_rotvec()
-        return np.concatenate([position, target.orientation_weight * rotation])
+            return offset
+        turn = Rotation.from_matrix(target.rotation @ rotation.T).as_rotvec()
+        return np.concatenate([offset, target.orientation_weight * turn])
 
-    def _reached(self, target: IKTarget, statics: StaticsResult) -> bool:
-        position, rotation = self._errors(target, statics)
-        return position <= self.position_tolerance and rotation <= self.orientation_tolerance
+    def _reached(self, target: IKTarget, position: np.ndarray, rotation: np.ndarray) -> bool:
+        distance, angle = self._errors(target, position, rotation)
+        return distance <= self.position_tolerance and angle <= self.orientation_tolerance
 
-    def _errors(self, target: IKTarget, statics: StaticsResult) -> tuple[float, float]:
-        position = float(np.linalg.norm(target.position - statics.tip_position))
+    def _errors(self, target: IKTarget, position: np.ndarray, rotation: np.ndarray) -> tuple[float, float]:
+        distance = float(np.linalg.norm(target.position - position))
         if target.rotation is None:
-            return position, 0.0
-        return position, float(np.linalg.norm(Rotation.from_matrix(target.rotation @ statics.tip_rotation.T)
-                                              .as_rotvec()))
+            return distance, 0.0
+        return distance, float(np.linalg.norm(Rotation.from_matrix(target.rotation @ rotation.T).as_rotvec()))
 
-    def _linearisation(self, problem: Problem, target: IKTarget,
-                       statics: StaticsResult) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _linearisation(self, problem: Problem, target: IKTarget, lengths: np.ndarray, state: np.ndarray,
+                       reuse_within: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Weighted tip Jacobian (rows, rods), rod base forces (rods,) [N] and their Jacobian (rods, rods).
+
+        dg/dx comes from the forward solver's stored factorisation if that was
+        made within `reuse_within` (scaled max norm) of `state`, else it is
+        factorised at `state`.
+        """
         nlp = self.forward.nlp
         slices = nlp.parameter_slices()
         columns = np.arange(slices["rod_lengths"].start, slices["rod_lengths"].stop)
-        solved = problem.with_rod_lengths(statics.rod_lengths)
-        dx = state_derivative(self.forward, solved, statics, columns)
-        twist = tip_twist(nlp, statics, dx)
+        params = self.forward.parameter_values(problem.with_rod_lengths(lengths))
+        dx = state_derivative_at(self.forward, state, params, columns, reuse_within)
+        twist = tip_twist(nlp, state, dx)
         rows = 3 if target.rotation is None else 6
         jacobian = twist[:rows].copy()
         if rows == 6:
             jacobian[3:] *= target.orientation_weight
-        params = self.forward.parameter_values(solved)
-        d_forces_dx, d_forces_dp = _force_jacobians(nlp)(statics.solution, params)
+        forces, d_forces_dx, d_forces_dp = _force_jacobians(nlp)(state, params)
         force_jacobian = np.asarray(d_forces_dx) @ dx + np.asarray(d_forces_dp)[:, columns]
-        forces = np.array([rod.base_axial_force for rod in statics.actuation_rods])
-        return jacobian, forces, force_jacobian
+        return jacobian, np.asarray(forces).ravel(), force_jacobian
 
     def _step(self, error: np.ndarray, jacobian: np.ndarray, lengths: np.ndarray, forces: np.ndarray,
               force_jacobian: np.ndarray, bounds: ActuationBounds, damping: float) -> np.ndarray:
@@ -339,11 +390,14 @@ class InverseSolver:
                 active.append(f"{name}.force.upper")
         return tuple(active)
 
-    def _result(self, target: IKTarget, bounds: ActuationBounds, lengths: np.ndarray, statics: StaticsResult,
-                converged: bool, iterations: int, start: float, why: str) -> IKResult:
-        position, rotation = self._errors(target, statics) if statics.success else (float("nan"), float("nan"))
-        reached = bool(statics.success and self._reached(target, statics))
+    def _result(self, problem: Problem, target: IKTarget, bounds: ActuationBounds, lengths: np.ndarray,
+                statics: StaticsResult, converged: bool, iterations: int, start: float, why: str,
+                damping: float = INITIAL_DAMPING) -> IKResult:
+        position, rotation = (self._errors(target, statics.tip_position, statics.tip_rotation) if statics.success
+                              else (float("nan"), float("nan")))
+        reached = bool(statics.success and self._reached(target, statics.tip_position, statics.tip_rotation))
         message = f"{why}; tip {1e3 * position:.4g} mm and {rotation:.3g} rad from the target"
         return IKResult(reached, bool(converged and statics.success), message, position, rotation, lengths.copy(),
                         self._active(lengths, statics, bounds) if statics.success else (), statics, iterations,
-                        time.perf_counter() - start)
+                        time.perf_counter() - start, self.forward.parameter_values(problem.with_rod_lengths(lengths)),
+                        min(damping, INITIAL_DAMPING))

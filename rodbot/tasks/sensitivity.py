@@ -18,7 +18,6 @@ from functools import lru_cache
 
 import casadi as ca
 import numpy as np
-import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from rodbot.description.problem import Problem
@@ -81,23 +80,43 @@ def state_derivative(solver: ForwardSolver, problem: Problem, result: StaticsRes
     """dx/dp for the parameter entries `columns` (scaled x), shape (n_x, len(columns))."""
     if not result.success:
         raise ValueError("result: sensitivities need a converged equilibrium")
-    params = solver.parameter_values(problem)
-    _, jac_x = solver.constraint_jacobian()(result.solution, params)
-    jac_p = parameter_jacobian(solver.nlp)(result.solution, params)
+    return state_derivative_at(solver, result.solution, solver.parameter_values(problem), columns)
+
+
+def state_derivative_at(solver: ForwardSolver, state: np.ndarray, params: np.ndarray,
+                        columns: np.ndarray, reuse_within: float = 0.0) -> np.ndarray:
+    """dx/dp of a solved scaled `state` at NLP parameters `params`, for the entries `columns` of p.
+
+    Returns shape (n_x, len(columns)). The factorisation of dg/dx is the
+    solver's (:meth:`ForwardSolver.factorise`, with `reuse_within`), so its
+    next warm solve from `state` reuses it.
+    """
+    jac_p = parameter_jacobian(solver.nlp)(state, params)
     rhs = np.asarray(ca.densify(jac_p[:, list(map(int, columns))]))
-    try:
-        lu = spla.splu(sp.csc_matrix(jac_x.sparse()), permc_spec="COLAMD")
-    except RuntimeError as error:
-        raise ValueError("result: the equilibrium is singular (a bifurcation or fold point)") from error
-    return -lu.solve(rhs)
+    return -equilibrium_factorisation(solver, state, params, reuse_within).solve(rhs)
 
 
-def tip_twist(nlp: StaticsNLP, result: StaticsResult, dx: np.ndarray) -> np.ndarray:
-    """Tip twist [dp; dtheta] (world frame) of scaled state changes `dx`, shape (6, m)."""
+def equilibrium_factorisation(solver: ForwardSolver, state: np.ndarray, params: np.ndarray,
+                              reuse_within: float = 0.0) -> spla.SuperLU:
+    """Sparse LU of dg/dx at a solved scaled `state`, shared with the solver's next warm solve.
+
+    Raises
+    ------
+    ValueError
+        If dg/dx is exactly singular (a bifurcation or fold point).
+    """
+    lu = solver.factorise(state, params, reuse_within)
+    if lu is None:
+        raise ValueError("result: the equilibrium is singular (a bifurcation or fold point)")
+    return lu
+
+
+def tip_twist(nlp: StaticsNLP, state: np.ndarray, dx: np.ndarray) -> np.ndarray:
+    """Tip twist [dp; dtheta] (world frame) of scaled state changes `dx` (n_x, m) at `state`, shape (6, m)."""
     tip = nlp.topology.disk_count - 1
     p_slice, q_slice = nlp.disk_pose_slices(tip)
     dp = nlp.x_scale[p_slice, None] * dx[p_slice]
-    q = result.solution[q_slice] * nlp.x_scale[q_slice]
+    q = state[q_slice] * nlp.x_scale[q_slice]
     return np.vstack([dp, rotation_increment(q, dx[q_slice])])
 
 
@@ -120,5 +139,5 @@ def tip_sensitivity(solver: ForwardSolver, result: StaticsResult, problem: Probl
     rods = np.arange(slices["rod_lengths"].start, slices["rod_lengths"].stop)
     wrench = slices["disk_wrenches"].start + 6 * tip + np.arange(6)
     dx = state_derivative(solver, problem, result, np.concatenate([rods, wrench]))
-    twist = tip_twist(nlp, result, dx)
+    twist = tip_twist(nlp, result.solution, dx)
     return TipSensitivity(jacobian=twist[:, :rods.size], compliance=twist[:, rods.size:])

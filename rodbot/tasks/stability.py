@@ -57,7 +57,7 @@ from rodbot.formulation.statics_nlp import StaticsNLP
 from rodbot.model.rod import MOMENT, QUATERNION
 from rodbot.results.result import StaticsResult
 from rodbot.tasks.forward import ForwardSolver
-from rodbot.tasks.sensitivity import parameter_jacobian, rotation_increment
+from rodbot.tasks.sensitivity import equilibrium_factorisation, parameter_jacobian, rotation_increment
 
 
 @dataclass(frozen=True)
@@ -173,12 +173,7 @@ def flexibility(solver: ForwardSolver, result: StaticsResult, problem: Problem |
                            nlp.topology.disk_count - 1)
     disks = sp.csc_matrix(jac_p[:, list(map(int, wrench_columns))].sparse()) @ sp.diags(wrench_scale)
     rhs = sp.hstack([moments, disks]).toarray()
-    _, jac_x = solver.constraint_jacobian()(result.solution, params)
-    try:
-        lu = spla.splu(sp.csc_matrix(jac_x.sparse()), permc_spec="COLAMD")
-    except RuntimeError as error:
-        raise ValueError("result: the equilibrium is singular (a bifurcation or fold point)") from error
-    dx = -lu.solve(rhs)
+    dx = -equilibrium_factorisation(solver, result.solution, params).solve(rhs)
     return _conjugate_displacements(nlp, probes, result.solution, dx)
 
 
