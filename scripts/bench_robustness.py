@@ -50,7 +50,8 @@ def cases(problem: Problem, betas: list[float], per_pair: int) -> list[tuple[str
 
 def collocation_column(problem: Problem, args: argparse.Namespace) -> Callable[[Problem], StaticsResult]:
     """Cold collocation solves (rodbot.tasks.forward), frictionless."""
-    return ForwardSolver(problem.with_friction(None), SolverOptions(verify=False)).solve
+    solver = ForwardSolver(problem.with_friction(None), SolverOptions(verify=False))
+    return lambda case: solver.solve(case.with_friction(None))
 
 
 def _with_friction(friction) -> Callable[[Problem, argparse.Namespace], Callable[[Problem], StaticsResult]]:
@@ -63,7 +64,8 @@ def _with_friction(friction) -> Callable[[Problem, argparse.Namespace], Callable
 
 def shooting_column(problem: Problem, args: argparse.Namespace) -> Callable[[Problem], StaticsResult]:
     """Cold shooting solves (the paper's method, rodbot.tasks.shooting), frictionless."""
-    return ShootingSolver(problem.with_friction(None), ShootingOptions(max_time=args.shooting_time_limit)).solve
+    solver = ShootingSolver(problem.with_friction(None), ShootingOptions(max_time=args.shooting_time_limit))
+    return lambda case: solver.solve(case.with_friction(None))
 
 
 COLUMNS = {
