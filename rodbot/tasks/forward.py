@@ -257,6 +257,18 @@ class ForwardSolver:
                            f"state in {steps} steps")
             else:
                 message = f"direct solve failed ({message}); continuation from the straight state failed too"
+        if not success and self.options.continuation and problem.friction is not None \
+                and problem.friction.coefficient > 0:
+            x_c, lam_c, reached, steps_mu, its = self._friction_continuation(problem, slip_references)
+            iterations += its
+            steps += steps_mu
+            coefficient = problem.friction.coefficient
+            if reached == coefficient:
+                x, lam, success, status = x_c, lam_c, True, "Solve_Succeeded"
+                message += (f"; converged by continuation in the friction coefficient from 0 in {steps_mu} steps")
+            else:
+                message += (f"; continuation in the friction coefficient from 0 reached {reached:.3g} of "
+                            f"{coefficient:.3g} only")
         if not success:
             message += _jamming_hint(problem)
         solve_time = time.perf_counter() - start
@@ -426,6 +438,37 @@ class ForwardSolver:
                 if halvings > 6:
                     return x, lam, False, steps, iterations
         return x, lam, True, steps, iterations
+
+    def _friction_continuation(self, problem: Problem, slip_references: np.ndarray
+                               ) -> tuple[np.ndarray, np.ndarray, float, int, int]:
+        """Raise the friction coefficient from 0 to the problem's, each step from the last solution.
+
+        Every step solves the same equations as the target but for the
+        coefficient, from the same slip reference, so its end is a solution
+        of the problem itself. Returns (x, lam, the largest coefficient
+        solved, steps, iterations); the largest coefficient short of the
+        target is where the branch of solutions ends (the rods jam) or where
+        the steps got too small.
+        """
+        target = problem.friction.coefficient
+        frictionless = problem.with_friction(replace(problem.friction, coefficient=0.0))
+        start = self._converge(constant_curvature_guess(self.nlp, problem.rod_lengths),
+                               self._parameters(frictionless, 1.0, slip_references), newton_first=False)
+        if not start.success:
+            return start.x, start.lam, float("nan"), 1, start.iterations
+        x, lam, reached, step, steps, iterations, halvings = start.x, start.lam, 0.0, target / 4, 1, \
+            start.iterations, 0
+        while reached < target and halvings <= 6:
+            trial = min(target, reached + step)
+            stage = problem.with_friction(replace(problem.friction, coefficient=trial))
+            attempt = self._converge(x, self._parameters(stage, 1.0, slip_references), newton_first=True)
+            iterations += attempt.iterations
+            steps += 1
+            if attempt.success:
+                x, lam, reached, step = attempt.x, attempt.lam, trial, step * 1.5
+            else:
+                step, halvings = step / 2, halvings + 1
+        return x, lam, reached, steps, iterations
 
     def _result(self, problem: Problem, x: np.ndarray, lam: np.ndarray, params: np.ndarray, success: bool,
                 status: str, message: str, iterations: int, solve_time: float, steps: int) -> StaticsResult:
