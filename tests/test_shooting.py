@@ -4,9 +4,10 @@ Two independent discretisations of the same model must give the same disks: shoo
 integrates every segment with solve_ivp at rtol 1e-10, collocation solves one NLP.
 
 On the paper's robot (4 disks per module) shooting (the default ``variant="reset"``, reset at
-every disk) converges by continuation from the straight state in 30-60 s per case, so two of
-the eight cases (Conf1 loaded, Conf2 unloaded) always run and the other six only with
-``RODBOT_SLOW=1``. The paper's single-shooting equations (``variant="single"``) are checked
+every disk) converges by continuation from the straight state in 30-60 s per case; all eight
+cases of the issue (Conf1-Conf4, unloaded and with 100 g and gravity) run, about 6-10 minutes
+in all, well inside CI's budget. ``RODBOT_QUICK=1`` runs only two of them (Conf1 loaded, Conf2
+unloaded) for a fast local check. The paper's single-shooting equations (``variant="single"``) are checked
 on the 4- and 8-disk robots: their residual at the collocation solution is small, so both
 solvers describe the same model with the same signs.
 """
@@ -57,7 +58,7 @@ def test_single_module() -> None:
     np.testing.assert_allclose(forces, [rod.base_axial_force for rod in collocation.rods], atol=1e-3)
 
 
-SLOW = pytest.mark.skipif(not os.environ.get("RODBOT_SLOW"), reason="30-60 s each; set RODBOT_SLOW=1")
+SLOW = pytest.mark.skipif(bool(os.environ.get("RODBOT_QUICK")), reason="30-60 s each; skipped with RODBOT_QUICK=1")
 PAPER_CASES = [pytest.param(name, mass, marks=() if (name, mass) in {("Conf1", 0.1), ("Conf2", 0.0)} else SLOW,
                             id=f"{name}-{int(1000 * mass)}g")
                for name in ("Conf1", "Conf2", "Conf3", "Conf4") for mass in (0.0, 0.1)]
