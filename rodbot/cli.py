@@ -166,7 +166,8 @@ def build_parser() -> argparse.ArgumentParser:
     solve.set_defaults(run=_solve)
     inverse = commands.add_parser("ik", help="inverse kinematics: rod lengths for a tip target")
     inverse.add_argument("problem", help="TOML problem file (loads, gravity; its actuation is the start)")
-    inverse.add_argument("--target", required=True, metavar="X,Y,Z", help="tip position [m]")
+    inverse.add_argument("--target", required=True, metavar="X,Y,Z",
+                         help="tip position [m]; write --target=-0.2,0,0.4 when it starts with a minus")
     inverse.add_argument("--orientation", metavar="RX,RY,RZ", help="tip orientation as a rotation vector [rad]")
     inverse.add_argument("--stroke", type=float, metavar="M", help="each rod within +-M of its straight length")
     inverse.add_argument("--force-limit", type=float, metavar="N", help="|rod base force| <= N")
