@@ -83,17 +83,16 @@ def friction_start(nlp: StaticsNLP, x: np.ndarray, p: np.ndarray) -> np.ndarray:
     if not nlp.friction_crossings:
         return x
     x = np.array(x, dtype=float)
-    blocks = nlp.variable_blocks()
     relaxation = float(p[nlp.parameter_slices()["relaxation"]][0]) / SLIP_SCALE  # = eps^2, scaled
-    slips = np.asarray(nlp.outputs(x=x, p=p)["friction"]).reshape(4, -1)[2] / SLIP_SCALE
-    for crossing, slip in zip(nlp.friction_crossings, slips):
-        rod = nlp.topology.rods[crossing.rod]
-        name = f"{rod.name}.disk{crossing.disk}"
-        where = [blocks[f"{name}.{part}"] for part in ("friction_sign", "slip_ahead", "slip_back")]
-        sign, ahead, back = (float(x[w][0]) for w in where)
-        if np.allclose([ahead * (1 - sign), back * (1 + sign)], relaxation, rtol=1e-3) and abs(sign) < 1:
-            continue
-        # ahead - back = slip with ahead (1 - s) = back (1 + s) = eps^2 gives slip (1 - s^2) = 2 eps^2 s
-        sign = slip / (relaxation + np.sqrt(relaxation**2 + slip**2))
-        x[where[0]], x[where[1]], x[where[2]] = sign, relaxation / (1.0 - sign), relaxation / (1.0 + sign)
+    where_sign, where_ahead, where_back = nlp.friction_unknowns
+    sign, ahead, back = x[where_sign], x[where_ahead], x[where_back]
+    valid = (np.isclose(ahead * (1 - sign), relaxation, rtol=1e-3)
+             & np.isclose(back * (1 + sign), relaxation, rtol=1e-3) & (np.abs(sign) < 1))
+    slip = np.asarray(nlp.slips(x, p)).ravel() / SLIP_SCALE
+    # ahead - back = slip with ahead (1 - s) = back (1 + s) = eps^2 gives slip (1 - s^2) = 2 eps^2 s
+    consistent = slip / (relaxation + np.sqrt(relaxation**2 + slip**2))
+    sign = np.where(valid, sign, consistent)
+    x[where_sign] = sign
+    x[where_ahead] = np.where(valid, ahead, relaxation / (1.0 - sign))
+    x[where_back] = np.where(valid, back, relaxation / (1.0 + sign))
     return x

@@ -130,6 +130,11 @@ class StaticsNLP:
         clamping force and the slip reference, and the relaxation length.
     g : casadi.SX
         Scaled equality constraints, shape (n_x, 1) (the system is square).
+    friction_unknowns : numpy.ndarray
+        Indices in :attr:`x` of the friction law's sign, slip ahead and slip
+        back, shape (3, len(friction_crossings)).
+    slips : casadi.Function
+        (x, p) -> slip of every friction crossing [m], shape (len(friction_crossings), 1).
     outputs : casadi.Function
         (x, p) -> physical quantities used to assemble results
         (element nodes, segment forces and lengths, crossing reactions, and per
@@ -143,6 +148,7 @@ class StaticsNLP:
         self.friction = friction
         self.friction_crossings: list[FrictionCrossing] = []
         self._friction_outputs: list[ca.SX] = []
+        self._friction_unknowns: list[list[int]] = []  # per crossing: x indices of sign, ahead, back
         self.scheme: CollocationScheme = gauss_legendre(degree)
         self.scales = Scales.of(topology)
         self._vars = _Variables()
@@ -247,6 +253,10 @@ class StaticsNLP:
         if self.g.numel() != self.x.numel():
             raise AssertionError(f"statics NLP is not square: {self.x.numel()} variables, "
                                  f"{self.g.numel()} equations")
+        # the relaxed law's unknowns and the slips, for starting points (initial_guess.friction_start)
+        self.friction_unknowns = np.array(self._friction_unknowns, dtype=int).reshape(-1, 3).T
+        self.slips = ca.Function("slips", [self.x, self.p],
+                                 [ca.vertcat(ca.SX(0, 1), *(out[2] for out in self._friction_outputs))])
         self.outputs = ca.Function(
             "outputs", [self.x, self.p],
             [ca.horzcat(*self._element_nodes), ca.horzcat(*self._segment_force),
@@ -394,6 +404,8 @@ class StaticsNLP:
         sign = self._vars.new(f"{name}.friction_sign", 1.0, 1)
         ahead = self._vars.new(f"{name}.slip_ahead", SLIP_SCALE, 1)
         back = self._vars.new(f"{name}.slip_back", SLIP_SCALE, 1)
+        self._friction_unknowns.append([self._vars.offsets[f"{name}.{part}"].start
+                                        for part in ("friction_sign", "slip_ahead", "slip_back")])
         relaxation = self.p_relaxation[0] / SLIP_SCALE  # in scaled units: ahead (1 - s) = relaxation
         self._equation(f"{name}.friction", friction + self.p_friction_coefficients[c] * normal_force * sign,
                        scales.force)

@@ -355,14 +355,7 @@ class ForwardSolver:
         x0 = friction_start(self.nlp, x0, params)
         if not self.nlp.friction_crossings:
             return self._single(x0, params, newton_first)
-        if newton_first:
-            outcome = self._newton.solve(x0, params)
-            attempt = _Attempt(outcome.x, np.zeros(self.nlp.variable_count), outcome.converged, outcome.iterations,
-                               "Newton_Converged", f"warm start: chord Newton, {outcome.iterations} iterations, "
-                               f"{outcome.factorisations} factorisations" + ("" if outcome.converged else
-                                                                             " did not converge"))
-        else:
-            attempt = self._single(x0, params, newton_first=False)
+        attempt = self._newton_attempt(x0, params) if newton_first else self._single(x0, params, False)
         if attempt.success:
             return attempt
         x, iterations, notes = x0, attempt.iterations, [attempt.message]
@@ -390,19 +383,25 @@ class ForwardSolver:
                 levels.append(level)
         return levels
 
+    def _newton_attempt(self, x0: np.ndarray, params: np.ndarray) -> "_Attempt":
+        """Chord Newton alone from `x0`."""
+        outcome = self._newton.solve(x0, params)
+        message = f"warm start: chord Newton, {outcome.iterations} iterations, {outcome.factorisations} factorisations"
+        if not outcome.converged:
+            message += f" did not converge (residual {outcome.residual:.1e})"
+        # with a zero objective the multipliers of the square system are zero
+        return _Attempt(outcome.x, np.zeros(self.nlp.variable_count), outcome.converged, outcome.iterations,
+                        "Newton_Converged", message)
+
     def _single(self, x0: np.ndarray, params: np.ndarray, newton_first: bool) -> "_Attempt":
         """One solve at fixed parameters: chord Newton (if asked), Ipopt if that fails."""
-        lam0 = np.zeros(self.nlp.variable_count)  # with a zero objective the multipliers are zero
         message, newton_iterations = "", 0
         if newton_first:
-            outcome = self._newton.solve(x0, params)
-            message = (f"warm start: chord Newton, {outcome.iterations} iterations, "
-                       f"{outcome.factorisations} factorisations")
-            if outcome.converged:
-                return _Attempt(outcome.x, lam0, True, outcome.iterations, "Newton_Converged", message)
-            message += f" did not converge (residual {outcome.residual:.1e}); Ipopt from the warm start: "
-            newton_iterations = outcome.iterations
-        x, lam, stats = self._run(x0, lam0, params)
+            newton = self._newton_attempt(x0, params)
+            if newton.success:
+                return newton
+            message, newton_iterations = newton.message + "; Ipopt from the warm start: ", newton.iterations
+        x, lam, stats = self._run(x0, np.zeros(self.nlp.variable_count), params)
         return _Attempt(x, lam, bool(stats["success"]), newton_iterations + int(stats["iter_count"]),
                         str(stats["return_status"]), message + f"Ipopt: {stats['return_status']}")
 
