@@ -17,7 +17,7 @@ from rodbot.description.errors import ProblemError
 from rodbot.description.problem import STANDARD_GRAVITY, DiskLoad, Discretization, Friction, Problem
 from rodbot.description.robot import (ActuationRods, Material, Module, Robot, RodSection, holes_on_circle,
                                       paper_hole_angles)
-from rodbot.model.constant_curvature import configuration_to_rod_lengths
+from rodbot.description.configuration import configuration_to_rod_lengths
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -3,26 +3,9 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
-
-import casadi as ca
 import numpy as np
 
 from rodbot.formulation.statics_nlp import StaticsNLP
-from rodbot.model.rod import quaternion_to_matrix
-
-
-@lru_cache(maxsize=None)
-def _rotation_function() -> ca.Function:
-    q = ca.SX.sym("q", 4)
-    return ca.Function("rotation", [q], [ca.vec(quaternion_to_matrix(q / ca.norm_2(q)))])
-
-
-def rotations(quaternions: np.ndarray) -> np.ndarray:
-    """Rotation matrices of quaternions (normalised first), (4, n) -> (3, 3, n)."""
-    quaternions = np.atleast_2d(np.asarray(quaternions, dtype=float).T).T
-    flat = np.asarray(_rotation_function().map(quaternions.shape[1])(quaternions))
-    return flat.reshape(3, 3, -1, order="F")
 
 
 @dataclass(frozen=True)

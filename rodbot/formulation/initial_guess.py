@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from rodbot.formulation.statics_nlp import SLIP_SCALE, StaticsNLP
-from rodbot.model.constant_curvature import (ConstantCurvatureShape, matrix_to_quaternion,
-                                             rod_lengths_to_configuration)
+from rodbot.model.constant_curvature import ConstantCurvatureShape, rod_lengths_to_configuration
+from rodbot.model.quaternion import matrix_to_quaternion
 
 
 def constant_curvature_guess(nlp: StaticsNLP, rod_lengths: np.ndarray) -> np.ndarray:

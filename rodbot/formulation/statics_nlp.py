@@ -22,32 +22,11 @@ import casadi as ca
 import numpy as np
 
 from rodbot.formulation.collocation import CollocationScheme, gauss_legendre
-from rodbot.model.rod import (MOMENT, POSITION, QUATERNION, STATE_SIZE, quaternion_axis,
-                              quaternion_conjugate, quaternion_product, quaternion_to_matrix, rod_rhs,
-                              twist_quaternion)
+from rodbot.model.quaternion import (quaternion_axis, quaternion_conjugate, quaternion_product,
+                                     quaternion_to_matrix, twist_quaternion)
+from rodbot.model.rod import MOMENT, POSITION, QUATERNION, STATE_SIZE, rod_rhs
+from rodbot.model.scales import Scales
 from rodbot.model.topology import RodPath, Topology
-
-
-@dataclass(frozen=True)
-class Scales:
-    """Characteristic length [m], force [N] and moment [N m] of a robot."""
-
-    length: float
-    force: float
-
-    @property
-    def moment(self) -> float:
-        return self.force * self.length
-
-    @classmethod
-    def of(cls, topology: Topology) -> "Scales":
-        length = topology.robot.length
-        stiffness = max(rod.section.bending_stiffness[0] for rod in topology.rods)
-        return cls(length, stiffness / length**2)
-
-    def state(self) -> np.ndarray:
-        """Scale of every entry of a rod state [p, q, m], shape (10,)."""
-        return np.concatenate([np.full(3, self.length), np.ones(4), np.full(3, self.moment)])
 
 
 @dataclass

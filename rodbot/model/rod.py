@@ -17,42 +17,12 @@ from functools import lru_cache
 
 import casadi as ca
 
+from rodbot.model.quaternion import quaternion_product, quaternion_to_matrix
+
 STATE_SIZE = 10
 POSITION = slice(0, 3)
 QUATERNION = slice(3, 7)
 MOMENT = slice(7, 10)
-
-
-def quaternion_product(a: ca.SX, b: ca.SX) -> ca.SX:
-    """Hamilton product a * b of quaternions (w, x, y, z)."""
-    aw, av = a[0], a[1:4]
-    bw, bv = b[0], b[1:4]
-    return ca.vertcat(aw * bw - ca.dot(av, bv), aw * bv + bw * av + ca.cross(av, bv))
-
-
-def quaternion_conjugate(q: ca.SX) -> ca.SX:
-    """Conjugate (inverse for unit q) of the quaternion q."""
-    return ca.vertcat(q[0], -q[1:4])
-
-
-def quaternion_to_matrix(q: ca.SX) -> ca.SX:
-    """Rotation matrix of the unit quaternion q, shape (3, 3)."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    return ca.vertcat(
-        ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
-        ca.horzcat(2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
-        ca.horzcat(2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
-    )
-
-
-def quaternion_axis(q: ca.SX, axis: int) -> ca.SX:
-    """Column `axis` of the rotation matrix of q (a body axis in the world frame)."""
-    return quaternion_to_matrix(q)[:, axis]
-
-
-def twist_quaternion(angle: ca.SX) -> ca.SX:
-    """Quaternion of a rotation by `angle` [rad] about the body z axis."""
-    return ca.vertcat(ca.cos(angle / 2), 0, 0, ca.sin(angle / 2))
 
 
 @lru_cache(maxsize=None)

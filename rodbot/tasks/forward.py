@@ -21,7 +21,8 @@ import scipy.sparse.linalg as spla
 
 from rodbot.description.problem import Problem
 from rodbot.formulation.chord_newton import ChordNewton
-from rodbot.formulation.extraction import NlpValues, dense_segment, evaluate, rotations
+from rodbot.formulation.extraction import NlpValues, dense_segment, evaluate
+from rodbot.model.quaternion import rotations
 from rodbot.formulation.initial_guess import constant_curvature_guess, friction_start
 from rodbot.formulation.statics_nlp import StaticsNLP
 from rodbot.model.constant_curvature import rod_lengths_to_configuration

@@ -44,7 +44,7 @@ from rodbot.description.problem import Problem
 from rodbot.formulation.statics_nlp import StaticsNLP
 from rodbot.results.result import StaticsResult
 from rodbot.tasks.forward import ForwardSolver, SolverOptions
-from rodbot.formulation.extraction import rotations
+from rodbot.model.quaternion import rotations
 from rodbot.tasks.sensitivity import state_derivative_at, tip_twist
 
 LENGTH_SCALE = 1e-3  # m

@@ -101,11 +101,11 @@ from scipy.optimize import root
 
 from rodbot.description.errors import ProblemError
 from rodbot.description.problem import Problem
-from rodbot.formulation.statics_nlp import Scales
-from rodbot.model.constant_curvature import (ConstantCurvatureShape, matrix_to_quaternion,
-                                             rod_lengths_to_configuration)
-from rodbot.model.rod import (STATE_SIZE, quaternion_conjugate, quaternion_product, quaternion_to_matrix,
-                              rod_rhs, twist_quaternion)
+from rodbot.model.constant_curvature import ConstantCurvatureShape, rod_lengths_to_configuration
+from rodbot.model.quaternion import (matrix_to_quaternion, quaternion_conjugate, quaternion_product,
+                                     quaternion_to_matrix, rotations, twist_quaternion)
+from rodbot.model.rod import STATE_SIZE, rod_rhs
+from rodbot.model.scales import Scales
 from rodbot.model.topology import Topology, build_topology
 from rodbot.results.result import RodResult, StaticsResult
 
@@ -956,7 +956,7 @@ class ShootingSolver:
                 states.append(ys[:, take])
                 forces.append(fs[:, take])
             state = np.hstack(states)
-            rotation = _rotations(state[3:7])
+            rotation = rotations(state[3:7])
             crossing = out["crossings"][r]
             reaction_f = np.zeros((3, len(rod.disks)))
             reaction_m = np.zeros((3, len(rod.disks)))
@@ -1017,14 +1017,3 @@ def _chain(jacobian: np.ndarray, derivatives: list[np.ndarray]) -> np.ndarray:
         out = out + jacobian[:, offset:offset + rows] @ d
         offset += rows
     return out
-
-
-def _rotations(quaternions: np.ndarray) -> np.ndarray:
-    """Rotation matrices of (normalised) quaternions, (4, n) -> (3, 3, n)."""
-    q = quaternions / np.linalg.norm(quaternions, axis=0)
-    w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
