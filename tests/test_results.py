@@ -18,7 +18,7 @@ def test_a_solve_that_did_not_converge_says_so() -> None:
     problem = configured(paper_problem(4), PAPER_CONFIGURATIONS["Conf2"], tip_mass=0.3)
     result = ForwardSolver(problem, SolverOptions(max_iterations=1, continuation=False)).solve()
     assert not result.success
-    assert result.status == "Maximum_Iterations_Exceeded"
+    assert result.status == "iteration_limit"
     assert "Maximum_Iterations_Exceeded" in result.message
     assert result.max_residual > 1e-6
     assert "FAILED" in result.summary()
@@ -43,12 +43,13 @@ def test_warm_start_reaches_the_same_equilibrium() -> None:
     heavier = configured(solver.problem, PAPER_CONFIGURATIONS["Conf1"], tip_mass=0.11)
     cold, warm = solver.solve(heavier), solver.solve(heavier, warm_start=first)
     assert cold.success and warm.success
-    assert warm.status == "Newton_Converged" and cold.status == "Solve_Succeeded"
+    assert warm.status == cold.status == "converged"
+    assert "chord Newton" in warm.message and "Ipopt: Solve_Succeeded" in cold.message
     assert warm.max_residual <= solver.options.tolerance
     np.testing.assert_allclose(warm.disk_positions, cold.disk_positions, atol=1e-9)
     # and Ipopt from the same warm start agrees, in no more iterations than cold
     ipopt = ForwardSolver(problem, SolverOptions(warm_newton=False)).solve(heavier, warm_start=first)
-    assert ipopt.status == "Solve_Succeeded" and ipopt.iterations <= cold.iterations
+    assert ipopt.status == "converged" and ipopt.iterations <= cold.iterations
     np.testing.assert_allclose(ipopt.disk_positions, warm.disk_positions, atol=1e-9)
 
 
@@ -61,7 +62,7 @@ def test_warm_start_falls_back_to_ipopt_when_newton_cannot_converge() -> None:
     reference = solver.solve(far)
     assert result.success and reference.success
     np.testing.assert_allclose(result.tip_position, reference.tip_position, atol=1e-8)
-    if result.status != "Newton_Converged":
+    if "chord Newton" not in result.message:
         assert "Ipopt" in result.message
 
 

@@ -219,6 +219,40 @@ class Problem:
         """The same problem with other friction (None: frictionless)."""
         return replace(self, friction=friction)
 
+    def ramped(self, fraction: float) -> "Problem":
+        """The problem a `fraction` (0..1) of the way from the straight, unloaded robot.
+
+        Rod lengths move linearly from the straight lengths, and gravity and
+        every load are scaled by `fraction`: the path that continuation
+        follows when a direct solve fails.
+        """
+        reference = self.robot.reference_rod_lengths()
+        loads = tuple(replace(load, force=fraction * load.force, moment=fraction * load.moment) for load in self.loads)
+        return replace(self, rod_lengths=reference + fraction * (self.rod_lengths - reference),
+                       gravity=fraction * self.gravity, loads=loads)
+
+    def same_model(self, other: "Problem") -> bool:
+        """Whether `other` has this problem's robot, strain model, discretisation and friction on/off.
+
+        Those define the equations a solver is built for; actuation, loads,
+        gravity and friction values may differ between solves of one solver.
+        """
+        same_robot = other.robot is self.robot or repr(other.robot) == repr(self.robot)
+        return (same_robot and other.strain_model == self.strain_model
+                and other.discretization == self.discretization
+                and (other.friction is None) == (self.friction is None))
+
+    def require_same_model(self, other: "Problem") -> "Problem":
+        """`other`, if a solver built for this problem can solve it; else a ProblemError saying why."""
+        if (other.friction is None) != (self.friction is None):
+            raise ProblemError("problem.friction", "this solver was built " + ("without" if self.friction is None
+                               else "with") + " friction; build a new solver for it (a coefficient of 0 "
+                               "turns friction off without a rebuild)")
+        if not self.same_model(other):
+            raise ProblemError("problem", "this solver was built for another robot, strain model or "
+                               "discretisation; build a new solver for it")
+        return other
+
 
 def check_rod_lengths(robot: Robot, lengths: np.ndarray) -> None:
     """Reject rod lengths no deformed shape can reach.

@@ -21,19 +21,19 @@ def constant_curvature_guess(nlp: StaticsNLP, rod_lengths: np.ndarray) -> np.nda
     robot = topology.robot
     shape = ConstantCurvatureShape(robot, rod_lengths_to_configuration(robot, rod_lengths))
     arc = robot.disk_arc_lengths()
-    blocks = nlp.variable_blocks()
     x = np.zeros(nlp.variable_count)
 
-    def put(name: str, value: np.ndarray) -> None:
-        if name in blocks:
-            x[blocks[name]] = np.ravel(value)
+    def put(key: tuple, value: np.ndarray | float) -> None:
+        where = nlp.variables.get(key)
+        if where is not None:  # e.g. an element's start node exists for e >= 1 only
+            x[where] = np.ravel(value)
 
     for d in range(1, topology.disk_count):
         position, rotation = shape.pose(arc[d])
-        put(f"disk{d}.p", position)
-        put(f"disk{d}.q", matrix_to_quaternion(rotation))
+        put(("disk_position", d), position)
+        put(("disk_quaternion", d), matrix_to_quaternion(rotation))
 
-    for rod in topology.rods:
+    for r, rod in enumerate(topology.rods):
         stiffness = rod.section.bending_stiffness
 
         def rod_state(k: int, tau: float) -> np.ndarray:
@@ -55,14 +55,14 @@ def constant_curvature_guess(nlp: StaticsNLP, rod_lengths: np.ndarray) -> np.nda
             assert rod.actuation_index is not None
             lengths *= rod_lengths[rod.actuation_index] / lengths.sum()
             for k, value in enumerate(np.cumsum(lengths)[:-1]):
-                put(f"{rod.name}.seg{k + 1}.s0", value)
+                put(("crossing_arc", r, k + 1), value)
         for k in range(rod.segment_count):
             start = rod_state(k, 0.0)
-            put(f"{rod.name}.seg{k}.m", start[7:])
+            put(("crossing_moment", r, k), start[7:])
             elements = rod.elements[k]
             for e in range(elements):
-                for j, node in enumerate(nlp.scheme.nodes):  # x0 exists for e >= 1 only
-                    put(f"{rod.name}.seg{k}.el{e}.x{j}", rod_state(k, (e + node) / elements))
+                for j, node in enumerate(nlp.scheme.nodes):
+                    put(("node", r, k, e, j), rod_state(k, (e + node) / elements))
     return x / nlp.x_scale
 
 
@@ -83,7 +83,7 @@ def friction_start(nlp: StaticsNLP, x: np.ndarray, p: np.ndarray) -> np.ndarray:
     if not nlp.friction_crossings:
         return x
     x = np.array(x, dtype=float)
-    relaxation = float(p[nlp.parameter_slices()["relaxation"]][0]) / SLIP_SCALE  # = eps^2, scaled
+    relaxation = float(p[nlp.parameters.index("relaxation")][0]) / SLIP_SCALE  # = eps^2, scaled
     where_sign, where_ahead, where_back = nlp.friction_unknowns
     sign, ahead, back = x[where_sign], x[where_ahead], x[where_back]
     valid = (np.isclose(ahead * (1 - sign), relaxation, rtol=1e-3)

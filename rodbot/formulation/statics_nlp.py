@@ -16,37 +16,20 @@ moment balances by F L).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Literal
 
 import casadi as ca
 import numpy as np
 
 from rodbot.formulation.collocation import CollocationScheme, gauss_legendre
+from rodbot.formulation.symbols import Block, ParameterRegistry, VariableRegistry
 from rodbot.model.quaternion import (quaternion_axis, quaternion_conjugate, quaternion_product,
                                      quaternion_to_matrix, twist_quaternion)
 from rodbot.model.rod import MOMENT, POSITION, QUATERNION, STATE_SIZE, rod_rhs
 from rodbot.model.scales import Scales
 from rodbot.model.topology import RodPath, Topology
-
-
-@dataclass
-class _Variables:
-    """The one place that creates decision variables; records where each block lives."""
-
-    symbols: list[ca.SX] = field(default_factory=list)
-    scales: list[np.ndarray] = field(default_factory=list)
-    offsets: dict[str, slice] = field(default_factory=dict)
-    size: int = 0
-
-    def new(self, name: str, scale: np.ndarray | float, rows: int) -> ca.SX:
-        """A block of `rows` variables in physical units (scaled symbol times `scale`)."""
-        symbol = ca.SX.sym(name, rows)
-        scale = np.broadcast_to(np.asarray(scale, dtype=float), (rows,)).copy()
-        self.symbols.append(symbol)
-        self.scales.append(scale)
-        self.offsets[name] = slice(self.size, self.size + rows)
-        self.size += rows
-        return symbol * ca.DM(scale)
 
 
 @dataclass(frozen=True)
@@ -77,6 +60,21 @@ def fischer_burmeister(a: ca.SX, b: ca.SX, relaxation: ca.SX) -> ca.SX:
     return a + b - ca.sqrt(a**2 + b**2 + 2 * relaxation)
 
 
+EquationKind = Literal["unit_quaternion", "force_balance", "moment_balance", "start_torsion", "position",
+                       "orientation", "axial_force", "axial_moment", "friction", "slip", "slip_ahead", "slip_back",
+                       "continuity", "collocation"]
+
+
+@dataclass(frozen=True)
+class EquationBlock:
+    """A block of the scaled equations: its readable name, kind, structured key and rows of g."""
+
+    name: str
+    kind: EquationKind
+    key: tuple
+    rows: slice
+
+
 @dataclass(frozen=True)
 class RodCrossing:
     """A rod at a disk: the index into the crossing table of the NLP outputs."""
@@ -101,12 +99,22 @@ class StaticsNLP:
 
     Attributes
     ----------
+    variables : VariableRegistry
+        The decision-variable blocks, looked up by key: ``("disk_position", d)``,
+        ``("disk_quaternion", d)``, ``("segment_force", rod, k)``,
+        ``("crossing_moment", rod, k)``, ``("twist", rod, k)``,
+        ``("crossing_arc", rod, k)``, ``("node", rod, k, e, j)`` and, per
+        friction crossing c, ``("friction_sign", c)``, ``("slip_ahead", c)``,
+        ``("slip_back", c)``.
+    parameters : ParameterRegistry
+        The parameter blocks (SI): ``rod_lengths``, ``gravity``,
+        ``disk_wrenches`` (6, disks), ``disk_masses`` and, per friction
+        crossing, ``friction_coefficients``, ``clamping_forces``,
+        ``contact_factors``, ``slip_references``, and ``relaxation`` (1).
     x : casadi.SX
         Scaled decision variables, shape (n_x, 1).
     p : casadi.SX
-        Parameters (SI): rod lengths, gravity, disk wrenches, disk masses and,
-        with friction, per friction crossing the coefficient, the rope's
-        clamping force and the slip reference, and the relaxation length.
+        All parameters, flat, in the registry's order.
     g : casadi.SX
         Scaled equality constraints, shape (n_x, 1) (the system is square).
     friction_unknowns : numpy.ndarray
@@ -130,9 +138,11 @@ class StaticsNLP:
         self._friction_unknowns: list[list[int]] = []  # per crossing: x indices of sign, ahead, back
         self.scheme: CollocationScheme = gauss_legendre(degree)
         self.scales = Scales.of(topology)
-        self._vars = _Variables()
+        self.variables = VariableRegistry()
+        self.parameters = ParameterRegistry()
         self._equations: list[ca.SX] = []
-        self._equation_blocks: list[tuple[str, int, int]] = []
+        self._equation_rows = 0
+        self.equations: list[EquationBlock] = []
         self.elements: list[ElementNodes] = []
         self.crossings: list[RodCrossing] = []
         self._element_nodes: list[ca.SX] = []
@@ -146,53 +156,28 @@ class StaticsNLP:
 
     # ------------------------------------------------------------------ parameters
     def _build_parameters(self) -> None:
-        robot = self.topology.robot
+        robot, parameters = self.topology.robot, self.parameters
         disks = self.topology.disk_count
-        self.p_rod_lengths = ca.SX.sym("rod_lengths", robot.rod_count)
-        self.p_gravity = ca.SX.sym("gravity", 3)
-        self.p_wrenches = ca.SX.sym("disk_wrenches", 6, disks)
-        self.p_disk_masses = ca.SX.sym("disk_masses", disks)
+        self.p_rod_lengths = parameters.new("rod_lengths", robot.rod_count)
+        self.p_gravity = parameters.new("gravity", 3)
+        self.p_wrenches = parameters.new("disk_wrenches", 6, disks)
+        self.p_disk_masses = parameters.new("disk_masses", disks)
         crossings = sum(rod.segment_count - 1 for rod in self.topology.rods if rod.sliding) if self.friction else 0
-        self.p_friction_coefficients = ca.SX.sym("friction_coefficients", crossings)
-        self.p_clamping_forces = ca.SX.sym("clamping_forces", crossings)
-        self.p_contact_factors = ca.SX.sym("contact_factors", crossings)
-        self.p_slip_references = ca.SX.sym("slip_references", crossings)
-        self.p_relaxation = ca.SX.sym("relaxation", 1 if self.friction else 0)
-        self.p = ca.vertcat(self.p_rod_lengths, self.p_gravity, ca.vec(self.p_wrenches), self.p_disk_masses,
-                            self.p_friction_coefficients, self.p_clamping_forces, self.p_contact_factors,
-                            self.p_slip_references,
-                            self.p_relaxation)
-
-    def parameter_vector(self, rod_lengths: np.ndarray, gravity: np.ndarray, disk_wrenches: np.ndarray,
-                         disk_masses: np.ndarray, friction_coefficients: np.ndarray | None = None,
-                         clamping_forces: np.ndarray | None = None, contact_factors: np.ndarray | None = None,
-                         slip_references: np.ndarray | None = None, relaxation: float | None = None) -> np.ndarray:
-        """Pack parameter values in the order of :attr:`p` (column-major wrenches).
-
-        The friction entries (one per :attr:`friction_crossings`: coefficient,
-        rope clamping force [N], weight of the contact reaction in the normal
-        force (1 or 0), slip reference [m]; and the relaxation length [m]) are
-        needed exactly when the NLP has friction.
-        """
-        parts = [np.ravel(rod_lengths), np.ravel(gravity), np.ravel(disk_wrenches, order="F"), np.ravel(disk_masses)]
-        if self.friction:
-            if relaxation is None:
-                raise ValueError("this NLP has friction: give friction_coefficients, clamping_forces, "
-                                 "slip_references and relaxation")
-            parts += [np.ravel(friction_coefficients), np.ravel(clamping_forces), np.ravel(contact_factors),
-                      np.ravel(slip_references), [relaxation]]
-        return np.concatenate(parts)
+        self.p_friction_coefficients = parameters.new("friction_coefficients", crossings)
+        self.p_clamping_forces = parameters.new("clamping_forces", crossings)
+        self.p_contact_factors = parameters.new("contact_factors", crossings)
+        self.p_slip_references = parameters.new("slip_references", crossings)
+        self.p_relaxation = parameters.new("relaxation", 1 if self.friction else 0)
+        self.p = parameters.vector
 
     # ------------------------------------------------------------------ helpers
-    def _equation(self, name: str, residual: ca.SX, scale: float) -> None:
-        start = sum(e.numel() for e in self._equations)
-        self._equations.append(residual / scale)
-        self._equation_blocks.append((name, start, start + residual.numel()))
-
-    def _state_equation(self, name: str, residual: ca.SX) -> None:
-        start = sum(e.numel() for e in self._equations)
-        self._equations.append(residual / ca.DM(self.scales.state()))
-        self._equation_blocks.append((name, start, start + STATE_SIZE))
+    def _equation(self, kind: EquationKind, key: tuple, name: str, residual: ca.SX,
+                  scale: float | np.ndarray) -> None:
+        """Add the equations ``residual / scale = 0`` (scale: per entry, or one for all)."""
+        rows = residual.numel()
+        self._equations.append(residual / ca.DM(scale))
+        self.equations.append(EquationBlock(name, kind, key, slice(self._equation_rows, self._equation_rows + rows)))
+        self._equation_rows += rows
 
     def _disk_pose(self, disk: int) -> tuple[ca.SX, ca.SX]:
         return self._disk_positions[disk], self._disk_quaternions[disk]
@@ -207,8 +192,8 @@ class StaticsNLP:
         self._disk_positions: list[ca.SX] = [ca.SX.zeros(3)]
         self._disk_quaternions: list[ca.SX] = [ca.vertcat(1, 0, 0, 0)]
         for d in range(1, disks):
-            self._disk_positions.append(self._vars.new(f"disk{d}.p", scales.length, 3))
-            self._disk_quaternions.append(self._vars.new(f"disk{d}.q", 1.0, 4))
+            self._disk_positions.append(self.variables.new(("disk_position", d), f"disk{d}.p", scales.length, 3))
+            self._disk_quaternions.append(self.variables.new(("disk_quaternion", d), f"disk{d}.q", 1.0, 4))
         # what each rod applies to each disk: force and moment about the disk centre
         self._disk_force = [ca.SX.zeros(3) for _ in range(disks)]
         self._disk_moment = [ca.SX.zeros(3) for _ in range(disks)]
@@ -222,12 +207,13 @@ class StaticsNLP:
             weight = self.p_disk_masses[d] * self.p_gravity
             force = self._disk_force[d] + self.p_wrenches[:3, d] + weight
             moment = self._disk_moment[d] + self.p_wrenches[3:, d]
-            self._equation(f"disk{d}.unit_quaternion", ca.dot(quaternion, quaternion) - 1, 1.0)
-            self._equation(f"disk{d}.force_balance", force, scales.force)
-            self._equation(f"disk{d}.moment_balance", moment, scales.moment)
+            self._equation("unit_quaternion", (d,), f"disk{d}.unit_quaternion", ca.dot(quaternion, quaternion) - 1,
+                           1.0)
+            self._equation("force_balance", (d,), f"disk{d}.force_balance", force, scales.force)
+            self._equation("moment_balance", (d,), f"disk{d}.moment_balance", moment, scales.moment)
 
-        self.x = ca.vertcat(*self._vars.symbols)
-        self.x_scale = np.concatenate(self._vars.scales)
+        self.x = self.variables.vector
+        self.x_scale = self.variables.scale
         self.g = ca.vertcat(*self._equations)
         if self.g.numel() != self.x.numel():
             raise AssertionError(f"statics NLP is not square: {self.x.numel()} variables, "
@@ -244,7 +230,7 @@ class StaticsNLP:
             ["x", "p"], ["nodes", "segment_force", "segment_length", "crossing_force", "crossing_moment",
                          "friction"])
 
-    def _held_state(self, rod: RodPath, k: int, twist_free: bool) -> ca.SX:
+    def _held_state(self, r: int, rod: RodPath, k: int, twist_free: bool) -> ca.SX:
         """State of `rod` where disk ``rod.disks[k]`` holds it, with a new unknown moment.
 
         The rod sits at its hole, perpendicular to the disk (the paper's Eq. 10);
@@ -257,16 +243,16 @@ class StaticsNLP:
         position = disk_p + quaternion_to_matrix(disk_q) @ ca.DM(rod.holes[:, k])
         quaternion = disk_q
         if twist_free:
-            twist = self._vars.new(f"{rod.name}.seg{k}.twist", 1.0, 1)
+            twist = self.variables.new(("twist", r, k), f"{rod.name}.seg{k}.twist", 1.0, 1)
             quaternion = quaternion_product(disk_q, twist_quaternion(twist))
-        moment = self._vars.new(f"{rod.name}.seg{k}.m", self.scales.moment, 3)
+        moment = self.variables.new(("crossing_moment", r, k), f"{rod.name}.seg{k}.m", self.scales.moment, 3)
         return ca.vertcat(position, quaternion, moment)
 
-    def _match(self, name: str, state: ca.SX, held: ca.SX) -> None:
+    def _match(self, key: tuple, name: str, state: ca.SX, held: ca.SX) -> None:
         """The rod's collocated state reaches the held pose: position (3) and orientation (3)."""
-        self._equation(f"{name}.position", state[POSITION] - held[POSITION], self.scales.length)
+        self._equation("position", key, f"{name}.position", state[POSITION] - held[POSITION], self.scales.length)
         relative = quaternion_product(quaternion_conjugate(held[QUATERNION]), state[QUATERNION])
-        self._equation(f"{name}.orientation", relative[1:], 1.0)
+        self._equation("orientation", key, f"{name}.orientation", relative[1:], 1.0)
 
     def _build_rod(self, r: int, rod: RodPath) -> None:
         scales, scheme = self.scales, self.scheme
@@ -283,21 +269,21 @@ class StaticsNLP:
         if rod.sliding:
             assert rod.actuation_index is not None
             crossing_arc = [ca.SX(0.0)]
-            crossing_arc += [self._vars.new(f"{rod.name}.seg{k}.s0", scales.length, 1)
+            crossing_arc += [self.variables.new(("crossing_arc", r, k), f"{rod.name}.seg{k}.s0", scales.length, 1)
                              for k in range(1, rod.segment_count)]
             crossing_arc.append(self.p_rod_lengths[rod.actuation_index])
         else:
             crossing_arc = [ca.SX(a) for a in np.concatenate([[0.0], np.cumsum(rod.reference_lengths)])]
 
         # ---- rod start: at its hole, perpendicular to the disk, twist free or clamped ----
-        state = self._held_state(rod, 0, rod.start_twist == "free")
+        state = self._held_state(r, rod, 0, rod.start_twist == "free")
         if rod.start_twist == "free":  # torsion-free: no moment about the rod axis (Table 2: m_z = 0)
-            self._equation(f"{rod.name}.start_torsion", ca.dot(state[MOMENT], quaternion_axis(state[QUATERNION], 2)),
-                           scales.moment)
+            self._equation("start_torsion", (r,), f"{rod.name}.start_torsion",
+                           ca.dot(state[MOMENT], quaternion_axis(state[QUATERNION], 2)), scales.moment)
 
         force_end = moment_end = ca.SX.zeros(3)  # nothing acts before the rod's start
         for k in range(rod.segment_count):
-            force_start = self._vars.new(f"{rod.name}.seg{k}.n", scales.force, 3)
+            force_start = self.variables.new(("segment_force", r, k), f"{rod.name}.seg{k}.n", scales.force, 3)
             length = crossing_arc[k + 1] - crossing_arc[k]
             self._segment_index[(r, k)] = len(self._segment_force)
             self._segment_force.append(force_start)
@@ -308,8 +294,8 @@ class StaticsNLP:
             if k > 0:
                 # ---- crossing of an intermediate disk (Eq. 10 and the jump conditions) ----
                 name = f"{rod.name}.disk{rod.disks[k]}"
-                held = self._held_state(rod, k, rod.sliding)
-                self._match(name, state, held)
+                held = self._held_state(r, rod, k, rod.sliding)
+                self._match((r, k), name, state, held)
                 if rod.sliding:
                     # the disk pushes sideways and bends the rod; it does not twist it, and along
                     # the rod it pulls only by friction
@@ -319,8 +305,10 @@ class StaticsNLP:
                         beyond = crossing_arc[-1] - crossing_arc[k]  # rod material between disk and rod end
                         self._friction_law(name, FrictionCrossing(r, k, rod.disks[k]), normal, push, beyond)
                     else:
-                        self._equation(f"{name}.axial_force", ca.dot(normal, push), scales.force)
-                    self._equation(f"{name}.axial_moment", ca.dot(normal, held[MOMENT] - moment_end), scales.moment)
+                        self._equation("axial_force", (r, k), f"{name}.axial_force", ca.dot(normal, push),
+                                       scales.force)
+                    self._equation("axial_moment", (r, k), f"{name}.axial_moment",
+                                   ca.dot(normal, held[MOMENT] - moment_end), scales.moment)
                 state = held
             self._add_disk_action(r, rod.disks[k], state[POSITION], force_start, state[MOMENT],
                                   force_end, moment_end)
@@ -330,18 +318,21 @@ class StaticsNLP:
             h = 1.0 / elements
             for e in range(elements):
                 if e > 0:
-                    start = self._vars.new(f"{rod.name}.seg{k}.el{e}.x0", scales.state(), STATE_SIZE)
-                    self._state_equation(f"{rod.name}.seg{k}.el{e}.continuity", start - state)
+                    start = self.variables.new(("node", r, k, e, 0), f"{rod.name}.seg{k}.el{e}.x0", scales.state(),
+                                               STATE_SIZE)
+                    self._equation("continuity", (r, k, e), f"{rod.name}.seg{k}.el{e}.continuity", start - state,
+                                   scales.state())
                     state = start
-                collocation = [self._vars.new(f"{rod.name}.seg{k}.el{e}.x{j}", scales.state(), STATE_SIZE)
-                               for j in range(1, d + 1)]
+                collocation = [self.variables.new(("node", r, k, e, j), f"{rod.name}.seg{k}.el{e}.x{j}",
+                                                  scales.state(), STATE_SIZE) for j in range(1, d + 1)]
                 nodes = ca.horzcat(state, *collocation)
                 for j in range(1, d + 1):
                     tau = (e + scheme.nodes[j]) * h
                     force = force_start - weight_per_length * length * tau
                     slope = nodes @ ca.DM(scheme.derivative[j - 1])
                     dx = rhs(nodes[:, j], force, length, compliance_bt, compliance_se)
-                    self._state_equation(f"{rod.name}.seg{k}.el{e}.collocation{j}", slope - h * dx)
+                    self._equation("collocation", (r, k, e, j), f"{rod.name}.seg{k}.el{e}.collocation{j}",
+                                   slope - h * dx, scales.state())
                 self.elements.append(ElementNodes(r, k, e, elements))
                 self._element_nodes.append(nodes)
                 state = nodes @ ca.DM(scheme.end_weights)
@@ -352,7 +343,7 @@ class StaticsNLP:
         last = rod.segment_count
         disk_p, disk_q = self._disk_pose(rod.disks[last])
         clamp = ca.vertcat(disk_p + quaternion_to_matrix(disk_q) @ ca.DM(rod.holes[:, last]), disk_q)
-        self._match(f"{rod.name}.end", state, clamp)
+        self._match((r, last), f"{rod.name}.end", state, clamp)
         self._add_disk_action(r, rod.disks[last], state[POSITION], ca.SX.zeros(3), ca.SX.zeros(3),
                               force_end, moment_end)
 
@@ -380,17 +371,19 @@ class StaticsNLP:
         normal_force = self.p_contact_factors[c] * contact + self.p_clamping_forces[c]
         friction = -axial
         slip = beyond - self.p_slip_references[c]
-        sign = self._vars.new(f"{name}.friction_sign", 1.0, 1)
-        ahead = self._vars.new(f"{name}.slip_ahead", SLIP_SCALE, 1)
-        back = self._vars.new(f"{name}.slip_back", SLIP_SCALE, 1)
-        self._friction_unknowns.append([self._vars.offsets[f"{name}.{part}"].start
-                                        for part in ("friction_sign", "slip_ahead", "slip_back")])
+        parts = ("friction_sign", "slip_ahead", "slip_back")
+        sign, ahead, back = (self.variables.new((part, c), f"{name}.{part}", scale, 1)
+                             for part, scale in zip(parts, (1.0, SLIP_SCALE, SLIP_SCALE)))
+        self._friction_unknowns.append([self.variables.index((part, c)).start for part in parts])
         relaxation = self.p_relaxation[0] / SLIP_SCALE  # in scaled units: ahead (1 - s) = relaxation
-        self._equation(f"{name}.friction", friction + self.p_friction_coefficients[c] * normal_force * sign,
-                       scales.force)
-        self._equation(f"{name}.slip", slip - (ahead - back), SLIP_SCALE)
-        self._equation(f"{name}.slip_ahead", fischer_burmeister(ahead / SLIP_SCALE, 1 - sign, relaxation), 1.0)
-        self._equation(f"{name}.slip_back", fischer_burmeister(back / SLIP_SCALE, 1 + sign, relaxation), 1.0)
+        key = (crossing.rod, crossing.crossing)
+        self._equation("friction", key, f"{name}.friction",
+                       friction + self.p_friction_coefficients[c] * normal_force * sign, scales.force)
+        self._equation("slip", key, f"{name}.slip", slip - (ahead - back), SLIP_SCALE)
+        self._equation("slip_ahead", key, f"{name}.slip_ahead",
+                       fischer_burmeister(ahead / SLIP_SCALE, 1 - sign, relaxation), 1.0)
+        self._equation("slip_back", key, f"{name}.slip_back",
+                       fischer_burmeister(back / SLIP_SCALE, 1 + sign, relaxation), 1.0)
         self._friction_outputs.append(ca.vertcat(friction, normal_force, slip, sign))
 
     def _add_disk_action(self, r: int, disk: int, point: ca.SX, force_after: ca.SX, moment_after: ca.SX,
@@ -414,36 +407,39 @@ class StaticsNLP:
     # ------------------------------------------------------------------ introspection
     def disk_pose_slices(self, disk: int) -> tuple[slice, slice]:
         """Slices of the position and quaternion of `disk` (>= 1) in :attr:`x`."""
-        blocks = self._vars.offsets
-        return blocks[f"disk{disk}.p"], blocks[f"disk{disk}.q"]
+        return self.variables.index(("disk_position", disk)), self.variables.index(("disk_quaternion", disk))
 
     def parameter_slices(self) -> dict[str, slice]:
-        """Where rod lengths, gravity, disk wrenches (column-major, 6 per disk), masses and friction sit in :attr:`p`."""
-        sizes = [("rod_lengths", self.p_rod_lengths.numel()), ("gravity", 3),
-                 ("disk_wrenches", self.p_wrenches.numel()), ("disk_masses", self.p_disk_masses.numel()),
-                 ("friction_coefficients", self.p_friction_coefficients.numel()),
-                 ("clamping_forces", self.p_clamping_forces.numel()),
-                 ("contact_factors", self.p_contact_factors.numel()),
-                 ("slip_references", self.p_slip_references.numel()), ("relaxation", self.p_relaxation.numel())]
-        slices, start = {}, 0
-        for name, size in sizes:
-            slices[name] = slice(start, start + size)
-            start += size
-        return slices
+        """Where every parameter block sits in :attr:`p` (disk wrenches column-major, 6 per disk)."""
+        return {name: block.index for name, block in self.parameters.blocks.items()}
+
+    def equation_rows(self, *kinds: EquationKind) -> np.ndarray:
+        """Rows of :attr:`g` of every equation block of the given kinds, in order."""
+        wanted = set(kinds)
+        return np.array([row for block in self.equations if block.kind in wanted
+                         for row in range(block.rows.start, block.rows.stop)], dtype=int)
 
     @property
     def variable_count(self) -> int:
         """Number of decision variables (equal to the number of equations)."""
         return int(self.x.numel())
 
-    def variable_blocks(self) -> dict[str, slice]:
-        """Name -> slice of every variable block."""
-        return dict(self._vars.offsets)
-
-    def equation_blocks(self) -> list[tuple[str, int, int]]:
-        """(name, start, stop) of every equation block."""
-        return list(self._equation_blocks)
-
     def segment_slot(self, rod: int, segment: int) -> int:
         """Column of (rod, segment) in the segment outputs."""
         return self._segment_index[(rod, segment)]
+
+    @cached_property
+    def parameter_jacobian(self) -> ca.Function:
+        """(x, p) -> dg/dp, the scaled equations' derivative by the parameters (built on first use)."""
+        return ca.Function("jac_g_p", [self.x, self.p], [ca.jacobian(self.g, self.p)])
+
+    @cached_property
+    def actuation_force_jacobians(self) -> ca.Function:
+        """(x, p) -> (F, dF/dx, dF/dp): the actuation rods' axial base forces [N] and their derivatives.
+
+        Built on first use; F has shape (rod_count, 1), tension positive.
+        """
+        forces = ca.vertcat(*[force for force, rod in zip(self.base_axial_forces, self.topology.rods)
+                              if rod.kind == "actuation"])
+        return ca.Function("base_forces", [self.x, self.p],
+                           [forces, ca.jacobian(forces, self.x), ca.jacobian(forces, self.p)])

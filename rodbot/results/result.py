@@ -4,12 +4,53 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field, fields
+from enum import Enum
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-RESULT_FORMAT_VERSION = 2
+RESULT_FORMAT_VERSION = 3
+
+
+class SolveStatus(str, Enum):
+    """How a solve ended (``StaticsResult.status``); the solver's own words are in ``message``.
+
+    A ``str`` enum: it compares equal to its value and is written to JSON as it.
+    """
+
+    CONVERGED = "converged"
+    """Converged from the given start (cold guess or warm start)."""
+    CONVERGED_BY_CONTINUATION = "converged_by_continuation"
+    """The direct solve failed; a continuation from the straight state (or in the friction coefficient) converged."""
+    ITERATION_LIMIT = "iteration_limit"
+    """Stopped at the iteration (or time) limit without meeting the tolerance."""
+    INFEASIBLE = "infeasible"
+    """The solver found the equations locally infeasible (no equilibrium near its iterates)."""
+    DIVERGED = "diverged"
+    """The iterates diverged or became non-finite (or a segment could not be integrated)."""
+    RESIDUAL_TOO_LARGE = "residual_too_large"
+    """The solver reported success but the unscaled residuals are not small: not an answer."""
+    FAILED = "failed"
+    """Any other failure; ``message`` says which."""
+
+    @property
+    def converged(self) -> bool:
+        """Whether this status is a converged solve."""
+        return self in (SolveStatus.CONVERGED, SolveStatus.CONVERGED_BY_CONTINUATION)
+
+    @classmethod
+    def of_ipopt(cls, return_status: str) -> "SolveStatus":
+        """The status of an Ipopt return status (CasADi's ``stats()["return_status"]``)."""
+        if return_status == "Solve_Succeeded":
+            return cls.CONVERGED
+        if return_status in ("Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded"):
+            return cls.ITERATION_LIMIT
+        if return_status in ("Infeasible_Problem_Detected", "Restoration_Failed", "Not_Enough_Degrees_Of_Freedom"):
+            return cls.INFEASIBLE
+        if return_status in ("Diverging_Iterates", "Invalid_Number_Detected", "NaN_Detected"):
+            return cls.DIVERGED
+        return cls.FAILED
 
 # How a rod is held where it crosses a disk (RodResult.contact)
 CONTACT_STATES = ("start", "fixed", "clamped", "free", "stick", "slip_distal", "slip_proximal")
@@ -115,8 +156,8 @@ class StaticsResult:
     ----------
     success : bool
         True only if the solver converged to the requested tolerance.
-    status : str
-        Solver return status (Ipopt's, or the shooting solver's).
+    status : SolveStatus
+        How the solve ended (a documented enumeration; compares equal to its string value).
     message : str
         Human-readable account, including any continuation that was needed.
     iterations : int
@@ -157,7 +198,7 @@ class StaticsResult:
     """
 
     success: bool
-    status: str
+    status: SolveStatus
     message: str
     iterations: int
     build_time: float
@@ -192,7 +233,7 @@ class StaticsResult:
     def summary(self) -> str:
         """A few lines for the terminal: status, tip position [mm], rod base forces [N], time."""
         tip = 1e3 * self.tip_position
-        lines = [f"status: {'converged' if self.success else 'FAILED'} ({self.status}) after {self.iterations} "
+        lines = [f"status: {'converged' if self.success else 'FAILED'} ({self.status.value}) after {self.iterations} "
                  f"iterations" + (f", {self.continuation_steps} continuation steps" if self.continuation_steps else ""),
                  f"tip position [mm]: x={tip[0]:.3f}  y={tip[1]:.3f}  z={tip[2]:.3f}",
                  "tip orientation: z axis [" + ", ".join(f"{v:+.5f}" for v in self.tip_rotation[:, 2])
@@ -244,7 +285,7 @@ class StaticsResult:
         return cls.from_dict(json.loads(Path(path).read_text()))
 
 
-_SCALARS = {"name", "kind", "status", "message", "method", "success", "iterations", "continuation_steps",
+_SCALARS = {"name", "kind", "message", "method", "success", "iterations", "continuation_steps",
             "build_time", "solve_time", "max_residual", "force_residual", "moment_residual",
             "verification_deviation", "base_axial_force"}
 
@@ -255,6 +296,8 @@ def _jsonable(value: Any) -> Any:
             # JSON has no NaN: non-finite entries are written as null
             return np.where(np.isfinite(value), value, None).tolist()
         return value.tolist()
+    if isinstance(value, Enum):
+        return value.value
     if isinstance(value, (np.floating, np.integer, np.bool_)):
         return value.item()
     if isinstance(value, tuple):
@@ -265,6 +308,8 @@ def _jsonable(value: Any) -> Any:
 
 
 def _from_json(key: str, value: Any) -> Any:
+    if key == "status":
+        return SolveStatus(value)
     if key in ("disks", "contact"):
         return tuple(value)
     if key in _SCALARS:

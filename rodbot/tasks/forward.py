@@ -19,21 +19,16 @@ import casadi as ca
 import numpy as np
 import scipy.sparse.linalg as spla
 
+from rodbot.description.configuration import rod_lengths_to_configuration
 from rodbot.description.problem import Problem
+from rodbot.formulation.assembly import SolveOutcome, assemble_result
 from rodbot.formulation.chord_newton import ChordNewton
-from rodbot.formulation.extraction import NlpValues, dense_segment, evaluate
-from rodbot.model.quaternion import rotations
 from rodbot.formulation.initial_guess import constant_curvature_guess, friction_start
+from rodbot.formulation.problem_values import parameter_values, slip_references, with_relaxation
 from rodbot.formulation.statics_nlp import StaticsNLP
-from rodbot.model.constant_curvature import rod_lengths_to_configuration
 from rodbot.model.topology import build_topology
-from rodbot.results.result import RodResult, StaticsResult
-from rodbot.results.verification import reintegration_deviation
-
-
-# A crossing whose friction is within 1 % of its bound counts as slipping: with the relaxed law
-# its slip has then exceeded about 100 times the regularisation length.
-STICK_LIMIT = 0.99
+from rodbot.results.result import SolveStatus, StaticsResult
+from rodbot.tasks.continuation import ramp
 # Looser relaxation lengths [m] of the friction law, tried in turn before the requested one
 RELAXATION_LEVELS = (1e-4, 1e-6, 1e-8)
 
@@ -60,7 +55,7 @@ class _Attempt:
     lam: np.ndarray
     success: bool
     iterations: int
-    status: str
+    status: SolveStatus
     message: str
 
 
@@ -208,77 +203,94 @@ class ForwardSolver:
         StaticsResult
             Check ``success``: a failed solve is returned, not raised.
         """
-        problem = self._compatible(problem or self.problem)
-        references = self.slip_references(history)
+        start = time.perf_counter()
+        problem = self.problem.require_same_model(problem or self.problem)
+        references = slip_references(self.nlp, history)
         if warm_start is None:
-            return self._solve(problem, None, time.perf_counter(), references)
+            return self._solve(problem, None, start, references)
         if warm_start.solution.size != self.nlp.variable_count:
             raise ValueError("warm_start: that result does not come from this solver's NLP")
-        return self._solve(problem, warm_start.solution, time.perf_counter(), references)
+        return self._solve(problem, warm_start.solution, start, references)
 
     def solve_from_state(self, problem: Problem, state: np.ndarray) -> StaticsResult:
         """Solve `problem` warm from a scaled NLP vector `state` (for example an IK iterate)."""
-        return self._solve(self._compatible(problem), np.asarray(state, dtype=float), time.perf_counter(),
-                           self.slip_references(None))
-
-    def slip_references(self, history: StaticsResult | None) -> np.ndarray:
-        """Rod length between each friction crossing's disk and the rod's end in the reference state [m].
-
-        Shape (len(nlp.friction_crossings),): from `history`, or from the
-        straight robot if it is None.
-        """
-        if history is not None and len(history.rods) != len(self.topology.rods):
-            raise ValueError("history: that result does not come from this robot")
-        values = []
-        for crossing in self.nlp.friction_crossings:
-            rod = self.topology.rods[crossing.rod]
-            if history is None:
-                values.append(float(np.sum(rod.reference_lengths[crossing.crossing:])))
-            else:
-                arc = history.rods[crossing.rod].crossing_arc_lengths
-                values.append(float(arc[-1] - arc[crossing.crossing]))
-        return np.array(values)
+        return self._solve(self.problem.require_same_model(problem), np.asarray(state, dtype=float),
+                           time.perf_counter(), slip_references(self.nlp, None))
 
     def _solve(self, problem: Problem, x0: np.ndarray | None, start: float,
-               slip_references: np.ndarray) -> StaticsResult:
-        params = self._parameters(problem, 1.0, slip_references)
+               references: np.ndarray) -> StaticsResult:
+        params = parameter_values(self.nlp, problem, references)
         warm = x0 is not None
         if x0 is None:
             x0 = constant_curvature_guess(self.nlp, problem.rod_lengths)
         attempt = self._converge(x0, params, warm and self.options.warm_newton)
-        x, lam, iterations, status, message = attempt.x, attempt.lam, attempt.iterations, attempt.status, \
-            attempt.message
-        success, steps = attempt.success, 0
-        if not success and self.options.continuation:
-            x_c, lam_c, ok, steps, its = self._continuation(problem, slip_references)
-            iterations += its
-            if ok:
-                x, lam, success, status = x_c, lam_c, True, "Solve_Succeeded"
-                message = (f"direct solve failed ({message}); converged by continuation from the straight "
-                           f"state in {steps} steps")
-            else:
-                message = f"direct solve failed ({message}); continuation from the straight state failed too"
-        if not success and self.options.continuation and problem.friction is not None \
-                and problem.friction.coefficient > 0:
-            x_c, lam_c, reached, steps_mu, its = self._friction_continuation(problem, slip_references)
-            iterations += its
-            steps += steps_mu
-            coefficient = problem.friction.coefficient
-            if reached == coefficient:
-                x, lam, success, status = x_c, lam_c, True, "Solve_Succeeded"
-                message += (f"; converged by continuation in the friction coefficient from 0 in {steps_mu} steps")
-            else:
-                message += (f"; continuation in the friction coefficient from 0 reached {reached:.3g} of "
-                            f"{coefficient:.3g} only")
-        if not success:
-            message += _jamming_hint(problem)
-        solve_time = time.perf_counter() - start
-        return self._result(problem, x, lam, params, success, status, message,
-                            int(iterations), solve_time, steps)
+        steps = 0
+        if not attempt.success and self.options.continuation:
+            attempt, steps = self._continue(problem, references, attempt)
+        if not attempt.success:
+            attempt = replace(attempt, message=attempt.message + _jamming_hint(problem))
+        residual = np.asarray(self._residual(attempt.x, params)).ravel()
+        status = attempt.status
+        if status.converged and not residual_is_small(residual, self.options.tolerance):
+            # the solver's own stopping test passed but the equations do not hold: not an answer
+            status = SolveStatus.RESIDUAL_TOO_LARGE
+            attempt = replace(attempt, message=attempt.message + f"; but the largest scaled residual is "
+                              f"{np.abs(residual).max():.3g} (tolerance {self.options.tolerance:g})")
+        outcome = SolveOutcome(status, attempt.message, attempt.iterations, time.perf_counter() - start, steps)
+        return assemble_result(self.nlp, problem, attempt.x, attempt.lam, params, residual, outcome,
+                               self.build_time, self.options.verify)
+
+    def _continue(self, problem: Problem, references: np.ndarray, direct: "_Attempt") -> tuple["_Attempt", int]:
+        """After a failed direct solve: continuation from the straight state, then in the friction coefficient."""
+        ramped = ramp(lambda fraction: parameter_values(self.nlp, problem.ramped(fraction), references),
+                      constant_curvature_guess(self.nlp, problem.robot.reference_rod_lengths()),
+                      self._step_from, self.options.continuation_steps)
+        iterations, steps = direct.iterations + ramped.iterations, ramped.steps
+        if ramped.reached == 1.0:
+            message = (f"direct solve failed ({direct.message}); converged by continuation from the straight "
+                       f"state in {steps} steps")
+            return _Attempt(ramped.x, ramped.lam, True, iterations, SolveStatus.CONVERGED_BY_CONTINUATION,
+                            message), steps
+        message = f"direct solve failed ({direct.message}); continuation from the straight state failed too"
+        friction = problem.friction
+        if friction is None or friction.coefficient <= 0:
+            return replace(direct, iterations=iterations, message=message), steps
+        # every stage solves the target's equations but for the coefficient, from the same slip
+        # reference, so the last one is a solution of the problem itself; where it stalls short of
+        # the target the branch of solutions ends (the rods jam) or the steps became too small
+        coefficient = friction.coefficient
+        frictionless = parameter_values(self.nlp, problem.with_friction(replace(friction, coefficient=0.0)),
+                                        references)
+        first = self._converge(constant_curvature_guess(self.nlp, problem.rod_lengths), frictionless,
+                               newton_first=False)
+        iterations += first.iterations
+        if not first.success:
+            return replace(direct, iterations=iterations, message=message + "; the frictionless problem failed "
+                           "too"), steps + 1
+        stages = ramp(lambda fraction: parameter_values(
+                          self.nlp, problem.with_friction(replace(friction, coefficient=fraction * coefficient)),
+                          references),
+                      first.x, self._step_from, 4, start_lam=first.lam)
+        iterations += stages.iterations
+        steps += 1 + stages.steps
+        if stages.reached == 1.0:
+            message += (f"; converged by continuation in the friction coefficient from 0 in {stages.steps + 1} "
+                        f"steps")
+            return _Attempt(stages.x, stages.lam, True, iterations, SolveStatus.CONVERGED_BY_CONTINUATION,
+                            message), steps
+        message += (f"; continuation in the friction coefficient from 0 reached {stages.reached * coefficient:.3g} of "
+                    f"{coefficient:.3g} only")
+        return replace(direct, iterations=iterations, message=message), steps
+
+    def _step_from(self, x: np.ndarray, params: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool, int]:
+        """One continuation step from a solved state: chord Newton first, Ipopt if it fails."""
+        attempt = self._converge(x, params, newton_first=True)
+        return attempt.x, attempt.lam, attempt.success, attempt.iterations
 
     def parameter_values(self, problem: Problem | None = None, history: StaticsResult | None = None) -> np.ndarray:
         """NLP parameter vector of `problem` (default: the solver's), in the order of ``nlp.p``."""
-        return self._parameters(self._compatible(problem or self.problem), 1.0, self.slip_references(history))
+        problem = self.problem.require_same_model(problem or self.problem)
+        return parameter_values(self.nlp, problem, slip_references(self.nlp, history))
 
     def constraint_jacobian(self) -> ca.Function:
         """(x, p) -> (g, dg/dx): the scaled equations and their Jacobian, as Ipopt uses them."""
@@ -312,36 +324,6 @@ class ForwardSolver:
         self._newton.reset()
 
     # ------------------------------------------------------------------ internals
-    def _compatible(self, problem: Problem) -> Problem:
-        same_robot = problem.robot is self.problem.robot or repr(problem.robot) == repr(self.problem.robot)
-        if not (same_robot and problem.strain_model == self.problem.strain_model
-                and problem.discretization == self.problem.discretization):
-            raise ValueError("problem: this solver was built for another robot, strain model or discretisation; "
-                             "build a new ForwardSolver for it")
-        if (problem.friction is None) != (self.problem.friction is None):
-            raise ValueError("problem.friction: this solver was built " + ("without" if self.problem.friction is None
-                             else "with") + " friction; build a new ForwardSolver for it (a coefficient of 0 "
-                             "turns friction off without a rebuild)")
-        return problem
-
-    def _parameters(self, problem: Problem, fraction: float, slip_references: np.ndarray) -> np.ndarray:
-        """NLP parameters with actuation and loads scaled by `fraction` from the straight state."""
-        robot = problem.robot
-        reference = robot.reference_rod_lengths()
-        masses = np.array([0.0] + [robot.modules[robot.module_of_disk(d)].disk_mass
-                                   for d in range(1, robot.disk_count)])
-        lengths = reference + fraction * (problem.rod_lengths - reference)
-        friction = {}
-        if problem.friction is not None:
-            crossings = self.nlp.friction_crossings
-            roped = [problem.friction.rope_disks == "all" or not robot.is_end_disk(c.disk) for c in crossings]
-            friction = dict(friction_coefficients=np.full(len(crossings), problem.friction.coefficient),
-                            clamping_forces=problem.friction.clamping_force * np.array(roped, dtype=float),
-                            contact_factors=np.full(len(crossings), float(problem.friction.contact_friction)),
-                            slip_references=slip_references, relaxation=problem.friction.regularisation)
-        return self.nlp.parameter_vector(lengths, fraction * problem.gravity, fraction * problem.disk_wrenches(),
-                                         masses, **friction)
-
     def _converge(self, x0: np.ndarray, params: np.ndarray, newton_first: bool) -> "_Attempt":
         """Solve g(x; params) = 0 from `x0`: chord Newton first if asked, then Ipopt.
 
@@ -374,15 +356,9 @@ class ForwardSolver:
 
     def _relaxation_levels(self, params: np.ndarray) -> list[np.ndarray]:
         """`params` with looser friction relaxations first (every 100 times), the requested one last."""
-        where = self.nlp.parameter_slices()["relaxation"]
-        target = float(params[where][0])
-        levels = []
-        for relaxation in [*RELAXATION_LEVELS, target]:
-            if relaxation == target or relaxation > 10 * target:
-                level = params.copy()
-                level[where] = relaxation
-                levels.append(level)
-        return levels
+        target = float(params[self.nlp.parameters.index("relaxation")][0])
+        return [with_relaxation(self.nlp, params, relaxation) for relaxation in [*RELAXATION_LEVELS, target]
+                if relaxation == target or relaxation > 10 * target]
 
     def _newton_attempt(self, x0: np.ndarray, params: np.ndarray) -> "_Attempt":
         """Chord Newton alone from `x0`."""
@@ -391,8 +367,9 @@ class ForwardSolver:
         if not outcome.converged:
             message += f" did not converge (residual {outcome.residual:.1e})"
         # with a zero objective the multipliers of the square system are zero
+        status = SolveStatus.CONVERGED if outcome.converged else SolveStatus.FAILED
         return _Attempt(outcome.x, np.zeros(self.nlp.variable_count), outcome.converged, outcome.iterations,
-                        "Newton_Converged", message)
+                        status, message)
 
     def _single(self, x0: np.ndarray, params: np.ndarray, newton_first: bool) -> "_Attempt":
         """One solve at fixed parameters: chord Newton (if asked), Ipopt if that fails."""
@@ -403,8 +380,12 @@ class ForwardSolver:
                 return newton
             message, newton_iterations = newton.message + "; Ipopt from the warm start: ", newton.iterations
         x, lam, stats = self._run(x0, np.zeros(self.nlp.variable_count), params)
-        return _Attempt(x, lam, bool(stats["success"]), newton_iterations + int(stats["iter_count"]),
-                        str(stats["return_status"]), message + f"Ipopt: {stats['return_status']}")
+        success = bool(stats["success"])
+        status = SolveStatus.of_ipopt(str(stats["return_status"])) if np.all(np.isfinite(x)) else SolveStatus.DIVERGED
+        if not success and status.converged:  # non-finite x reported as solved
+            status = SolveStatus.DIVERGED
+        return _Attempt(x, lam, success, newton_iterations + int(stats["iter_count"]), status,
+                        message + f"Ipopt: {stats['return_status']}")
 
     def _run(self, x0: np.ndarray, lam0: np.ndarray, params: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
         solution = self._solver(x0=x0, lam_g0=lam0, p=params, lbg=0, ubg=0)
@@ -416,134 +397,13 @@ class ForwardSolver:
         stats["success"] = stats["return_status"] == "Solve_Succeeded" and bool(np.all(np.isfinite(x)))
         return x, np.asarray(solution["lam_g"]).ravel(), stats
 
-    def _continuation(self, problem: Problem, slip_references: np.ndarray
-                      ) -> tuple[np.ndarray, np.ndarray, bool, int, int]:
-        """Ramp from the straight robot to `problem`; halve the step on failure."""
-        x = constant_curvature_guess(self.nlp, problem.robot.reference_rod_lengths())
-        lam = np.zeros(self.nlp.variable_count)
-        fraction, step, steps, iterations, halvings = 0.0, 1.0 / self.options.continuation_steps, 0, 0, 0
-        while fraction < 1.0:
-            target = min(1.0, fraction + step)
-            params = self._parameters(problem, target, slip_references)
-            # each step starts from a solved state: chord Newton first, Ipopt if it fails
-            attempt = self._converge(x, params, newton_first=True)
-            iterations += attempt.iterations
-            steps += 1
-            if attempt.success:
-                x, lam, fraction = attempt.x, attempt.lam, target
-                step *= 1.5
-            else:
-                halvings += 1
-                step /= 2.0
-                if halvings > 6:
-                    return x, lam, False, steps, iterations
-        return x, lam, True, steps, iterations
 
-    def _friction_continuation(self, problem: Problem, slip_references: np.ndarray
-                               ) -> tuple[np.ndarray, np.ndarray, float, int, int]:
-        """Raise the friction coefficient from 0 to the problem's, each step from the last solution.
+def residual_is_small(residual: np.ndarray, tolerance: float) -> bool:
+    """Whether scaled equations `residual` hold: finite, and within 1000 times the solver tolerance.
 
-        Every step solves the same equations as the target but for the
-        coefficient, from the same slip reference, so its end is a solution
-        of the problem itself. Returns (x, lam, the largest coefficient
-        solved, steps, iterations); the largest coefficient short of the
-        target is where the branch of solutions ends (the rods jam) or where
-        the steps got too small.
-        """
-        target = problem.friction.coefficient
-        frictionless = problem.with_friction(replace(problem.friction, coefficient=0.0))
-        start = self._converge(constant_curvature_guess(self.nlp, problem.rod_lengths),
-                               self._parameters(frictionless, 1.0, slip_references), newton_first=False)
-        if not start.success:
-            return start.x, start.lam, float("nan"), 1, start.iterations
-        x, lam, reached, step, steps, iterations, halvings = start.x, start.lam, 0.0, target / 4, 1, \
-            start.iterations, 0
-        while reached < target and halvings <= 6:
-            trial = min(target, reached + step)
-            stage = problem.with_friction(replace(problem.friction, coefficient=trial))
-            attempt = self._converge(x, self._parameters(stage, 1.0, slip_references), newton_first=True)
-            iterations += attempt.iterations
-            steps += 1
-            if attempt.success:
-                x, lam, reached, step = attempt.x, attempt.lam, trial, step * 1.5
-            else:
-                step, halvings = step / 2, halvings + 1
-        return x, lam, reached, steps, iterations
-
-    def _result(self, problem: Problem, x: np.ndarray, lam: np.ndarray, params: np.ndarray, success: bool,
-                status: str, message: str, iterations: int, solve_time: float, steps: int) -> StaticsResult:
-        nlp = self.nlp
-        values = evaluate(nlp, x, params, problem.gravity)
-        residual = np.abs(np.asarray(self._residual(x, params)).ravel())
-        force_res = max((residual[a:b].max() for name, a, b in nlp.equation_blocks()
-                         if name.endswith("force_balance")), default=0.0) * nlp.scales.force
-        moment_res = max((residual[a:b].max() for name, a, b in nlp.equation_blocks()
-                          if name.endswith("moment_balance")), default=0.0) * nlp.scales.moment
-        blocks = nlp.variable_blocks()
-        physical = x * nlp.x_scale
-        disk_p = [np.zeros(3)] + [physical[blocks[f"disk{d}.p"]] for d in range(1, self.topology.disk_count)]
-        disk_q = [np.array([1.0, 0, 0, 0])] + [physical[blocks[f"disk{d}.q"]]
-                                               for d in range(1, self.topology.disk_count)]
-        disk_positions = np.column_stack(disk_p)
-        disk_rotations = rotations(np.column_stack(disk_q))
-        rods = self._rod_results(values, problem, params)
-        deviation = float("nan")
-        if self.options.verify and np.all(np.isfinite(x)):
-            deviation = reintegration_deviation(nlp, values, problem.discretization.samples_per_element)
-        return StaticsResult(
-            success=success, status=status, message=message, iterations=iterations, build_time=self.build_time,
-            solve_time=solve_time, method="collocation", continuation_steps=steps,
-            tip_position=disk_positions[:, -1].copy(), tip_rotation=disk_rotations[:, :, -1].copy(),
-            disk_positions=disk_positions, disk_rotations=disk_rotations, rods=rods,
-            rod_lengths=problem.rod_lengths.copy(), max_residual=float(residual.max(initial=0.0)),
-            force_residual=float(force_res), moment_residual=float(moment_res),
-            verification_deviation=deviation, solution=x, multipliers=lam)
-
-    def _rod_results(self, values: NlpValues, problem: Problem, params: np.ndarray) -> tuple[RodResult, ...]:
-        samples = problem.discretization.samples_per_element
-        crossings_by_rod: dict[int, list[int]] = {}
-        for crossing in self.nlp.crossings:
-            crossings_by_rod.setdefault(crossing.rod, []).append(crossing.index)
-        contacts = self._friction_contacts(values, params)
-        rods = []
-        for r, rod in enumerate(self.topology.rods):
-            segments = sorted((s for s in values.segments if s.rod == r), key=lambda s: s.segment)
-            arc, states, forces = [], [], []
-            offset = 0.0
-            for k, segment in enumerate(segments):
-                tau, state, force = dense_segment(self.nlp, segment, samples, include_start=(k == 0))
-                arc.append(offset + segment.length * tau)
-                states.append(state)
-                forces.append(force)
-                offset += segment.length
-            state = np.hstack(states)
-            lengths = np.array([s.length for s in segments])
-            base_force = segments[0].start_force
-            base_tangent = rotations(state[3:7, :1])[:, 2, 0]
-            index = crossings_by_rod[r]
-            rods.append(RodResult(
-                name=rod.name, kind=rod.kind, disks=rod.disks, arc_length=np.concatenate(arc),
-                position=state[:3], rotation=rotations(state[3:7]), force=np.hstack(forces), moment=state[7:],
-                segment_lengths=lengths, crossing_arc_lengths=np.concatenate([[0.0], np.cumsum(lengths)]),
-                reaction_force=values.crossing_force[:, index], reaction_moment=values.crossing_moment[:, index],
-                base_force=base_force.copy(), base_axial_force=float(base_force @ base_tangent),
-                **contacts.get(r, {})))
-        return tuple(rods)
-
-    def _friction_contacts(self, values: NlpValues, params: np.ndarray) -> dict[int, dict]:
-        """Per rod with friction crossings: friction and normal force, slip and contact state at every disk."""
-        out: dict[int, dict] = {}
-        coefficients = params[self.nlp.parameter_slices()["friction_coefficients"]]
-        for c, crossing in enumerate(self.nlp.friction_crossings):
-            if crossing.rod not in out:
-                count = len(self.topology.rods[crossing.rod].disks)
-                out[crossing.rod] = dict(friction_force=np.zeros(count), normal_force=np.zeros(count),
-                                         slip=np.zeros(count), contact=["start"] + ["free"] * (count - 2) + ["clamped"])
-            entry, k = out[crossing.rod], crossing.crossing
-            friction, normal, slip, sign = values.friction[:, c]
-            entry["friction_force"][k], entry["normal_force"][k], entry["slip"][k] = friction, normal, slip
-            if coefficients[c] * normal > 0:
-                # the relaxed law gives |sign| < 1 always; near the bound it is slipping
-                entry["contact"][k] = ("stick" if abs(sign) < STICK_LIMIT
-                                       else "slip_distal" if sign > 0 else "slip_proximal")
-        return out
+    Ipopt and chord Newton stop on their own (internally scaled) tests; this
+    is the check of the equations as the NLP states them, so that no solve
+    with overflowing or unbalanced values is reported as converged.
+    """
+    residual = np.asarray(residual, dtype=float)
+    return bool(np.all(np.isfinite(residual)) and np.abs(residual).max(initial=0.0) <= 1e3 * tolerance)

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from functools import lru_cache
 
 import casadi as ca
 import numpy as np
@@ -173,12 +172,6 @@ class IKResult:
     damping: float = INITIAL_DAMPING
 
 
-@lru_cache(maxsize=8)
-def _force_jacobians(nlp: StaticsNLP) -> ca.Function:
-    forces = ca.vertcat(*[f for f, rod in zip(nlp.base_axial_forces, nlp.topology.rods) if rod.kind == "actuation"])
-    return ca.Function("force_jacobians", [nlp.x, nlp.p], [forces, ca.jacobian(forces, nlp.x), ca.jacobian(forces, nlp.p)])
-
-
 class InverseSolver:
     """Inverse kinematics of one robot, on its forward statics.
 
@@ -209,7 +202,7 @@ class InverseSolver:
         self.position_tolerance = position_tolerance
         self.orientation_tolerance = orientation_tolerance
         self.names = [rod.name for rod in self.forward.topology.rods if rod.kind == "actuation"]
-        _force_jacobians(self.forward.nlp)
+        self.forward.nlp.actuation_force_jacobians  # built now, not in the first solve
         self.build_time = time.perf_counter() - start
 
     def default_bounds(self, problem: Problem | None = None) -> ActuationBounds:
@@ -344,7 +337,7 @@ class InverseSolver:
         jacobian = twist[:rows].copy()
         if rows == 6:
             jacobian[3:] *= target.orientation_weight
-        forces, d_forces_dx, d_forces_dp = _force_jacobians(nlp)(state, params)
+        forces, d_forces_dx, d_forces_dp = nlp.actuation_force_jacobians(state, params)
         force_jacobian = np.asarray(d_forces_dx) @ dx + np.asarray(d_forces_dp)[:, columns]
         return jacobian, np.asarray(forces).ravel(), force_jacobian
 

@@ -14,7 +14,6 @@ where dtheta is the small rotation vector of the tip frame (dR = [dtheta]x R).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 
 import casadi as ca
 import numpy as np
@@ -47,12 +46,6 @@ class TipSensitivity:
     def stiffness(self) -> np.ndarray:
         """Tip stiffness, the inverse of the compliance, shape (6, 6)."""
         return np.linalg.inv(self.compliance)
-
-
-@lru_cache(maxsize=8)
-def parameter_jacobian(nlp: StaticsNLP) -> ca.Function:
-    """(x, p) -> dg/dp, the scaled equations' derivative by the parameters (built once per NLP)."""
-    return ca.Function("jac_g_p", [nlp.x, nlp.p], [ca.jacobian(nlp.g, nlp.p)])
 
 
 def rotation_increment(q: np.ndarray, dq: np.ndarray) -> np.ndarray:
@@ -91,7 +84,7 @@ def state_derivative_at(solver: ForwardSolver, state: np.ndarray, params: np.nda
     solver's (:meth:`ForwardSolver.factorise`, with `reuse_within`), so its
     next warm solve from `state` reuses it.
     """
-    jac_p = parameter_jacobian(solver.nlp)(state, params)
+    jac_p = solver.nlp.parameter_jacobian(state, params)
     rhs = np.asarray(ca.densify(jac_p[:, list(map(int, columns))]))
     return -equilibrium_factorisation(solver, state, params, reuse_within).solve(rhs)
 

@@ -46,7 +46,6 @@ not change the inertia.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
@@ -57,7 +56,7 @@ from rodbot.formulation.statics_nlp import StaticsNLP
 from rodbot.model.rod import MOMENT, QUATERNION
 from rodbot.results.result import StaticsResult
 from rodbot.tasks.forward import ForwardSolver
-from rodbot.tasks.sensitivity import equilibrium_factorisation, parameter_jacobian, rotation_increment
+from rodbot.tasks.sensitivity import equilibrium_factorisation, rotation_increment
 
 
 @dataclass(frozen=True)
@@ -111,9 +110,8 @@ class _Probes:
     disks: list[tuple[slice, slice]]  # per disk >= 1: position and quaternion slices in x
 
 
-@lru_cache(maxsize=8)
 def _probes(nlp: StaticsNLP) -> _Probes:
-    """Moment probes at every collocation point, and the disks.
+    """Moment probes at every collocation point, and the disks (a few ms: not cached).
 
     A concentrated moment ``Q_j`` at collocation point j of an element of
     length ``h l`` stands for the distributed moment ``l_j = Q_j / (b_j h l)``
@@ -124,17 +122,15 @@ def _probes(nlp: StaticsNLP) -> _Probes:
     d = nlp.scheme.degree
     _, gauss_weights = np.polynomial.legendre.leggauss(d)
     weights = gauss_weights / 2.0  # on [0, 1]
-    rows_of = {name: start for name, start, _ in nlp.equation_blocks()}
-    blocks = nlp.variable_blocks()
+    rows_of = {block.key: block.rows.start for block in nlp.equations if block.kind == "collocation"}
     equation_rows, equation_weights, nodes = [], [], []
     for element in nlp.elements:
-        rod = nlp.topology.rods[element.rod].name
-        prefix = f"{rod}.seg{element.segment}.el{element.element}"
         for j in range(1, d + 1):
-            start = rows_of[f"{prefix}.collocation{j}"]
+            key = (element.rod, element.segment, element.element, j)
+            start = rows_of[key]
             equation_rows.extend(range(start + MOMENT.start, start + MOMENT.stop))
             equation_weights.extend([1.0 / weights[j - 1]] * 3)
-            offset = blocks[f"{prefix}.x{j}"].start
+            offset = nlp.variables.index(("node", *key)).start
             nodes.append(slice(offset + QUATERNION.start, offset + QUATERNION.stop))
     disks = [nlp.disk_pose_slices(disk) for disk in range(1, nlp.topology.disk_count)]
     return _Probes(np.array(equation_rows), np.array(equation_weights), nodes, disks)
@@ -168,7 +164,7 @@ def flexibility(solver: ForwardSolver, result: StaticsResult, problem: Problem |
                             shape=(n, probes.equation_rows.size))
     slices = nlp.parameter_slices()
     wrench_columns = slices["disk_wrenches"].start + 6 + np.arange(6 * (nlp.topology.disk_count - 1))
-    jac_p = parameter_jacobian(nlp)(result.solution, params)
+    jac_p = nlp.parameter_jacobian(result.solution, params)
     wrench_scale = np.tile(np.r_[np.full(3, nlp.scales.force), np.full(3, nlp.scales.moment)],
                            nlp.topology.disk_count - 1)
     disks = sp.csc_matrix(jac_p[:, list(map(int, wrench_columns))].sparse()) @ sp.diags(wrench_scale)

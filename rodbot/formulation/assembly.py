@@ -1,0 +1,159 @@
+"""From a solved NLP vector to a :class:`~rodbot.results.result.StaticsResult`.
+
+The solution is unpacked into dense rod trajectories (collocation polynomials
+sampled between their nodes), crossing reactions, friction states, and the
+residuals that say how far to trust it, in physical units.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rodbot.description.problem import Problem
+from rodbot.formulation.extraction import NlpValues, dense_segment, evaluate
+from rodbot.formulation.problem_values import friction_coefficients
+from rodbot.formulation.statics_nlp import StaticsNLP
+from rodbot.formulation.verification import reintegration_deviation
+from rodbot.model.quaternion import rotations
+from rodbot.results.result import RodResult, SolveStatus, StaticsResult
+
+# A crossing whose friction is within 1 % of its bound counts as slipping: with the relaxed law
+# its slip has then exceeded about 100 times the regularisation length.
+STICK_LIMIT = 0.99
+
+
+@dataclass(frozen=True)
+class SolveOutcome:
+    """How a solve went, before its solution is unpacked.
+
+    Attributes
+    ----------
+    status : SolveStatus
+    message : str
+    iterations : int
+        Solver iterations, summed over attempts.
+    solve_time : float
+        Wall time of the solve [s].
+    continuation_steps : int
+        Steps of a continuation, 0 for a direct solve.
+    """
+
+    status: SolveStatus
+    message: str
+    iterations: int
+    solve_time: float
+    continuation_steps: int = 0
+
+
+@dataclass(frozen=True)
+class Residuals:
+    """Residuals of a solution: scaled, and of the disk balances in physical units."""
+
+    scaled: float
+    force: float  # [N]
+    moment: float  # [N m]
+
+
+def residuals(nlp: StaticsNLP, residual: np.ndarray) -> Residuals:
+    """Largest scaled residual, and the largest disk force [N] and moment [N m] imbalances."""
+    residual = np.abs(np.asarray(residual, dtype=float).ravel())
+    force = residual[nlp.equation_rows("force_balance")]
+    moment = residual[nlp.equation_rows("moment_balance")]
+    return Residuals(float(residual.max(initial=0.0)), float(force.max(initial=0.0)) * nlp.scales.force,
+                     float(moment.max(initial=0.0)) * nlp.scales.moment)
+
+
+def assemble_result(nlp: StaticsNLP, problem: Problem, x: np.ndarray, lam: np.ndarray, params: np.ndarray,
+                    residual: np.ndarray, outcome: SolveOutcome, build_time: float,
+                    verify: bool) -> StaticsResult:
+    """The statics result of the scaled solution `x` of `nlp` at parameters `params`.
+
+    Parameters
+    ----------
+    nlp : StaticsNLP
+    problem : Problem
+        The problem solved (for its gravity, rod lengths and sampling).
+    x, lam : numpy.ndarray
+        Scaled solution and constraint multipliers, shape (nlp.variable_count,).
+    params : numpy.ndarray
+        The NLP parameters of the solve.
+    residual : numpy.ndarray
+        The scaled equations at `x`, shape (nlp.variable_count,).
+    outcome : SolveOutcome
+    build_time : float
+        Time the solver took to build [s].
+    verify : bool
+        Re-integrate every segment with scipy (``verification_deviation``).
+    """
+    values = evaluate(nlp, x, params, problem.gravity)
+    physical = x * nlp.x_scale
+    disks = range(1, nlp.topology.disk_count)
+    disk_positions = np.column_stack([np.zeros(3)] + [physical[nlp.variables.index(("disk_position", d))]
+                                                      for d in disks])
+    disk_rotations = rotations(np.column_stack([np.array([1.0, 0, 0, 0])] + [
+        physical[nlp.variables.index(("disk_quaternion", d))] for d in disks]))
+    deviation = float("nan")
+    if verify and np.all(np.isfinite(x)):
+        deviation = reintegration_deviation(nlp, values, problem.discretization.samples_per_element)
+    errors = residuals(nlp, residual)
+    return StaticsResult(
+        success=outcome.status.converged, status=outcome.status, message=outcome.message,
+        iterations=int(outcome.iterations), build_time=build_time, solve_time=outcome.solve_time,
+        method="collocation", continuation_steps=outcome.continuation_steps,
+        tip_position=disk_positions[:, -1].copy(), tip_rotation=disk_rotations[:, :, -1].copy(),
+        disk_positions=disk_positions, disk_rotations=disk_rotations, rods=_rod_results(nlp, values, problem, params),
+        rod_lengths=problem.rod_lengths.copy(), max_residual=errors.scaled, force_residual=errors.force,
+        moment_residual=errors.moment, verification_deviation=deviation, solution=x, multipliers=lam)
+
+
+def _rod_results(nlp: StaticsNLP, values: NlpValues, problem: Problem, params: np.ndarray) -> tuple[RodResult, ...]:
+    samples = problem.discretization.samples_per_element
+    crossings_by_rod: dict[int, list[int]] = {}
+    for crossing in nlp.crossings:
+        crossings_by_rod.setdefault(crossing.rod, []).append(crossing.index)
+    contacts = _friction_contacts(nlp, values, params)
+    rods = []
+    for r, rod in enumerate(nlp.topology.rods):
+        segments = sorted((s for s in values.segments if s.rod == r), key=lambda s: s.segment)
+        arc, states, forces = [], [], []
+        offset = 0.0
+        for k, segment in enumerate(segments):
+            tau, state, force = dense_segment(nlp, segment, samples, include_start=(k == 0))
+            arc.append(offset + segment.length * tau)
+            states.append(state)
+            forces.append(force)
+            offset += segment.length
+        state = np.hstack(states)
+        lengths = np.array([s.length for s in segments])
+        base_force = segments[0].start_force
+        base_tangent = rotations(state[3:7, :1])[:, 2, 0]
+        index = crossings_by_rod[r]
+        rods.append(RodResult(
+            name=rod.name, kind=rod.kind, disks=rod.disks, arc_length=np.concatenate(arc),
+            position=state[:3], rotation=rotations(state[3:7]), force=np.hstack(forces), moment=state[7:],
+            segment_lengths=lengths, crossing_arc_lengths=np.concatenate([[0.0], np.cumsum(lengths)]),
+            reaction_force=values.crossing_force[:, index], reaction_moment=values.crossing_moment[:, index],
+            base_force=base_force.copy(), base_axial_force=float(base_force @ base_tangent),
+            **contacts.get(r, {})))
+    return tuple(rods)
+
+
+def _friction_contacts(nlp: StaticsNLP, values: NlpValues, params: np.ndarray) -> dict[int, dict]:
+    """Per rod with friction crossings: friction and normal force, slip and contact state at every disk."""
+    out: dict[int, dict] = {}
+    coefficients = friction_coefficients(nlp, params)
+    for c, crossing in enumerate(nlp.friction_crossings):
+        if crossing.rod not in out:
+            count = len(nlp.topology.rods[crossing.rod].disks)
+            out[crossing.rod] = dict(friction_force=np.zeros(count), normal_force=np.zeros(count),
+                                     slip=np.zeros(count), contact=["start"] + ["free"] * (count - 2) + ["clamped"])
+        entry, k = out[crossing.rod], crossing.crossing
+        friction, normal, slip, sign = values.friction[:, c]
+        entry["friction_force"][k], entry["normal_force"][k], entry["slip"][k] = friction, normal, slip
+        if coefficients[c] * normal > 0:
+            # the relaxed law gives |sign| < 1 always; near the bound it is slipping
+            entry["contact"][k] = ("stick" if abs(sign) < STICK_LIMIT
+                                   else "slip_distal" if sign > 0 else "slip_proximal")
+    return out

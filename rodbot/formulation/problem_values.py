@@ -1,0 +1,87 @@
+"""A problem's numbers as the NLP's parameter vector.
+
+The NLP is built once per robot and discretisation; every solve packs its
+problem (actuation, gravity, loads, disk masses, friction data) into the
+parameter blocks of :attr:`StaticsNLP.parameters` by name.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rodbot.description.problem import Problem
+from rodbot.formulation.statics_nlp import StaticsNLP
+from rodbot.results.result import StaticsResult
+
+
+def slip_references(nlp: StaticsNLP, history: StaticsResult | None) -> np.ndarray:
+    """Rod length between each friction crossing's disk and the rod's end in the reference state [m].
+
+    Parameters
+    ----------
+    nlp : StaticsNLP
+        The NLP whose friction crossings are meant.
+    history : StaticsResult or None
+        The state the rods slip from (a previous step of a path); None for
+        the straight robot.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (len(nlp.friction_crossings),).
+    """
+    if history is not None and len(history.rods) != len(nlp.topology.rods):
+        raise ValueError("history: that result does not come from this robot")
+    values = []
+    for crossing in nlp.friction_crossings:
+        rod = nlp.topology.rods[crossing.rod]
+        if history is None:
+            values.append(float(np.sum(rod.reference_lengths[crossing.crossing:])))
+        else:
+            arc = history.rods[crossing.rod].crossing_arc_lengths
+            values.append(float(arc[-1] - arc[crossing.crossing]))
+    return np.array(values)
+
+
+def parameter_values(nlp: StaticsNLP, problem: Problem, references: np.ndarray | None = None) -> np.ndarray:
+    """The NLP parameter vector of `problem`, in the order of ``nlp.p``.
+
+    Parameters
+    ----------
+    nlp : StaticsNLP
+        Built for `problem`'s robot and discretisation.
+    problem : Problem
+        Actuation, gravity, loads and friction settings.
+    references : numpy.ndarray, optional
+        Slip references of the friction crossings [m] (:func:`slip_references`);
+        default: the straight robot.
+    """
+    robot = problem.robot
+    masses = np.array([0.0] + [robot.modules[robot.module_of_disk(d)].disk_mass for d in range(1, robot.disk_count)])
+    values: dict[str, np.ndarray | float] = {"rod_lengths": problem.rod_lengths, "gravity": problem.gravity,
+                                             "disk_wrenches": problem.disk_wrenches(), "disk_masses": masses}
+    if nlp.friction:
+        if problem.friction is None:
+            raise ValueError("problem.friction: this NLP has friction; give the problem friction settings")
+        friction = problem.friction
+        crossings = nlp.friction_crossings
+        # the winding ropes clamp the rods at intermediate disks only, unless they are on every disk
+        roped = np.array([friction.rope_disks == "all" or not robot.is_end_disk(c.disk) for c in crossings], dtype=float)
+        values.update(friction_coefficients=np.full(len(crossings), friction.coefficient),
+                      clamping_forces=friction.clamping_force * roped,
+                      contact_factors=np.full(len(crossings), float(friction.contact_friction)),
+                      slip_references=slip_references(nlp, None) if references is None else references,
+                      relaxation=friction.regularisation)
+    return nlp.parameters.pack(values)
+
+
+def with_relaxation(nlp: StaticsNLP, params: np.ndarray, relaxation: float) -> np.ndarray:
+    """A copy of `params` with the friction law's relaxation length set to `relaxation` [m]."""
+    out = np.array(params, dtype=float)
+    out[nlp.parameters.index("relaxation")] = relaxation
+    return out
+
+
+def friction_coefficients(nlp: StaticsNLP, params: np.ndarray) -> np.ndarray:
+    """The friction coefficient of every friction crossing in `params`, shape (len(nlp.friction_crossings),)."""
+    return np.asarray(params, dtype=float)[nlp.parameters.index("friction_coefficients")]
