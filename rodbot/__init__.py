@@ -20,14 +20,18 @@ from rodbot.description.errors import ProblemError  # noqa: E402
 from rodbot.description.problem import DiskLoad, Discretization, Friction, Problem  # noqa: E402
 from rodbot.description.problem_file import load_problem, problem_from_dict  # noqa: E402
 from rodbot.description.robot import ActuationRods, Material, Module, Robot, RodSection  # noqa: E402
-from rodbot.model.constant_curvature import configuration_to_rod_lengths  # noqa: E402
-from rodbot.results.result import RodResult, StaticsResult  # noqa: E402
+from rodbot.description.configuration import configuration_to_rod_lengths  # noqa: E402
+from rodbot.results.inverse import IKResult  # noqa: E402
+from rodbot.results.path import PathResult  # noqa: E402
+from rodbot.results.result import RodResult, SolveStatus, StaticsResult  # noqa: E402
+from rodbot.results.sensitivity import TipSensitivity  # noqa: E402
+from rodbot.results.stability import StabilityReport  # noqa: E402
 from rodbot.tasks.forward import ForwardSolver, SolverOptions  # noqa: E402
-from rodbot.tasks.path import PathResult, solve_path, waypoint_problems  # noqa: E402
-from rodbot.tasks.stability import StabilityReport, stability  # noqa: E402
+from rodbot.tasks.path import solve_path, waypoint_problems  # noqa: E402
+from rodbot.tasks.stability import stability  # noqa: E402
 
-__all__ = ["ActuationRods", "DiskLoad", "Discretization", "ForwardSolver", "Friction", "Material", "Module",
-           "PathResult", "Problem", "ProblemError", "Robot", "RodResult", "RodSection", "SolverOptions",
-           "StabilityReport", "StaticsResult", "configuration_to_rod_lengths", "load_problem", "problem_from_dict",
+__all__ = ["ActuationRods", "DiskLoad", "Discretization", "ForwardSolver", "Friction", "IKResult", "Material",
+           "Module", "PathResult", "Problem", "ProblemError", "Robot", "RodResult", "RodSection", "SolveStatus",
+           "SolverOptions", "StabilityReport", "StaticsResult", "TipSensitivity", "configuration_to_rod_lengths", "load_problem", "problem_from_dict",
            "solve_path", "stability", "waypoint_problems"]
 __version__ = "0.1.0"

@@ -14,7 +14,7 @@ import numpy as np  # noqa: E402
 from rodbot.results.result import StaticsResult  # noqa: E402
 
 if TYPE_CHECKING:
-    from rodbot.tasks.path import PathResult
+    from rodbot.results.path import PathResult
 
 
 def _disk_outline(result: StaticsResult, disk: int, radius: float, points: int = 40) -> np.ndarray:

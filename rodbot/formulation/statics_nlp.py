@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from rodbot.formulation.collocation import CollocationScheme, gauss_legendre
-from rodbot.formulation.symbols import Block, ParameterRegistry, VariableRegistry
+from rodbot.formulation.symbols import ParameterRegistry, VariableRegistry
 from rodbot.model.quaternion import (quaternion_axis, quaternion_conjugate, quaternion_product,
                                      quaternion_to_matrix, twist_quaternion)
 from rodbot.model.rod import MOMENT, POSITION, QUATERNION, STATE_SIZE, rod_rhs

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
-from typing import Any
+from typing import ClassVar
 
 import numpy as np
+
+from rodbot.results.serialisation import JsonResult, write_csv
 
 RESULT_FORMAT_VERSION = 3
 
@@ -57,7 +58,7 @@ CONTACT_STATES = ("start", "fixed", "clamped", "free", "stick", "slip_distal", "
 
 
 @dataclass(frozen=True, eq=False)
-class RodResult:
+class RodResult(JsonResult):
     """One rod of a solved robot. World frame, SI units.
 
     Attributes
@@ -149,7 +150,7 @@ class RodResult:
 
 
 @dataclass(frozen=True, eq=False)
-class StaticsResult:
+class StaticsResult(JsonResult):
     """The outcome of a statics solve. Check `success` before using the shape.
 
     Attributes
@@ -196,6 +197,9 @@ class StaticsResult:
     multipliers : numpy.ndarray
         Constraint multipliers of the NLP solution.
     """
+
+    json_exclude: ClassVar[tuple[str, ...]] = ("solution", "multipliers")  # warm-start vectors
+    format_version: ClassVar[int | None] = RESULT_FORMAT_VERSION
 
     success: bool
     status: SolveStatus
@@ -254,64 +258,8 @@ class StaticsResult:
             lines.append(f"message: {self.message}")
         return "\n".join(lines)
 
-    # ------------------------------------------------------------------ JSON
-    def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready dict (docs/result-format.md); warm-start vectors are left out."""
-        out: dict[str, Any] = {"format_version": RESULT_FORMAT_VERSION}
-        for f in fields(self):
-            if f.name in ("solution", "multipliers"):
-                continue
-            value = getattr(self, f.name)
-            if f.name == "rods":
-                value = [{g.name: _jsonable(getattr(rod, g.name)) for g in fields(rod)} for rod in value]
-            out[f.name] = _jsonable(value)
-        return out
-
-    def write_json(self, path: str | Path) -> None:
-        """Write :meth:`to_dict` to `path`."""
-        Path(path).write_text(json.dumps(self.to_dict(), indent=1))
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "StaticsResult":
-        """Inverse of :meth:`to_dict` (without warm-start vectors)."""
-        data = dict(data)
-        data.pop("format_version", None)
-        rods = tuple(RodResult(**{k: _from_json(k, v) for k, v in rod.items()}) for rod in data.pop("rods"))
-        return cls(rods=rods, **{k: _from_json(k, v) for k, v in data.items()})
-
-    @classmethod
-    def read_json(cls, path: str | Path) -> "StaticsResult":
-        """Read a result written by :meth:`write_json`."""
-        return cls.from_dict(json.loads(Path(path).read_text()))
-
-
-_SCALARS = {"name", "kind", "message", "method", "success", "iterations", "continuation_steps",
-            "build_time", "solve_time", "max_residual", "force_residual", "moment_residual",
-            "verification_deviation", "base_axial_force"}
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        if np.issubdtype(value.dtype, np.floating) and not np.all(np.isfinite(value)):
-            # JSON has no NaN: non-finite entries are written as null
-            return np.where(np.isfinite(value), value, None).tolist()
-        return value.tolist()
-    if isinstance(value, Enum):
-        return value.value
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    if isinstance(value, tuple):
-        return list(value)
-    if isinstance(value, float) and not np.isfinite(value):
-        return None
-    return value
-
-
-def _from_json(key: str, value: Any) -> Any:
-    if key == "status":
-        return SolveStatus(value)
-    if key in ("disks", "contact"):
-        return tuple(value)
-    if key in _SCALARS:
-        return float("nan") if value is None else value
-    return np.array(value, dtype=float)  # null entries come back as NaN
+    def write_csv(self, path: str | Path) -> None:
+        """Write the disk table: index, centre [m] and z axis of every disk, base first."""
+        rows = [[d, *self.disk_positions[:, d], *self.disk_rotations[:, 2, d]]
+                for d in range(self.disk_positions.shape[1])]
+        write_csv(path, ["disk", "x", "y", "z", "axis_x", "axis_y", "axis_z"], rows)

@@ -33,22 +33,20 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 from scipy.optimize import minimize
 from scipy.spatial.transform import Rotation
 
 from rodbot.description.errors import ProblemError
 from rodbot.description.problem import Problem
-from rodbot.formulation.statics_nlp import StaticsNLP
+from rodbot.model.quaternion import rotations
+from rodbot.results.inverse import INITIAL_DAMPING, IKResult
 from rodbot.results.result import StaticsResult
 from rodbot.tasks.forward import ForwardSolver, SolverOptions
-from rodbot.model.quaternion import rotations
 from rodbot.tasks.sensitivity import state_derivative_at, tip_twist
 
 LENGTH_SCALE = 1e-3  # m
 # Levenberg-Marquardt damping of the scaled step: cold start, and the least it falls to
-INITIAL_DAMPING = 1e-6
 SMALLEST_DAMPING = 1e-9
 
 
@@ -121,55 +119,6 @@ class ActuationBounds:
             return cls(reference - stroke, reference + stroke)
         limit = np.full(reference.size, float(force_limit))
         return cls(reference - stroke, reference + stroke, -limit, limit)
-
-
-@dataclass(frozen=True, eq=False)
-class IKResult:
-    """Outcome of an inverse-kinematics solve.
-
-    Attributes
-    ----------
-    reached : bool
-        The tip is within the solver's tolerances of the target.
-    success : bool
-        Every forward solve converged and the search stopped regularly (at the
-        target, or where no step within the bounds reduces the error).
-    message : str
-    position_error : float
-        Remaining tip position error [m].
-    orientation_error : float
-        Remaining tip orientation error [rad] (0 for a position-only target).
-    rod_lengths : numpy.ndarray
-        Rod lengths found, shape (rod_count,) [m].
-    active_bounds : tuple of str
-        Limits the solution sits on, e.g. ``"rod_1_2.length.upper"`` or ``"rod_2_1.force.lower"``.
-    statics : StaticsResult
-        The equilibrium at those rod lengths.
-    iterations : int
-        Gauss-Newton iterations.
-    solve_time : float
-        [s]
-    parameters : numpy.ndarray
-        NLP parameter vector of `statics` (rod lengths, loads, gravity), so that
-        a warm start from this result with an unchanged problem skips its re-solve.
-    damping : float
-        Levenberg-Marquardt damping at the end; a warm start from this result
-        continues from it (after a few successful steps it is small, and the
-        next point of a trajectory converges at the Gauss-Newton rate).
-    """
-
-    reached: bool
-    success: bool
-    message: str
-    position_error: float
-    orientation_error: float
-    rod_lengths: np.ndarray
-    active_bounds: tuple[str, ...]
-    statics: StaticsResult
-    iterations: int
-    solve_time: float
-    parameters: np.ndarray
-    damping: float = INITIAL_DAMPING
 
 
 class InverseSolver:

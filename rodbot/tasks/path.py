@@ -16,57 +16,15 @@ Without friction a path is simply a warm-started sweep.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Sequence
 
 import numpy as np
 
 from rodbot.description.problem import DiskLoad, Problem
 from rodbot.results.result import StaticsResult
+from rodbot.results.path import PathResult
 from rodbot.tasks.forward import ForwardSolver
-
-
-@dataclass(frozen=True, eq=False)
-class PathResult:
-    """The states along a quasi-static path.
-
-    Attributes
-    ----------
-    steps : tuple of StaticsResult
-        One converged state per requested step, in order (fewer if the path
-        stopped at a step that would not converge).
-    success : bool
-        True if every requested step converged.
-    message : str
-        What happened, including steps that had to be split.
-    refinements : int
-        Number of extra intermediate steps inserted for convergence.
-    solve_time : float
-        Wall time of the whole path [s].
-    """
-
-    steps: tuple[StaticsResult, ...]
-    success: bool
-    message: str
-    refinements: int
-    solve_time: float
-
-    @property
-    def tip_positions(self) -> np.ndarray:
-        """Tip position of every step, shape (3, len(steps)) [m]."""
-        return np.column_stack([s.tip_position for s in self.steps]) if self.steps else np.zeros((3, 0))
-
-    def table(self) -> str:
-        """One line per step: tip [mm], base forces [N], sticking crossings."""
-        lines = ["step  tip x [mm]  tip y [mm]  tip z [mm]  stick/slip  base forces [N, tension +]"]
-        for k, step in enumerate(self.steps):
-            contacts = [c for rod in step.actuation_rods for c in rod.contact]
-            stick = sum(c == "stick" for c in contacts)
-            slip = sum(c.startswith("slip") for c in contacts)
-            tip = 1e3 * step.tip_position
-            forces = " ".join(f"{rod.base_axial_force:+8.3f}" for rod in step.actuation_rods)
-            lines.append(f"{k:4d}  {tip[0]:10.3f}  {tip[1]:10.3f}  {tip[2]:10.3f}  {stick:5d}/{slip:<4d}  {forces}")
-        return "\n".join(lines)
 
 
 def interpolate(start: Problem, end: Problem, fraction: float) -> Problem:

@@ -13,7 +13,6 @@ where dtheta is the small rotation vector of the tip frame (dR = [dtheta]x R).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -22,30 +21,8 @@ import scipy.sparse.linalg as spla
 from rodbot.description.problem import Problem
 from rodbot.formulation.statics_nlp import StaticsNLP
 from rodbot.results.result import StaticsResult
+from rodbot.results.sensitivity import TipSensitivity
 from rodbot.tasks.forward import ForwardSolver
-
-
-@dataclass(frozen=True, eq=False)
-class TipSensitivity:
-    """First-order sensitivities of the tip pose at a solved equilibrium.
-
-    Attributes
-    ----------
-    jacobian : numpy.ndarray
-        d[tip position; tip rotation] / d[rod lengths], shape (6, rod_count)
-        [m/m in rows 0-2, rad/m in rows 3-5].
-    compliance : numpy.ndarray
-        d[tip position; tip rotation] / d[tip force; tip moment], shape (6, 6)
-        [m/N, m/(N m); rad/N, rad/(N m)], world frame, wrench at the tip disk centre.
-    """
-
-    jacobian: np.ndarray
-    compliance: np.ndarray
-
-    @property
-    def stiffness(self) -> np.ndarray:
-        """Tip stiffness, the inverse of the compliance, shape (6, 6)."""
-        return np.linalg.inv(self.compliance)
 
 
 def rotation_increment(q: np.ndarray, dq: np.ndarray) -> np.ndarray:

@@ -1,0 +1,65 @@
+"""The result of an inverse-kinematics solve."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import numpy as np
+
+from rodbot.results.result import StaticsResult
+from rodbot.results.serialisation import JsonResult
+
+# Levenberg-Marquardt damping of the scaled step at a cold start (and its largest value carried along)
+INITIAL_DAMPING = 1e-6
+
+
+@dataclass(frozen=True, eq=False)
+class IKResult(JsonResult):
+    """Outcome of an inverse-kinematics solve.
+
+    Attributes
+    ----------
+    reached : bool
+        The tip is within the solver's tolerances of the target.
+    success : bool
+        Every forward solve converged and the search stopped regularly (at the
+        target, or where no step within the bounds reduces the error).
+    message : str
+    position_error : float
+        Remaining tip position error [m].
+    orientation_error : float
+        Remaining tip orientation error [rad] (0 for a position-only target).
+    rod_lengths : numpy.ndarray
+        Rod lengths found, shape (rod_count,) [m].
+    active_bounds : tuple of str
+        Limits the solution sits on, e.g. ``"rod_1_2.length.upper"`` or ``"rod_2_1.force.lower"``.
+    statics : StaticsResult
+        The equilibrium at those rod lengths.
+    iterations : int
+        Gauss-Newton iterations.
+    solve_time : float
+        [s]
+    parameters : numpy.ndarray
+        NLP parameter vector of `statics` (rod lengths, loads, gravity), so that
+        a warm start from this result with an unchanged problem skips its re-solve.
+    damping : float
+        Levenberg-Marquardt damping at the end; a warm start from this result
+        continues from it (after a few successful steps it is small, and the
+        next point of a trajectory converges at the Gauss-Newton rate).
+    """
+
+    json_exclude: ClassVar[tuple[str, ...]] = ("parameters",)  # for warm starts only
+
+    reached: bool
+    success: bool
+    message: str
+    position_error: float
+    orientation_error: float
+    rod_lengths: np.ndarray
+    active_bounds: tuple[str, ...]
+    statics: StaticsResult
+    iterations: int
+    solve_time: float
+    parameters: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+    damping: float = INITIAL_DAMPING
