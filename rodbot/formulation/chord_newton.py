@@ -69,12 +69,13 @@ class ChordNewton:
         self._jac_values = np.zeros(sparsity.nnz())
         self._residual_buffer, self._evaluate_residual = residual.buffer()
         self._jacobian_buffer, self._evaluate_jacobian = jacobian.buffer()
+        # CasADi's stubs ask for a size argument that its runtime takes from the memoryview
         for buffer in (self._residual_buffer, self._jacobian_buffer):
-            buffer.set_arg(0, memoryview(self._x))
-            buffer.set_arg(1, memoryview(self._p))
-        self._residual_buffer.set_res(0, memoryview(self._g))
-        self._jacobian_buffer.set_res(0, memoryview(self._g))
-        self._jacobian_buffer.set_res(1, memoryview(self._jac_values))
+            buffer.set_arg(0, memoryview(self._x))  # type: ignore[call-arg, arg-type]
+            buffer.set_arg(1, memoryview(self._p))  # type: ignore[call-arg, arg-type]
+        self._residual_buffer.set_res(0, memoryview(self._g))  # type: ignore[call-arg, arg-type]
+        self._jacobian_buffer.set_res(0, memoryview(self._g))  # type: ignore[call-arg, arg-type]
+        self._jacobian_buffer.set_res(1, memoryview(self._jac_values))  # type: ignore[call-arg, arg-type]
         self._lu: spla.SuperLU | None = None
         self._factorised_at: np.ndarray | None = None  # the x of the stored factorisation
 

@@ -45,13 +45,13 @@ def constant_curvature_guess(nlp: StaticsNLP, rod_lengths: np.ndarray) -> np.nda
 
         if rod.sliding:
             # a rod offset by h from an arc of curvature vector u is shorter by the factor 1 - (u x e3) . h
-            lengths = []
+            shortened = []
             for k in range(rod.segment_count):
                 mid = 0.5 * (arc[rod.disks[k]] + arc[rod.disks[k + 1]])
                 u = shape.curvature(mid)
                 hole = 0.5 * (rod.holes[:, k] + rod.holes[:, k + 1])
-                lengths.append(rod.reference_lengths[k] * (1.0 - np.cross(u, [0, 0, 1.0]) @ hole))
-            lengths = np.array(lengths)
+                shortened.append(rod.reference_lengths[k] * (1.0 - np.cross(u, [0, 0, 1.0]) @ hole))
+            lengths = np.array(shortened)
             assert rod.actuation_index is not None
             lengths *= rod_lengths[rod.actuation_index] / lengths.sum()
             for k, value in enumerate(np.cumsum(lengths)[:-1]):

@@ -190,7 +190,7 @@ class StaticsNLP:
 
         # ---- decision variables: disk poses (the base, disk 0, is the fixed world frame) ----
         self._disk_positions: list[ca.SX] = [ca.SX.zeros(3)]
-        self._disk_quaternions: list[ca.SX] = [ca.vertcat(1, 0, 0, 0)]
+        self._disk_quaternions: list[ca.SX] = [ca.SX(ca.vertcat(1, 0, 0, 0))]
         for d in range(1, disks):
             self._disk_positions.append(self.variables.new(("disk_position", d), f"disk{d}.p", scales.length, 3))
             self._disk_quaternions.append(self.variables.new(("disk_quaternion", d), f"disk{d}.q", 1.0, 4))

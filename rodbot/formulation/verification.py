@@ -27,8 +27,9 @@ class _RightHandSide:
         self.compliance_bt, self.compliance_se, self.dx = np.zeros(3), np.zeros(3), np.zeros(10)
         self._buffer, self._evaluate = function.buffer()
         for i, array in enumerate((self.x, self.n, self.length, self.compliance_bt, self.compliance_se)):
-            self._buffer.set_arg(i, memoryview(array))
-        self._buffer.set_res(0, memoryview(self.dx))
+            # CasADi's stubs ask for a size argument that its runtime takes from the memoryview
+            self._buffer.set_arg(i, memoryview(array))  # type: ignore[call-arg, arg-type]
+        self._buffer.set_res(0, memoryview(self.dx))  # type: ignore[call-arg, arg-type]
 
     def __call__(self, x: np.ndarray, n: np.ndarray) -> np.ndarray:
         self.x[:] = x

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
-from typing import ClassVar
+from typing import ClassVar, Literal, get_args
 
 import numpy as np
 
@@ -54,7 +54,9 @@ class SolveStatus(str, Enum):
         return cls.FAILED
 
 # How a rod is held where it crosses a disk (RodResult.contact)
-CONTACT_STATES = ("start", "fixed", "clamped", "free", "stick", "slip_distal", "slip_proximal")
+ContactState = Literal["start", "fixed", "clamped", "free", "stick", "slip_distal", "slip_proximal"]
+CONTACT_STATES: tuple[ContactState, ...] = get_args(ContactState)
+RodKind = Literal["backbone", "actuation"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -113,7 +115,7 @@ class RodResult(JsonResult):
     """
 
     name: str
-    kind: str
+    kind: RodKind
     disks: tuple[int, ...]
     arc_length: np.ndarray
     position: np.ndarray
@@ -126,20 +128,21 @@ class RodResult(JsonResult):
     reaction_moment: np.ndarray
     base_force: np.ndarray
     base_axial_force: float
-    friction_force: np.ndarray | None = None
-    normal_force: np.ndarray | None = None
-    slip: np.ndarray | None = None
-    contact: tuple[str, ...] | None = None
+    friction_force: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    normal_force: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    slip: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    contact: tuple[ContactState, ...] = ()
 
     def __post_init__(self) -> None:
         # a solver without friction leaves these out: zero friction, and the contacts the kind implies
         count = len(self.disks)
         for name in ("friction_force", "normal_force", "slip"):
-            if getattr(self, name) is None:
+            if np.size(getattr(self, name)) == 0:
                 object.__setattr__(self, name, np.zeros(count))
-        if self.contact is None:
-            inner = "fixed" if self.kind == "backbone" else "free"
-            ends = ("fixed", "fixed") if self.kind == "backbone" else ("start", "clamped")
+        if not self.contact:
+            inner: ContactState = "fixed" if self.kind == "backbone" else "free"
+            ends: tuple[ContactState, ContactState] = (("fixed", "fixed") if self.kind == "backbone"
+                                                       else ("start", "clamped"))
             object.__setattr__(self, "contact", (ends[0],) + (inner,) * (count - 2) + (ends[1],))
         object.__setattr__(self, "contact", tuple(self.contact))
 

@@ -82,7 +82,7 @@ def _jsonable(value: Any) -> Any:
         return value.value
     if isinstance(value, np.ndarray):
         if np.issubdtype(value.dtype, np.floating) and not np.all(np.isfinite(value)):
-            return np.where(np.isfinite(value), value, None).tolist()
+            return [_jsonable(v) for v in value]  # element by element: non-finite entries become null
         return value.tolist()
     if isinstance(value, (np.floating, np.integer, np.bool_)):
         value = value.item()

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.optimize import minimize
@@ -204,10 +205,10 @@ class InverseSolver:
             trial_error = self._error(target, *self._tip_pose(trial_state)) if converged else np.full_like(
                 error, np.inf)
             if converged and np.linalg.norm(trial_error) < np.linalg.norm(error):
-                gain = np.linalg.norm(error) - np.linalg.norm(trial_error)
+                gain = float(np.linalg.norm(error)) - float(np.linalg.norm(trial_error))
                 lengths, state, error = trial_lengths, trial_state, trial_error
                 damping, fresh_failures = max(damping / 10.0, SMALLEST_DAMPING), 0
-                if gain <= 1e-12 * max(1.0, np.linalg.norm(error)) or np.abs(step).max() < 1e-12:
+                if gain <= 1e-12 * max(1.0, float(np.linalg.norm(error))) or np.abs(step).max() < 1e-12:
                     stalled = True
                     break
             else:
@@ -301,7 +302,7 @@ class InverseSolver:
             return 0.5 * y @ hessian @ y + gradient @ y, hessian @ y + gradient
 
         box = list(zip((bounds.length_lower - lengths) / LENGTH_SCALE, (bounds.length_upper - lengths) / LENGTH_SCALE))
-        constraints = []
+        constraints: list[dict[str, Any]] = []
         scaled = force_jacobian * LENGTH_SCALE
         if bounds.force_upper is not None:
             constraints.append({"type": "ineq", "fun": lambda y: bounds.force_upper - forces - scaled @ y,

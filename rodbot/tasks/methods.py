@@ -80,7 +80,8 @@ def method_named(name: str) -> Method:
 def build_solver(problem: Problem, method: Method | MethodName = "collocation") -> StaticsSolver:
     """A forward-statics solver of `problem` by `method` (a method object, or its name)."""
     chosen = method_named(method) if isinstance(method, str) else method
-    return chosen.build(problem)
+    solver: StaticsSolver = chosen.build(problem)
+    return solver
 
 
 def stability_of(solver: StaticsSolver, result: StaticsResult,

@@ -106,7 +106,9 @@ def solve_path(solver: ForwardSolver, problems: Sequence[Problem], start: Static
     steps: list[StaticsResult] = []
     notes: list[str] = []
     refinements = 0
-    previous_problem = problems[0] if problems else None
+    if not problems:
+        return PathResult((), True, "no steps", 0, 0.0)
+    previous_problem = problems[0]
     state = start
     for k, problem in enumerate(problems):
         if state is None:

@@ -83,7 +83,9 @@ def _probes(nlp: StaticsNLP) -> _Probes:
     _, gauss_weights = np.polynomial.legendre.leggauss(d)
     weights = gauss_weights / 2.0  # on [0, 1]
     rows_of = {block.key: block.rows.start for block in nlp.equations if block.kind == "collocation"}
-    equation_rows, equation_weights, nodes = [], [], []
+    equation_rows: list[int] = []
+    equation_weights: list[float] = []
+    nodes: list[slice] = []
     for element in nlp.elements:
         for j in range(1, d + 1):
             key = (element.rod, element.segment, element.element, j)
@@ -175,7 +177,7 @@ def stability(solver: ForwardSolver, result: StaticsResult, problem: Problem | N
     skew = 0.5 * (matrix - matrix.T)
     eigenvalues = np.linalg.eigvalsh(symmetric)
     scale = float(np.abs(eigenvalues).max(initial=0.0))
-    asymmetry = float(np.linalg.norm(skew) / max(np.linalg.norm(symmetric), 1e-300))
+    asymmetry = float(np.linalg.norm(skew)) / max(float(np.linalg.norm(symmetric)), 1e-300)
     # the symmetric part is as uncertain as the discrete system is non-conservative:
     # eigenvalues within the skew part's norm of zero are not counted
     noise = max(tolerance * scale, _spectral_norm(skew))
