@@ -65,7 +65,7 @@ INVALID = [
     ("backbone/diameter", 0.0, "backbone.diameter", "positive"),
     ("materials/niti/youngs_modulus", -1.0, "materials.niti.youngs_modulus", "positive"),
     ("materials/niti/poisson_ratio", 0.7, "materials.niti.poisson_ratio", "(-1, 0.5]"),
-    ("modules/1/rods/pitch_radius", 0.02, "modules[1].rods.holes_base[0]", "does not fit inside the disk"),
+    ("modules/1/rods/pitch_radius", 0.02, "modules[1].rods.pitch_radius", "does not fit inside the disk"),
     ("modules/1/rods/material", "steel", "modules[1].rods.material", "unknown material"),
     ("gravity/vector", [0.0, 9.8], "gravity.vector", "shape 3"),
     ("loads/0/disk", 99, "loads[0].disk", "disk index"),

@@ -9,6 +9,7 @@ from typing import Literal
 import numpy as np
 
 from rodbot.description.errors import ProblemError
+from rodbot.description.ranges import RANGES, check_range, check_vector
 from rodbot.description.robot import Robot
 
 StrainModel = Literal["cosserat", "kirchhoff"]
@@ -39,7 +40,7 @@ class DiskLoad:
             value = np.asarray(getattr(self, name), dtype=float)
             if value.shape != (3,) or not np.all(np.isfinite(value)):
                 raise ProblemError(name, f"must be 3 finite numbers, got {getattr(self, name)!r}")
-            object.__setattr__(self, name, value)
+            object.__setattr__(self, name, check_vector(name, value, name))
 
 
 @dataclass(frozen=True)
@@ -92,6 +93,7 @@ class Friction:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
                     or value < 0:
                 raise ProblemError(name, f"must be a number >= 0, got {value!r}")
+            check_range(name, float(value), name)
         if not (isinstance(self.rope_wrap_angle, (int, float)) and 0 <= self.rope_wrap_angle <= 2 * math.pi):
             raise ProblemError("rope_wrap_angle", f"must be an angle in [0, 2 pi] rad, got {self.rope_wrap_angle!r}")
         if self.rope_disks not in ("intermediate", "all"):
@@ -132,8 +134,8 @@ class Discretization:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ProblemError(name, f"must be an integer >= 1, got {value!r}")
-        if self.degree > 9:
-            raise ProblemError("degree", f"must be at most 9, got {self.degree}")
+            if value > RANGES[name].high:
+                raise ProblemError(name, f"must be at most {RANGES[name].high:g}, got {value}")
 
     def elements_for(self, segment_length: float, robot_length: float) -> int:
         """Number of elements of a segment of reference length `segment_length` [m]."""
@@ -188,7 +190,7 @@ class Problem:
         gravity = np.asarray(self.gravity, dtype=float)
         if gravity.shape != (3,) or not np.all(np.isfinite(gravity)):
             raise ProblemError("gravity", f"must be 3 finite numbers, got {self.gravity!r}")
-        object.__setattr__(self, "gravity", gravity)
+        object.__setattr__(self, "gravity", check_vector("gravity", gravity, "gravity.vector"))
         for k, load in enumerate(self.loads):
             if not 0 < load.disk < self.robot.disk_count:
                 raise ProblemError(f"loads[{k}].disk", f"must be a disk index in 1..{self.robot.disk_count - 1}, "

@@ -7,6 +7,7 @@ field by its path in the file (``modules[2].rods.pitch_radius``) and says why.
 from __future__ import annotations
 
 import math
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -14,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from rodbot.description.errors import ProblemError
+from rodbot.description.ranges import RANGES, check_range, check_vector, safe_norm
 from rodbot.description.problem import STANDARD_GRAVITY, DiskLoad, Discretization, Friction, Problem
 from rodbot.description.robot import (ActuationRods, Material, Module, Robot, RodSection, holes_on_circle,
                                       paper_hole_angles)
@@ -53,30 +55,36 @@ class _Table:
             return default
         return self.data[key]
 
-    def number(self, key: str, default: Any = ...) -> float:
+    def number(self, key: str, default: Any = ..., quantity: str | None = None) -> float:
+        """A finite number, within ``RANGES[quantity]`` if `quantity` is given."""
         value = self.raw(key, default)
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise ProblemError(self.where(key), f"must be a number, got {value!r}")
-        return float(value)
+        return float(value) if quantity is None else check_range(quantity, float(value), self.where(key))
 
-    def positive(self, key: str, default: Any = ...) -> float:
+    def positive(self, key: str, default: Any = ..., quantity: str | None = None) -> float:
+        """A number > 0 (within ``RANGES[quantity]``; the key itself if `quantity` is None)."""
         value = self.number(key, default)
         if value <= 0:
             raise ProblemError(self.where(key), f"must be positive, got {value!r}")
-        return value
+        return check_range(quantity or key, value, self.where(key))
 
-    def non_negative(self, key: str, default: Any = ...) -> float:
+    def non_negative(self, key: str, default: Any = ..., quantity: str | None = None) -> float:
+        """A number >= 0 (within ``RANGES[quantity]``; the key itself if `quantity` is None)."""
         value = self.number(key, default)
         if value < 0:
             raise ProblemError(self.where(key), f"must be zero or positive, got {value!r}")
-        return value
+        return check_range(quantity or key, value, self.where(key))
 
     def integer(self, key: str, default: Any = ..., minimum: int = 1) -> int:
+        """An integer from `minimum` to ``RANGES[key].high``."""
         value = self.raw(key, default)
         if isinstance(value, bool) or not isinstance(value, int):
             raise ProblemError(self.where(key), f"must be an integer, got {value!r}")
         if value < minimum:
             raise ProblemError(self.where(key), f"must be at least {minimum}, got {value}")
+        if value > RANGES[key].high:
+            raise ProblemError(self.where(key), f"must be at most {RANGES[key].high:g}, got {value}")
         return value
 
     def string(self, key: str, default: Any = ..., choices: tuple[str, ...] | None = None) -> str:
@@ -182,11 +190,33 @@ def _rods(table: _Table, w: int, module_count: int, materials: dict[str, Materia
         radius = table.positive("pitch_radius")
         if table.has("angles"):
             angles = table.array("angles", (count,))
+            for angle in angles:
+                check_range("angle", float(angle), table.where("angles"))
         else:
             angles = paper_hole_angles(w, module_count, count)
         base = end = holes_on_circle(radius, angles)
     table.finish()
     return ActuationRods(section, base, end, twist)
+
+
+def _hole_key(rods: dict[str, Any]) -> str | None:
+    """The key of a rods table that placed its holes (None for holes_base/holes_end, named as they are)."""
+    for key in ("holes", "angles", "pitch_radius"):
+        if key in rods:
+            return key
+    return None
+
+
+def _in_layout(error: ProblemError, layouts: list[str | None]) -> ProblemError:
+    """`error` with a hole field ``modules[w].rods.holes_base[j]`` named by the key the file used."""
+    match = re.fullmatch(r"modules\[(\d+)\]\.rods\.holes_(?:base|end)\[(\d+)\]", error.field)
+    if match is None:
+        return error
+    w, j = int(match.group(1)), int(match.group(2))
+    key = layouts[w] if w < len(layouts) else None
+    if key is None:
+        return error
+    return ProblemError(f"modules[{w}].rods.{key}" + (f"[{j}]" if key == "holes" else ""), error.reason)
 
 
 def _robot(root: _Table, materials: dict[str, Material]) -> Robot:
@@ -199,8 +229,10 @@ def _robot(root: _Table, materials: dict[str, Material]) -> Robot:
     entries = root.tables("modules")
     if not entries:
         raise ProblemError("modules", "define at least one module ([[modules]])")
+    layouts: list[str | None] = []
     for w, table in enumerate(entries):
         rods = _rods(table.table("rods"), w, len(entries), materials)
+        layouts.append(_hole_key(table.data["rods"]))
         has_backbone = table.boolean("backbone", backbone is not None)
         if has_backbone and backbone is None:
             raise ProblemError(table.where("backbone"), "is true but there is no [backbone] section")
@@ -209,10 +241,13 @@ def _robot(root: _Table, materials: dict[str, Material]) -> Robot:
         try:
             module = Module(*fields, rods, has_backbone)
         except ProblemError as error:
-            raise error.within(table.path) from None
+            raise _in_layout(error.within(table.path), layouts) from None
         table.finish()
         modules.append(module)
-    return Robot(tuple(modules), backbone, str(root.data.get("name", "robot")))
+    try:
+        return Robot(tuple(modules), backbone, str(root.data.get("name", "robot")))
+    except ProblemError as error:
+        raise _in_layout(error, layouts) from None
 
 
 def _disk_index(table: _Table, robot: Robot) -> int:
@@ -238,7 +273,7 @@ def _gravity(root: _Table) -> np.ndarray:
     if not root.has("gravity"):
         return np.zeros(3)
     table = root.table("gravity")
-    vector = table.array("vector", (3,))
+    vector = check_vector("gravity", table.array("vector", (3,)), table.where("vector"))
     table.finish()
     return vector
 
@@ -247,10 +282,10 @@ def _loads(root: _Table, robot: Robot, gravity: np.ndarray) -> tuple[DiskLoad, .
     loads = []
     for table in root.tables("loads"):
         disk = _disk_index(table, robot)
-        force = table.array("force", (3,), [0.0, 0.0, 0.0])
-        moment = table.array("moment", (3,), [0.0, 0.0, 0.0])
+        force = check_vector("force", table.array("force", (3,), [0.0, 0.0, 0.0]), table.where("force"))
+        moment = check_vector("moment", table.array("moment", (3,), [0.0, 0.0, 0.0]), table.where("moment"))
         if table.has("mass"):
-            mass = table.number("mass")  # negative masses pull the other way, as in the paper's -150 g
+            mass = table.number("mass", quantity="mass")  # negative masses pull the other way (the paper's -150 g)
             if table.has("direction"):
                 direction = table.array("direction", (3,))
             elif np.linalg.norm(gravity) > 0:
@@ -258,9 +293,11 @@ def _loads(root: _Table, robot: Robot, gravity: np.ndarray) -> tuple[DiskLoad, .
             else:
                 raise ProblemError(table.where("mass"), "a weight needs a direction: give 'direction' or set "
                                    "[gravity] vector")
-            if np.linalg.norm(direction) == 0:
+            if safe_norm(direction) == 0:
                 raise ProblemError(table.where("direction"), "must not be the zero vector")
-            force = force + mass * STANDARD_GRAVITY * direction / np.linalg.norm(direction)
+            unit = direction / np.abs(direction).max()
+            force = check_vector("force", force + mass * STANDARD_GRAVITY * unit / np.linalg.norm(unit),
+                                 table.where("mass"))
         table.finish()
         loads.append(DiskLoad(disk, force, moment))
     return tuple(loads)
@@ -286,6 +323,8 @@ def _actuation(root: _Table, robot: Robot) -> np.ndarray:
         beta = configuration[:, 0]
         if np.any(np.abs(beta) > np.pi):
             raise ProblemError(table.where("configuration"), "bending angles beta must lie in [-pi, pi]")
+        for phi in configuration[:, 1]:
+            check_range("angle", float(phi), table.where("configuration"))
         lengths = configuration_to_rod_lengths(robot, configuration)
     table.finish()
     return lengths
@@ -309,6 +348,7 @@ def _friction(root: _Table, robot: Robot) -> Friction | None:
                            "with spring_extension, not both")
     if table.has("spring_stiffness") or table.has("spring_extension"):
         tension = table.non_negative("spring_stiffness") * table.non_negative("spring_extension")
+        check_range("spring_tension", tension, table.where("spring_stiffness"))
     else:
         tension = table.non_negative("spring_tension", 0.0)
     fields = dict(coefficient=table.non_negative("coefficient"), spring_tension=tension,
@@ -402,6 +442,33 @@ def parse_override(text: str) -> tuple[str, Any]:
     return key.strip(), parsed
 
 
+def read_text_file(path: str | Path, what: str) -> str:
+    """The text of a UTF-8 file, or a :class:`ProblemError` naming the file and why it cannot be read.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    what : str
+        What the file should be, for the message (e.g. ``"problem file"``).
+    """
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise ProblemError(str(path), "file not found") from None
+    except IsADirectoryError:
+        raise ProblemError(str(path), f"is a directory, not a {what}") from None
+    except OSError as error:
+        raise ProblemError(str(path), f"cannot be read: {error.strerror or error}") from None
+    if b"\x00" in raw:
+        raise ProblemError(str(path), f"is a binary file, not a {what} (it contains NUL bytes)")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ProblemError(str(path), f"is not a {what}: not valid UTF-8 text (byte {error.start})") from None
+
+
 def load_problem(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Problem:
     """Read and validate a TOML problem file.
 
@@ -419,10 +486,9 @@ def load_problem(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) 
         If the file is not valid TOML or a field is invalid.
     """
     path = Path(path)
+    text = read_text_file(path, "problem file")
     try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ProblemError(str(path), "file not found") from None
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise ProblemError(str(path), f"is not valid TOML: {error}") from None
     for text in overrides:

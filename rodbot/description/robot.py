@@ -14,28 +14,52 @@ from typing import Literal
 import numpy as np
 
 from rodbot.description.errors import ProblemError
+from rodbot.description.ranges import RANGES, check_range
 
 TwistCondition = Literal["free", "clamped"]
 
 
-def _positive(value: float, field_name: str) -> float:
+def _number(value: float, field_name: str) -> float:
     try:
-        value = float(value)
+        number = float(value)
     except (TypeError, ValueError):
         raise ProblemError(field_name, f"must be a number, got {value!r}") from None
-    if not math.isfinite(value) or value <= 0.0:
+    if isinstance(value, bool) or not math.isfinite(number):
+        raise ProblemError(field_name, f"must be a finite number, got {value!r}")
+    return number
+
+
+def _positive(value: float, field_name: str, quantity: str | None = None) -> float:
+    """`value` as a float if it is > 0 (and within ``RANGES[quantity]``)."""
+    number = _number(value, field_name)
+    if number <= 0.0:
         raise ProblemError(field_name, f"must be a positive number, got {value!r}")
-    return value
+    return check_range(quantity, number, field_name) if quantity else number
 
 
-def _non_negative(value: float, field_name: str) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise ProblemError(field_name, f"must be a number, got {value!r}") from None
-    if not math.isfinite(value) or value < 0.0:
+def _non_negative(value: float, field_name: str, quantity: str | None = None) -> float:
+    """`value` as a float if it is >= 0 (and within ``RANGES[quantity]``)."""
+    number = _number(value, field_name)
+    if number < 0.0:
         raise ProblemError(field_name, f"must be zero or positive, got {value!r}")
-    return value
+    return check_range(quantity, number, field_name) if quantity else number
+
+
+def _count(value: int, field_name: str, quantity: str) -> int:
+    """`value` if it is an integer within ``RANGES[quantity]``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ProblemError(field_name, f"must be an integer, got {value!r}")
+    bounds = RANGES[quantity]
+    if not bounds.low <= value <= bounds.high:
+        raise ProblemError(field_name, f"must be an integer in {bounds.describe()}, got {value!r}")
+    return int(value)
+
+
+def _check_fit(radius: float, diameter: float, disk_radius: float, field_name: str, where: str) -> None:
+    """Reject a rod whose hole at `radius` [m] does not let it fit inside a disk of `disk_radius` [m]."""
+    if radius + diameter / 2.0 > disk_radius * (1.0 + 1e-12):
+        raise ProblemError(field_name, f"rod at radius {radius:.6g} m with diameter {diameter:.6g} m does not "
+                           f"fit inside the disk of radius {disk_radius:.6g} m{where}")
 
 
 @dataclass(frozen=True)
@@ -60,9 +84,9 @@ class Material:
     density: float
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "youngs_modulus", _positive(self.youngs_modulus, "youngs_modulus"))
-        object.__setattr__(self, "shear_modulus", _positive(self.shear_modulus, "shear_modulus"))
-        object.__setattr__(self, "density", _non_negative(self.density, "density"))
+        object.__setattr__(self, "youngs_modulus", _positive(self.youngs_modulus, "youngs_modulus", "youngs_modulus"))
+        object.__setattr__(self, "shear_modulus", _positive(self.shear_modulus, "shear_modulus", "shear_modulus"))
+        object.__setattr__(self, "density", _non_negative(self.density, "density", "density"))
 
     @classmethod
     def from_poisson_ratio(cls, name: str, youngs_modulus: float, poisson_ratio: float,
@@ -74,12 +98,17 @@ class Material:
         ProblemError
             If nu is outside (-1, 0.5].
         """
-        nu = float(poisson_ratio)
+        nu = _number(poisson_ratio, "poisson_ratio")
         if not (-1.0 < nu <= 0.5):
             raise ProblemError("poisson_ratio",
                                f"must lie in (-1, 0.5] for an isotropic solid, got {nu!r}")
-        youngs_modulus = _positive(youngs_modulus, "youngs_modulus")
-        return cls(name, youngs_modulus, youngs_modulus / (2.0 * (1.0 + nu)), density)
+        youngs_modulus = _positive(youngs_modulus, "youngs_modulus", "youngs_modulus")
+        shear_modulus = youngs_modulus / (2.0 * (1.0 + nu))
+        bounds = RANGES["shear_modulus"]
+        if shear_modulus > bounds.high:
+            raise ProblemError("poisson_ratio", f"{nu!r} gives a shear modulus of {shear_modulus:g} Pa, above "
+                               f"the accepted {bounds.describe()}")
+        return cls(name, youngs_modulus, shear_modulus, density)
 
 
 @dataclass(frozen=True)
@@ -98,7 +127,7 @@ class RodSection:
     material: Material
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "diameter", _positive(self.diameter, "diameter"))
+        object.__setattr__(self, "diameter", _positive(self.diameter, "diameter", "diameter"))
 
     @property
     def area(self) -> float:
@@ -169,6 +198,9 @@ class ActuationRods:
                                f"got {base.shape} and {end.shape}")
         if self.base_twist not in ("free", "clamped"):
             raise ProblemError("base_twist", f"must be 'free' or 'clamped', got {self.base_twist!r}")
+        if not (np.all(np.isfinite(base)) and np.all(np.isfinite(end))):
+            raise ProblemError("holes", "must contain finite numbers only")
+        _count(base.shape[1], "count", "count")
         if self.section is None and base.shape[1] > 0:
             raise ProblemError("section", "rods need a cross-section")
         object.__setattr__(self, "holes_base", base)
@@ -215,19 +247,14 @@ class Module:
     has_backbone: bool = True
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "length", _positive(self.length, "length"))
-        object.__setattr__(self, "disk_mass", _non_negative(self.disk_mass, "disk_mass"))
-        object.__setattr__(self, "disk_radius", _positive(self.disk_radius, "disk_radius"))
-        if isinstance(self.disks, bool) or not isinstance(self.disks, (int, np.integer)) or self.disks < 1:
-            raise ProblemError("disks", f"must be an integer >= 1, got {self.disks!r}")
+        object.__setattr__(self, "length", _positive(self.length, "length", "length"))
+        object.__setattr__(self, "disk_mass", _non_negative(self.disk_mass, "disk_mass", "disk_mass"))
+        object.__setattr__(self, "disk_radius", _positive(self.disk_radius, "disk_radius", "disk_radius"))
+        object.__setattr__(self, "disks", _count(self.disks, "disks", "disks"))
         for name, holes in (("holes_base", self.rods.holes_base), ("holes_end", self.rods.holes_end)):
             for j, radius in enumerate(np.hypot(holes[0], holes[1])):
                 assert self.rods.section is not None
-                if radius + self.rods.section.diameter / 2.0 > self.disk_radius:
-                    raise ProblemError(f"rods.{name}[{j}]",
-                                       f"rod at radius {radius:.6g} m with diameter "
-                                       f"{self.rods.section.diameter:.6g} m does not fit inside the disk "
-                                       f"of radius {self.disk_radius:.6g} m")
+                _check_fit(radius, self.rods.section.diameter, self.disk_radius, f"rods.{name}[{j}]", "")
 
 
 @dataclass(frozen=True)
@@ -258,6 +285,71 @@ class Robot:
         for w, module in enumerate(self.modules):
             owner += [w] * module.disks
         object.__setattr__(self, "_disk_module", tuple(owner))
+        self._check_held()
+        self._check_diameters()
+        self._check_disk(0, 0)
+        for v in range(len(self.modules)):
+            for disk in sorted({self.end_disk(v - 1) + 1 if v > 0 else 1, self.end_disk(v)}):
+                self._check_disk(disk, v)
+
+    # ------------------------------------------------------------------ validation
+    def _check_held(self) -> None:
+        """Every module's disks are held by the backbone or by a rod that reaches them."""
+        for v, module in enumerate(self.modules):
+            if not module.has_backbone and not any(m.rods.count for m in self.modules[v:]):
+                raise ProblemError(f"modules[{v}]", "nothing holds its disks: it has no backbone and no actuation "
+                                   "rod reaches it (give a [backbone] or rods)")
+
+    def _check_diameters(self) -> None:
+        """A rod is not thicker than it is long."""
+        if self.backbone is not None:
+            run = sum(m.length for m in self.modules if m.has_backbone)
+            if run > 0 and self.backbone.diameter > run:
+                raise ProblemError("backbone.diameter", f"{self.backbone.diameter:g} m is more than the backbone's "
+                                   f"length ({run:g} m)")
+        for w, module in enumerate(self.modules):
+            reach = sum(m.length for m in self.modules[: w + 1])
+            if module.rods.section is not None and module.rods.section.diameter > reach:
+                raise ProblemError(f"modules[{w}].rods.diameter", f"{module.rods.section.diameter:g} m is more than "
+                                   f"the rods' length ({reach:g} m)")
+
+    def _check_disk(self, disk: int, v: int) -> None:
+        """Rods crossing `disk` (of module `v`; the base counts as module 0) fit and do not overlap.
+
+        Holes are linear in the disk index, so a hole's distance from the
+        centre is largest at the first or last disk of a module, where this
+        is called; the base holes and every module's end holes are checked.
+        """
+        module = self.modules[v]
+        backbone = self.backbone.diameter / 2.0 if self.backbone is not None and module.has_backbone else 0.0
+        if backbone > module.disk_radius:
+            raise ProblemError("backbone.diameter", f"the backbone of diameter {2 * backbone:.6g} m is wider than "
+                               f"the disks of modules[{v}] (radius {module.disk_radius:.6g} m)")
+        where = " of the base" if disk == 0 else f" of modules[{v}] (disk {disk})"
+        placed: list[tuple[str, str, np.ndarray, float]] = []  # field, rod name, hole, rod radius
+        names = iter(self.rod_names())
+        for w, owner in enumerate(self.modules):
+            for j in range(owner.rods.count):
+                name = next(names)
+                if w < v or owner.rods.section is None:
+                    continue
+                end = self.end_disk(w)
+                field_name = f"modules[{w}].rods.{'holes_base' if disk == 0 else 'holes_end'}[{j}]"
+                hole = owner.rods.hole(j, disk / end)[:2]
+                radius = owner.rods.section.diameter / 2.0
+                distance = float(np.hypot(*hole))
+                _check_fit(distance, 2 * radius, module.disk_radius, field_name, where)
+                if backbone > 0 and distance < (radius + backbone) * (1.0 - 1e-9):
+                    raise ProblemError(field_name, f"{name} at radius {distance:.6g} m overlaps the backbone "
+                                       f"in the disk{where}: its centre must be at least "
+                                       f"{radius + backbone:.6g} m from the disk centre")
+                for _, other, other_hole, other_radius in placed:
+                    gap = float(np.hypot(*(hole - other_hole)))
+                    if gap < (radius + other_radius) * (1.0 - 1e-9):
+                        raise ProblemError(field_name, f"{name} overlaps {other} in the disk{where}: their hole "
+                                           f"centres are {gap:.6g} m apart, less than the sum of the rod radii "
+                                           f"{radius + other_radius:.6g} m")
+                placed.append((field_name, name, hole, radius))
 
     @property
     def length(self) -> float:
@@ -288,6 +380,10 @@ class Robot:
     def rod_count(self) -> int:
         """Number of actuation rods."""
         return sum(m.rods.count for m in self.modules)
+
+    def rod_names(self) -> list[str]:
+        """Name of every actuation rod in rod order: ``rod_<module>_<j>``, both counted from 1."""
+        return [f"rod_{w + 1}_{j + 1}" for w, m in enumerate(self.modules) for j in range(m.rods.count)]
 
     def rod_modules(self) -> list[int]:
         """Module index of every actuation rod, in rod order."""

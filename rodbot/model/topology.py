@@ -132,6 +132,7 @@ def build_topology(robot: Robot, discretization: Discretization, strain_model: S
 
     # ---- actuation rods: base hole, sliding through every disk, clamped at the module's end ----
     index = 0
+    names = robot.rod_names()
     for w, module in enumerate(robot.modules):
         if module.rods.count == 0:
             continue
@@ -142,7 +143,7 @@ def build_topology(robot: Robot, discretization: Discretization, strain_model: S
         bt, se = _compliances(module.rods.section, strain_model, "actuation")
         for j in range(module.rods.count):
             holes = np.column_stack([module.rods.hole(j, d / end) for d in disks])
-            rods.append(RodPath(f"rod_{w + 1}_{j + 1}", "actuation", module.rods.section, disks, holes,
+            rods.append(RodPath(names[index], "actuation", module.rods.section, disks, holes,
                                 module.rods.base_twist, reference, segment_elements(reference), index, bt, se))
             index += 1
     return Topology(robot, tuple(rods), robot.disk_count)
