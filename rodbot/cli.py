@@ -1,25 +1,118 @@
-"""The ``rodbot`` command line: ``rodbot solve``, ``rodbot ik`` and ``rodbot path`` on a problem file."""
+"""The ``rodbot`` command line: ``rodbot solve``, ``rodbot ik`` and ``rodbot path`` on a problem file.
+
+Exit codes: 0 converged, 1 not converged (the summary says why), 2 invalid
+input (``rodbot: invalid problem: <field>: <reason>`` on stderr), 130
+interrupted. Every input is checked before the NLP is built: the problem file,
+the waypoint file, the output paths, the numeric options and the NLP size.
+"""
 
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rodbot.description.errors import ProblemError
 
+if TYPE_CHECKING:
+    import numpy as np
 
+    from rodbot.description.problem import Problem
+
+
+# ---------------------------------------------------------------------------- checks before the solve
+def _output(path: str | None, option: str, figure: bool = False) -> None:
+    """Reject an output path that cannot be written: a missing directory, a directory, an unknown image type."""
+    if path is None:
+        return
+    target = Path(path)
+    parent = target.parent if str(target.parent) else Path(".")
+    if target.is_dir():
+        raise ProblemError(option, f"{path!r} is a directory; give a file name")
+    if not parent.is_dir():
+        raise ProblemError(option, f"{path!r}: directory {str(parent)!r} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise ProblemError(option, f"{path!r}: directory {str(parent)!r} is not writable")
+    if figure:
+        from matplotlib.backend_bases import FigureCanvasBase
+
+        formats = sorted(FigureCanvasBase.get_supported_filetypes())
+        suffix = target.suffix.lower().lstrip(".")
+        if suffix not in formats:
+            raise ProblemError(option, f"{path!r}: the figure type is given by the file extension, one of "
+                               f"{', '.join('.' + f for f in formats)}")
+
+
+def _positive_option(value: float | None, option: str) -> None:
+    """Reject a numeric option that is not a finite number > 0."""
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise ProblemError(option, f"must be a finite number > 0, got {value!r}")
+
+
+def _check_size(problem: "Problem", allow_large: bool) -> None:
+    """Print the NLP size and refuse a problem that takes minutes to build, unless `allow_large`."""
+    from rodbot.formulation.size import LARGE_NLP, minimum_variable_count, variable_count
+    from rodbot.model.topology import build_topology
+
+    degree = problem.discretization.degree
+    advice = (f"building it takes minutes (the limit is {LARGE_NLP} variables, about a minute); lower "
+              "discretization.elements_per_length or the disk count, or pass --allow-large")
+    minimum = minimum_variable_count(problem.robot, degree)
+    if minimum > LARGE_NLP and not allow_large:
+        raise ProblemError("discretization", f"the NLP would have at least {minimum} variables: {advice}")
+    topology = build_topology(problem.robot, problem.discretization, problem.strain_model)
+    count = variable_count(topology, degree, problem.friction is not None)
+    print(f"NLP: {count} variables", flush=True)
+    if count > LARGE_NLP and not allow_large:
+        raise ProblemError("discretization", f"the NLP has {count} variables: {advice}")
+
+
+def _vector(text: str, name: str) -> "np.ndarray":
+    """Three comma-separated finite numbers, shape (3,)."""
+    import numpy as np
+
+    try:
+        values = np.array([float(v) for v in text.split(",")])
+    except ValueError:
+        values = np.zeros(0)
+    if values.shape != (3,):
+        raise ProblemError(name, f"must be three comma-separated numbers, got {text!r}")
+    if not np.all(np.isfinite(values)):
+        raise ProblemError(name, f"must be finite numbers, got {text!r}")
+    return values
+
+
+def _target(text: str, problem: "Problem") -> "np.ndarray":
+    """The --target position [m], shape (3,): finite and within TARGET_REACH robot lengths of the base."""
+    from rodbot.description.ranges import TARGET_REACH, safe_norm
+
+    position = _vector(text, "--target")
+    reach = TARGET_REACH * problem.robot.length
+    if safe_norm(position) > reach:
+        raise ProblemError("--target", f"{text!r} is {safe_norm(position):g} m from the base, more than "
+                           f"{TARGET_REACH:g} robot lengths ({reach:g} m)")
+    return position
+
+
+# ---------------------------------------------------------------------------- commands
 def _solve(args: argparse.Namespace) -> int:
     from rodbot.description.problem_file import load_problem
-    from rodbot.plotting import plot_result
-    from rodbot.tasks.forward import ForwardSolver, SolverOptions
 
     problem = load_problem(args.problem, args.set or [])
+    _output(args.json, "--json")
+    _output(args.plot, "--plot", figure=True)
     if args.method == "shooting":
         from rodbot.tasks.shooting import ShootingSolver
 
         result = ShootingSolver(problem).solve()
         report = None
     else:
+        from rodbot.tasks.forward import ForwardSolver, SolverOptions
+
+        _check_size(problem, args.allow_large)
         solver = ForwardSolver(problem, SolverOptions(print_level=5 if args.verbose else 0))
         result = solver.solve()
         report = None
@@ -35,34 +128,33 @@ def _solve(args: argparse.Namespace) -> int:
         result.write_json(args.json)
         print(f"result written to {args.json}")
     if args.plot:
+        from rodbot.plotting import plot_result
+
         radius = max(m.disk_radius for m in problem.robot.modules)
         plot_result(result, args.plot, disk_radius=radius)
         print(f"figure written to {args.plot}")
     return 0 if result.success else 1
 
 
-def _vector(text: str, name: str) -> "np.ndarray":
-    import numpy as np
-
-    try:
-        values = np.array([float(v) for v in text.split(",")])
-    except ValueError:
-        values = np.zeros(0)
-    if values.shape != (3,):
-        raise ProblemError(name, f"must be three comma-separated numbers, got {text!r}")
-    return values
-
-
 def _inverse(args: argparse.Namespace) -> int:
-    from scipy.spatial.transform import Rotation
-
     from rodbot.description.problem_file import load_problem
-    from rodbot.tasks.inverse import ActuationBounds, IKTarget, InverseSolver
 
     problem = load_problem(args.problem, args.set or [])
-    rotation = None if args.orientation is None else Rotation.from_rotvec(
-        _vector(args.orientation, "--orientation")).as_matrix()
-    target = IKTarget(_vector(args.target, "--target"), rotation)
+    if problem.robot.rod_count == 0:
+        raise ProblemError("modules", "inverse kinematics needs actuation rods; this robot has none "
+                           "(every modules[i].rods.count is 0)")
+    position = _target(args.target, problem)
+    orientation = None if args.orientation is None else _vector(args.orientation, "--orientation")
+    _positive_option(args.stroke, "--stroke")
+    _positive_option(args.force_limit, "--force-limit")
+    _check_size(problem, args.allow_large)
+
+    from scipy.spatial.transform import Rotation
+
+    from rodbot.tasks.inverse import ActuationBounds, IKTarget, InverseSolver
+
+    rotation = None if orientation is None else Rotation.from_rotvec(orientation).as_matrix()
+    target = IKTarget(position, rotation)
     solver = InverseSolver(problem)
     bounds = None
     if args.stroke is not None or args.force_limit is not None:
@@ -78,57 +170,29 @@ def _inverse(args: argparse.Namespace) -> int:
     return 0 if result.success else 1
 
 
-def _read_waypoints(path: str, rod_names: list[str]) -> tuple["np.ndarray", "np.ndarray | None"]:
-    """Rod-length changes (and tip forces) of every row of a waypoint CSV file."""
-    import csv
-
-    import numpy as np
-
-    try:
-        with open(path, newline="") as handle:
-            rows = list(csv.DictReader(line for line in handle if not line.lstrip().startswith("#")))
-    except FileNotFoundError:
-        raise ProblemError(path, "file not found") from None
-    if not rows:
-        raise ProblemError(path, "has no waypoint rows (a header line, then one row per waypoint)")
-    forces = ("tip_fx", "tip_fy", "tip_fz")
-    unknown = sorted(set(rows[0]) - set(rod_names) - set(forces))
-    if unknown:
-        raise ProblemError(f"{path}: column {unknown[0]!r}", f"unknown; columns are rod names "
-                           f"({', '.join(rod_names)}, length changes in m) and tip_fx, tip_fy, tip_fz (N)")
-    changes = np.zeros((len(rows), len(rod_names)))
-    tip_forces = np.zeros((len(rows), 3))
-    for i, row in enumerate(rows):
-        for column, text in row.items():
-            try:
-                value = float(text)
-            except (TypeError, ValueError):
-                raise ProblemError(f"{path}: row {i + 1}, column {column!r}", f"must be a number, got {text!r}") \
-                    from None
-            if column in forces:
-                tip_forces[i, forces.index(column)] = value
-            else:
-                changes[i, rod_names.index(column)] = value
-    return changes, (tip_forces if any(f in rows[0] for f in forces) else None)
-
-
 def _path(args: argparse.Namespace) -> int:
     import numpy as np
 
     from rodbot.description.problem_file import load_problem
-    from rodbot.model.topology import build_topology
-    from rodbot.plotting import plot_path
+    from rodbot.description.ranges import RANGES
+    from rodbot.description.waypoints import check_reachable, read_waypoints
+
+    problem = load_problem(args.problem, args.set or [])
+    names = problem.robot.rod_names()
+    waypoints = read_waypoints(args.waypoints, names)
+    check_reachable(waypoints, problem)
+    substeps = RANGES["substeps"]
+    if not substeps.low <= args.substeps <= substeps.high:
+        raise ProblemError("--substeps", f"must be an integer in {substeps.describe()}, got {args.substeps}")
+    _output(args.csv, "--csv")
+    _output(args.plot, "--plot", figure=True)
+    _check_size(problem, args.allow_large)
+
     from rodbot.tasks.forward import ForwardSolver, SolverOptions
     from rodbot.tasks.path import solve_path, waypoint_problems
 
-    problem = load_problem(args.problem, args.set or [])
-    names = [rod.name for rod in build_topology(problem.robot, problem.discretization, problem.strain_model).rods
-             if rod.kind == "actuation"]
-    changes, tip_forces = _read_waypoints(args.waypoints, names)
-    if args.substeps < 1:
-        raise ProblemError("--substeps", f"must be at least 1, got {args.substeps}")
     solver = ForwardSolver(problem, SolverOptions(verify=False))
-    steps = [problem] + waypoint_problems(problem, changes, args.substeps, tip_forces)
+    steps = [problem] + waypoint_problems(problem, waypoints.length_changes, args.substeps, waypoints.tip_forces)
     result = solve_path(solver, steps)
     friction = "off" if problem.friction is None else f"coefficient {problem.friction.coefficient:g}"
     print(f"problem: {problem.name}, path of {len(steps)} steps (friction {friction})")
@@ -143,6 +207,8 @@ def _path(args: argparse.Namespace) -> int:
                    header=header, comments="", fmt="%.12g")
         print(f"path written to {args.csv}")
     if args.plot and result.steps:
+        from rodbot.plotting import plot_path
+
         plot_path(result, args.plot)
         print(f"figure written to {args.plot}")
     return 0 if result.success else 1
@@ -163,6 +229,8 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--verbose", action="store_true", help="show Ipopt's iteration log")
     solve.add_argument("--no-stability", action="store_true",
                        help="skip the stability check of the solved equilibrium (collocation only)")
+    solve.add_argument("--allow-large", action="store_true",
+                       help="build NLPs above the size limit (docs/problem-format.md, Problem size)")
     solve.set_defaults(run=_solve)
     inverse = commands.add_parser("ik", help="inverse kinematics: rod lengths for a tip target")
     inverse.add_argument("problem", help="TOML problem file (loads, gravity; its actuation is the start)")
@@ -172,16 +240,19 @@ def build_parser() -> argparse.ArgumentParser:
     inverse.add_argument("--stroke", type=float, metavar="M", help="each rod within +-M of its straight length")
     inverse.add_argument("--force-limit", type=float, metavar="N", help="|rod base force| <= N")
     inverse.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a problem field")
+    inverse.add_argument("--allow-large", action="store_true", help="build NLPs above the size limit")
     inverse.set_defaults(run=_inverse)
     path = commands.add_parser("path", help="quasi-static path through actuation/load waypoints (friction, hysteresis)")
     path.add_argument("problem", help="TOML problem file: the path's start")
     path.add_argument("--waypoints", required=True, metavar="W.csv",
                       help="CSV: a header of rod names (length changes from the file's actuation, m) and optional "
                            "tip_fx, tip_fy, tip_fz (N added on the tip); one row per waypoint")
-    path.add_argument("--substeps", type=int, default=4, help="steps between consecutive waypoints (default 4)")
+    path.add_argument("--substeps", type=int, default=4,
+                      help="steps between consecutive waypoints, 1 to 1000 (default 4)")
     path.add_argument("--csv", metavar="OUT.csv", help="write tip positions, rod lengths and forces per step")
     path.add_argument("--plot", metavar="OUT.png", help="write a figure of the tip along the path")
     path.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a problem field")
+    path.add_argument("--allow-large", action="store_true", help="build NLPs above the size limit")
     path.set_defaults(run=_path)
     return parser
 
@@ -190,9 +261,15 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the process exit code (1 if a solve did not converge, 2 for bad input)."""
     args = build_parser().parse_args(argv)
     try:
-        return args.run(args)
+        return int(args.run(args))
     except ProblemError as error:
         print(f"rodbot: invalid problem: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("rodbot: interrupted", file=sys.stderr)
+        return 130
+    except OSError as error:  # an output file that became unwritable after the checks
+        print(f"rodbot: cannot write {error.filename or 'output'}: {error.strerror or error}", file=sys.stderr)
         return 2
 
 

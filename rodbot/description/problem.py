@@ -222,18 +222,30 @@ class Problem:
         return replace(self, friction=friction)
 
 
-def check_rod_lengths(robot: Robot, lengths: np.ndarray) -> None:
+def check_rod_lengths(robot: Robot, lengths: np.ndarray, only: int | None = None) -> None:
     """Reject rod lengths no deformed shape can reach.
 
     A rod crossing k modules at hole radius r changes length by at most
     ``pi * r * k`` when every module bends by half a turn (constant curvature);
     a length outside ``reference +- pi r k`` (or a non-positive one) cannot
     reach its end disk, or buckles every segment, and is rejected.
+
+    Parameters
+    ----------
+    robot : Robot
+        The robot.
+    lengths : numpy.ndarray
+        Rod lengths, shape (rod_count,) [m].
+    only : int, optional
+        Check only this rod (index in rod order).
     """
     reference = robot.reference_rod_lengths()
-    index = 0
+    index = -1
     for w, module in enumerate(robot.modules):
         for j in range(module.rods.count):
+            index += 1
+            if only is not None and index != only:
+                continue
             value = float(lengths[index])
             radius = max(np.hypot(*module.rods.holes_base[:, j]), np.hypot(*module.rods.holes_end[:, j]))
             slack = math.pi * radius * (w + 1)
@@ -248,4 +260,3 @@ def check_rod_lengths(robot: Robot, lengths: np.ndarray) -> None:
                 raise ProblemError(where, f"{value:.6g} m is longer than any shape can take up "
                                    f"(straight length {reference[index]:.6g} m, longest "
                                    f"{reference[index] + slack:.6g} m)")
-            index += 1

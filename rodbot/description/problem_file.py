@@ -26,6 +26,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+MAX_TEXT_FILE_BYTES = 16 * 2**20  # problem and waypoint files are text of a few kB
 _ACTUATION_MODES = ("rod_lengths", "length_changes", "configuration")
 _TOP_LEVEL = {"name", "description", "materials", "backbone", "modules", "gravity", "loads", "actuation",
               "model", "discretization", "friction"}
@@ -453,14 +454,19 @@ def read_text_file(path: str | Path, what: str) -> str:
         What the file should be, for the message (e.g. ``"problem file"``).
     """
     path = Path(path)
+    if path.is_dir():
+        raise ProblemError(str(path), f"is a directory, not a {what}")
+    if path.exists() and not path.is_file():
+        raise ProblemError(str(path), f"is not a regular file, not a {what}")
     try:
-        raw = path.read_bytes()
+        with path.open("rb") as handle:
+            raw = handle.read(MAX_TEXT_FILE_BYTES + 1)
     except FileNotFoundError:
         raise ProblemError(str(path), "file not found") from None
-    except IsADirectoryError:
-        raise ProblemError(str(path), f"is a directory, not a {what}") from None
     except OSError as error:
         raise ProblemError(str(path), f"cannot be read: {error.strerror or error}") from None
+    if len(raw) > MAX_TEXT_FILE_BYTES:
+        raise ProblemError(str(path), f"is larger than {MAX_TEXT_FILE_BYTES // 2**20} MiB: not a {what}")
     if b"\x00" in raw:
         raise ProblemError(str(path), f"is a binary file, not a {what} (it contains NUL bytes)")
     try:

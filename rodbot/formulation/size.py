@@ -1,0 +1,81 @@
+"""Size of the statics NLP, known before it is built.
+
+Building the NLP takes about 1.5 ms per variable on one core (docs/problem-format.md,
+"Problem size"), so the command line prints the size first and refuses
+problems above :data:`LARGE_NLP` unless asked. The count mirrors
+:class:`~rodbot.formulation.statics_nlp.StaticsNLP`, which creates these blocks:
+
+- every disk but the base: position (3) and unit quaternion (4);
+- every rod, at its start: a moment (3), and a twist angle (1) if its start
+  twist is free;
+- every segment: the force at its start (3); per element, the collocation
+  states (``degree`` x 10) and, after the first element, a start state (10);
+- every intermediate crossing: a moment (3), and for a sliding rod its arc
+  length at the disk (1), a twist angle (1) and, with friction, the friction
+  sign and two slips (3).
+"""
+
+from __future__ import annotations
+
+from rodbot.description.robot import Robot
+from rodbot.model.rod import STATE_SIZE
+from rodbot.model.topology import Topology
+
+# NLPs above this many variables take more than about a minute to build (docs/problem-format.md)
+LARGE_NLP = 40_000
+
+DISK_POSE = 7      # position and unit quaternion
+MOMENT = 3
+FORCE = 3
+FRICTION_UNKNOWNS = 3  # sign, slip ahead, slip back
+
+
+def variable_count(topology: Topology, degree: int, friction: bool) -> int:
+    """Number of decision variables (and equations) of ``StaticsNLP(topology, degree, friction)``.
+
+    Parameters
+    ----------
+    topology : Topology
+        Rods, disks and their discretisation (``build_topology(...)``).
+    degree : int
+        Collocation points per element.
+    friction : bool
+        Whether sliding crossings carry the friction law's unknowns.
+
+    Returns
+    -------
+    int
+        The size n of the square system, without building it.
+    """
+    count = DISK_POSE * (topology.disk_count - 1)
+    for rod in topology.rods:
+        segments = rod.segment_count
+        crossings = segments - 1  # intermediate disks
+        elements = sum(rod.elements)
+        count += MOMENT + (1 if rod.start_twist == "free" else 0)
+        count += FORCE * segments + STATE_SIZE * degree * elements + STATE_SIZE * (elements - segments)
+        per_crossing = MOMENT
+        if rod.sliding:
+            per_crossing += 2 + (FRICTION_UNKNOWNS if friction else 0)  # arc length, twist, friction
+        count += per_crossing * crossings
+    return count
+
+
+def minimum_variable_count(robot: Robot, degree: int) -> int:
+    """A lower bound of the NLP size from the robot alone, cheap for any robot.
+
+    Every segment of every rod has at least one element; building the
+    topology of a robot with millions of segments is itself slow, so the
+    command line checks this bound first.
+
+    Parameters
+    ----------
+    robot : Robot
+        The robot.
+    degree : int
+        Collocation points per element.
+    """
+    backbone_segments = sum(m.disks for m in robot.modules if m.has_backbone)
+    rod_segments = sum(m.rods.count * robot.end_disk(w) for w, m in enumerate(robot.modules))
+    segments = backbone_segments + rod_segments
+    return DISK_POSE * (robot.disk_count - 1) + (FORCE + STATE_SIZE * degree) * segments
