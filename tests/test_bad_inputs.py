@@ -100,6 +100,8 @@ CASES: list[tuple[str, Callable[[Path], list[str]], str]] = [
     ("disks-huge-integer", solve("modules[0].disks=1000000000000"), "modules[0].disks"),
     ("rod-lengths-1e300", solve("actuation.rod_lengths=[1e300, 0.24, 0.24, 0.48, 0.48, 0.48]"),
      "actuation.rod_lengths[0]"),
+    ("boolean-in-array", solve("actuation.configuration=[[true, 0], [0.5, 0]]"), "actuation.configuration"),
+    ("string-in-array", solve('gravity.vector=["9.8", 0, 0]'), "gravity.vector"),
     # geometry that cannot exist
     ("no-backbone-no-rods", solve("modules[0].backbone=false", problem=CANTILEVER), "modules[0]"),
     ("backbone-wider-than-disk", solve("backbone.diameter=0.04"), "backbone.diameter"),

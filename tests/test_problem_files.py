@@ -20,10 +20,87 @@ else:
 PAPER = tomllib.loads((PROBLEMS / "paper_robot.toml").read_text())
 
 
+def expected_rod_lengths(raw: dict) -> list[float]:
+    """Rod lengths of a raw problem file's actuation, computed by hand from the TOML (layouts A and C only)."""
+    modules = raw["modules"]
+    lengths, index = [], 0
+    for w, module in enumerate(modules):
+        rods = module["rods"]
+        count = rods.get("count", len(rods.get("holes_base", [])) or 3)
+        for j in range(count):
+            straight = sum(m["length"] for m in modules[: w + 1])
+            if "holes_base" in rods:
+                x, y = (np.array(rods["holes_base"][j]) + np.array(rods["holes_end"][j])) / 2
+                radius, psi = np.hypot(x, y), np.arctan2(y, x)
+            else:
+                radius = rods["pitch_radius"]
+                psi = rods["angles"][j] if "angles" in rods else 2 * np.pi / count * (w / len(modules) + j)
+            actuation = raw.get("actuation", {})
+            change = 0.0
+            if "configuration" in actuation:
+                change = -sum(radius * beta * np.cos(psi - phi) for beta, phi in actuation["configuration"][: w + 1])
+            elif "length_changes" in actuation:
+                change = actuation["length_changes"][index]
+            lengths.append(actuation["rod_lengths"][index] if "rod_lengths" in actuation else straight + change)
+            index += 1
+    return lengths
+
+
 @pytest.mark.parametrize("path", sorted(PROBLEMS.glob("*.toml")), ids=lambda p: p.stem)
 def test_bundled_problem_files_load(path) -> None:
+    raw = tomllib.loads(path.read_text())
     problem = load_problem(path)
-    assert problem.robot.length > 0
+    robot = problem.robot
+    modules = raw["modules"]
+    assert robot.length == pytest.approx(sum(m["length"] for m in modules))
+    assert robot.disk_count == 1 + sum(m["disks"] for m in modules)
+    assert [m.disks for m in robot.modules] == [m["disks"] for m in modules]
+    np.testing.assert_allclose(problem.rod_lengths, expected_rod_lengths(raw), rtol=0, atol=1e-12)
+    assert robot.rod_names() == [f"rod_{w + 1}_{j + 1}" for w, m in enumerate(robot.modules)
+                                 for j in range(m.rods.count)]
+    assert (problem.friction is None) == (not raw.get("friction", {}).get("enabled", True) or "friction" not in raw)
+    gravity = raw.get("gravity", {}).get("vector", [0.0, 0.0, 0.0])
+    np.testing.assert_allclose(problem.gravity, gravity)
+    tip_force = sum((np.array(load.get("force", [0.0, 0.0, 0.0]))
+                     + load.get("mass", 0.0) * 9.80665 * np.array(gravity) / (np.linalg.norm(gravity) or 1.0)
+                     for load in raw.get("loads", [])), np.zeros(3))
+    np.testing.assert_allclose(problem.disk_wrenches()[:3].sum(axis=1), tip_force, atol=1e-12)
+
+
+def test_overrides_land_where_they_should() -> None:
+    problem = load_problem(PROBLEMS / "paper_robot.toml", [
+        "modules[1].length=0.3", "modules[0].disks=5", "loads[0].mass=0.2", "materials.niti.density=7000",
+        "actuation.length_changes=[0.001, 0, 0, 0, 0, -0.002]", "discretization.degree=3"])
+    robot = problem.robot
+    assert robot.modules[1].length == 0.3 and robot.modules[0].length == 0.24
+    assert robot.disk_count == 1 + 5 + 8
+    assert robot.backbone.material.density == 7000 and robot.modules[1].rods.section.material.density == 7000
+    assert np.linalg.norm(problem.loads[0].force) == pytest.approx(0.2 * 9.80665)
+    np.testing.assert_allclose(problem.rod_lengths, [0.241, 0.24, 0.24, 0.54, 0.54, 0.538])
+    assert problem.discretization.degree == 3
+
+
+SIZE_CASES = [(path.name, []) for path in sorted(PROBLEMS.glob("*.toml"))] + [
+    ("paper_robot.toml", ["friction.enabled=false", "discretization.elements_per_length=6"]),
+    ("paper_robot.toml", ["discretization.degree=2", "discretization.elements_per_length=6",
+                          "modules[1].rods.base_twist=clamped"]),
+    ("single_module.toml", ["friction={coefficient=0.2}", "discretization.degree=6"]),
+    ("parallel_robot.toml", ["model.strain=kirchhoff", "discretization.elements_per_length=3"]),
+]
+
+
+@pytest.mark.parametrize("name, overrides", SIZE_CASES, ids=[f"{n}-{len(o)}" for n, o in SIZE_CASES])
+def test_nlp_size_is_known_before_building(name, overrides) -> None:
+    from rodbot.formulation.size import minimum_variable_count, variable_count
+    from rodbot.formulation.statics_nlp import StaticsNLP
+    from rodbot.model.topology import build_topology
+
+    problem = load_problem(PROBLEMS / name, overrides)
+    topology = build_topology(problem.robot, problem.discretization, problem.strain_model)
+    degree, friction = problem.discretization.degree, problem.friction is not None
+    expected = variable_count(topology, degree, friction)
+    assert StaticsNLP(topology, degree, friction).variable_count == expected
+    assert minimum_variable_count(problem.robot, degree) <= expected
 
 
 def test_paper_robot_file_matches_the_paper() -> None:

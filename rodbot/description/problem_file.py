@@ -10,15 +10,16 @@ import math
 import re
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from rodbot.description.errors import ProblemError
 from rodbot.description.ranges import RANGES, check_range, check_vector, safe_norm
-from rodbot.description.problem import STANDARD_GRAVITY, DiskLoad, Discretization, Friction, Problem
-from rodbot.description.robot import (ActuationRods, Material, Module, Robot, RodSection, holes_on_circle,
-                                      paper_hole_angles)
+from rodbot.description.problem import (STANDARD_GRAVITY, DiskLoad, Discretization, Friction, Problem, RopeDisks,
+                                        StrainModel)
+from rodbot.description.robot import (ActuationRods, Material, Module, Robot, RodSection, TwistCondition,
+                                      holes_on_circle, paper_hole_angles)
 from rodbot.description.configuration import configuration_to_rod_lengths
 
 if sys.version_info >= (3, 11):
@@ -33,6 +34,14 @@ _TOP_LEVEL = {"name", "description", "materials", "backbone", "modules", "gravit
 
 
 # ---------------------------------------------------------------------------- small readers
+def _numbers_only(value: Any) -> bool:
+    """Whether `value` is a (nested) list whose leaves are all TOML integers or floats (no booleans, strings)."""
+    if isinstance(value, list):
+        return all(_numbers_only(item) for item in value)
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+
 class _Table:
     """A TOML table with its path, that hands out typed fields and rejects unknown keys."""
 
@@ -106,6 +115,8 @@ class _Table:
     def array(self, key: str, shape: tuple[int | None, ...], default: Any = ...) -> np.ndarray:
         value = self.raw(key, default)
         try:
+            if not _numbers_only(value):
+                raise TypeError
             array = np.asarray(value, dtype=float)
         except (TypeError, ValueError):
             raise ProblemError(self.where(key), f"must be an array of numbers, got {value!r}") from None
@@ -141,8 +152,9 @@ def _materials(table: _Table) -> dict[str, Material]:
         density = entry.non_negative("density")
         if entry.has("shear_modulus") and entry.has("poisson_ratio"):
             raise ProblemError(entry.where("shear_modulus"), "give either shear_modulus or poisson_ratio, not both")
+        # read outside the try: these errors already carry the full path
         shear = entry.positive("shear_modulus") if entry.has("shear_modulus") else None
-        poisson = entry.number("poisson_ratio") if shear is None else None
+        poisson = entry.number("poisson_ratio") if shear is None else 0.0
         try:
             if shear is not None:
                 material = Material(name, youngs, shear, density)
@@ -169,7 +181,7 @@ def _rods(table: _Table, w: int, module_count: int, materials: dict[str, Materia
         table.finish()
         return ActuationRods(None, np.zeros((2, 0)), np.zeros((2, 0)))
     section = _section(table, materials)
-    twist = table.string("base_twist", "free", ("free", "clamped"))
+    twist = cast(TwistCondition, table.string("base_twist", "free", ("free", "clamped")))
     explicit = [k for k in ("holes", "holes_base", "holes_end") if table.has(k)]
     if explicit:
         if table.has("pitch_radius") or table.has("angles"):
@@ -352,13 +364,13 @@ def _friction(root: _Table, robot: Robot) -> Friction | None:
         check_range("spring_tension", tension, table.where("spring_stiffness"))
     else:
         tension = table.non_negative("spring_tension", 0.0)
-    fields = dict(coefficient=table.non_negative("coefficient"), spring_tension=tension,
-                  rope_wrap_angle=table.number("rope_wrap_angle", Friction.rope_wrap_angle),
-                  rope_disks=table.string("rope_disks", Friction.rope_disks, ("intermediate", "all")),
-                  regularisation=table.positive("regularisation", Friction.regularisation),
-                  contact_friction=table.boolean("contact_friction", Friction.contact_friction))
+    coefficient = table.non_negative("coefficient")
+    wrap = table.number("rope_wrap_angle", Friction.rope_wrap_angle)
+    rope_disks = cast(RopeDisks, table.string("rope_disks", Friction.rope_disks, ("intermediate", "all")))
+    regularisation = table.positive("regularisation", Friction.regularisation)
+    contact = table.boolean("contact_friction", Friction.contact_friction)
     try:
-        friction = Friction(**fields)
+        friction = Friction(coefficient, tension, wrap, rope_disks, regularisation, contact)
     except ProblemError as error:
         raise error.within("friction") from None
     table.finish()
@@ -381,7 +393,7 @@ def problem_from_dict(data: dict[str, Any], source: str = "problem") -> Problem:
     lengths = _actuation(root, robot)
     friction = _friction(root, robot)
     model = root.table("model", {})
-    strain = model.string("strain", "cosserat", ("cosserat", "kirchhoff"))
+    strain = cast(StrainModel, model.string("strain", "cosserat", ("cosserat", "kirchhoff")))
     model.finish()
     disc = root.table("discretization", {})
     settings = (disc.integer("degree", Discretization.degree),
