@@ -10,9 +10,7 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 from rodbot.description.errors import ProblemError
@@ -21,31 +19,10 @@ if TYPE_CHECKING:
     import numpy as np
 
     from rodbot.description.problem import Problem
+    from rodbot.results.serialisation import JsonResult
 
 
-# ---------------------------------------------------------------------------- checks before the solve
-def _output(path: str | None, option: str, figure: bool = False) -> None:
-    """Reject an output path that cannot be written: a missing directory, a directory, an unknown image type."""
-    if path is None:
-        return
-    target = Path(path)
-    parent = target.parent if str(target.parent) else Path(".")
-    if target.is_dir():
-        raise ProblemError(option, f"{path!r} is a directory; give a file name")
-    if not parent.is_dir():
-        raise ProblemError(option, f"{path!r}: directory {str(parent)!r} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise ProblemError(option, f"{path!r}: directory {str(parent)!r} is not writable")
-    if figure:
-        from matplotlib.backend_bases import FigureCanvasBase
-
-        formats = sorted(FigureCanvasBase.get_supported_filetypes())
-        suffix = target.suffix.lower().lstrip(".")
-        if suffix not in formats:
-            raise ProblemError(option, f"{path!r}: the figure type is given by the file extension, one of "
-                               f"{', '.join('.' + f for f in formats)}")
-
-
+# ---------------------------------------------------------------------------- argument checks
 def _positive_option(value: float | None, option: str) -> None:
     """Reject a numeric option that is not a finite number > 0."""
     if value is not None and not (math.isfinite(value) and value > 0):
@@ -53,21 +30,11 @@ def _positive_option(value: float | None, option: str) -> None:
 
 
 def _check_size(problem: "Problem", allow_large: bool) -> None:
-    """Print the NLP size and refuse a problem that takes minutes to build, unless `allow_large`."""
-    from rodbot.formulation.size import LARGE_NLP, minimum_variable_count, variable_count
-    from rodbot.model.topology import build_topology
+    """Print the NLP size; refuse a problem that takes minutes to build, unless --allow-large."""
+    from rodbot.formulation.size import checked_variable_count
 
-    degree = problem.discretization.degree
-    advice = (f"building it takes minutes (the limit is {LARGE_NLP} variables, about a minute); lower "
-              "discretization.elements_per_length or the disk count, or pass --allow-large")
-    minimum = minimum_variable_count(problem.robot, degree)
-    if minimum > LARGE_NLP and not allow_large:
-        raise ProblemError("discretization", f"the NLP would have at least {minimum} variables: {advice}")
-    topology = build_topology(problem.robot, problem.discretization, problem.strain_model)
-    count = variable_count(topology, degree, problem.friction is not None)
-    print(f"NLP: {count} variables", flush=True)
-    if count > LARGE_NLP and not allow_large:
-        raise ProblemError("discretization", f"the NLP has {count} variables: {advice}")
+    checked_variable_count(problem, allow_large, "--allow-large",
+                           announce=lambda count: print(f"NLP: {count} variables", flush=True))
 
 
 def _vector(text: str, name: str) -> "np.ndarray":
@@ -99,34 +66,27 @@ def _target(text: str, problem: "Problem") -> "np.ndarray":
 
 # ---------------------------------------------------------------------------- commands
 def _solve(args: argparse.Namespace) -> int:
+    from rodbot.description.files import check_output
     from rodbot.description.problem_file import load_problem
+    from rodbot.tasks.forward import SolverOptions
+    from rodbot.tasks.methods import Collocation, build_solver, method_named, stability_of
 
     problem = load_problem(args.problem, args.set or [])
-    _output(args.json, "--json")
-    _output(args.plot, "--plot", figure=True)
-    if args.method == "shooting":
-        from rodbot.tasks.shooting import ShootingSolver
-
-        result = ShootingSolver(problem).solve()
-        report = None
-    else:
-        from rodbot.tasks.forward import ForwardSolver, SolverOptions
-
+    check_output(args.json, "--json")
+    check_output(args.csv, "--csv")
+    check_output(args.plot, "--plot", figure=True)
+    method = method_named(args.method)
+    if isinstance(method, Collocation):  # its options and its NLP's size; shooting has neither
+        method = Collocation(SolverOptions(print_level=5 if args.verbose else 0))
         _check_size(problem, args.allow_large)
-        solver = ForwardSolver(problem, SolverOptions(print_level=5 if args.verbose else 0))
-        result = solver.solve()
-        report = None
-        if result.success and not args.no_stability:
-            from rodbot.tasks.stability import stability
-
-            report = stability(solver, result, problem)
+    solver = build_solver(problem, method)
+    result = solver.solve()
+    report = None if args.no_stability else stability_of(solver, result, problem)
     print(f"problem: {problem.name} ({problem.robot.disk_count - 1} disks, {problem.robot.rod_count} rods)")
     print(result.summary())
     if report is not None:
         print(report.summary())
-    if args.json:
-        result.write_json(args.json)
-        print(f"result written to {args.json}")
+    _write(result, args)
     if args.plot:
         from rodbot.plotting import plot_result
 
@@ -134,6 +94,16 @@ def _solve(args: argparse.Namespace) -> int:
         plot_result(result, args.plot, disk_radius=radius)
         print(f"figure written to {args.plot}")
     return 0 if result.success else 1
+
+
+def _write(result: "JsonResult", args: argparse.Namespace) -> None:
+    """Write `result` where --json and --csv ask."""
+    if getattr(args, "json", None):
+        result.write_json(args.json)
+        print(f"result written to {args.json}")
+    if getattr(args, "csv", None):
+        result.write_csv(args.csv)  # type: ignore[attr-defined]
+        print(f"table written to {args.csv}")
 
 
 def _inverse(args: argparse.Namespace) -> int:
@@ -147,6 +117,9 @@ def _inverse(args: argparse.Namespace) -> int:
     orientation = None if args.orientation is None else _vector(args.orientation, "--orientation")
     _positive_option(args.stroke, "--stroke")
     _positive_option(args.force_limit, "--force-limit")
+    from rodbot.description.files import check_output
+
+    check_output(args.json, "--json")
     _check_size(problem, args.allow_large)
 
     from scipy.spatial.transform import Rotation
@@ -167,12 +140,12 @@ def _inverse(args: argparse.Namespace) -> int:
     print("rod lengths [mm]: " + "  ".join(f"{n}={1e3 * v:.4f}" for n, v in zip(solver.names, result.rod_lengths)))
     print("active bounds: " + (", ".join(result.active_bounds) or "none"))
     print(result.statics.summary())
+    _write(result, args)
     return 0 if result.success else 1
 
 
 def _path(args: argparse.Namespace) -> int:
-    import numpy as np
-
+    from rodbot.description.files import check_output
     from rodbot.description.problem_file import load_problem
     from rodbot.description.ranges import RANGES
     from rodbot.description.waypoints import check_reachable, read_waypoints
@@ -184,8 +157,9 @@ def _path(args: argparse.Namespace) -> int:
     substeps = RANGES["substeps"]
     if not substeps.low <= args.substeps <= substeps.high:
         raise ProblemError("--substeps", f"must be an integer in {substeps.describe()}, got {args.substeps}")
-    _output(args.csv, "--csv")
-    _output(args.plot, "--plot", figure=True)
+    check_output(args.csv, "--csv")
+    check_output(args.json, "--json")
+    check_output(args.plot, "--plot", figure=True)
     _check_size(problem, args.allow_large)
 
     from rodbot.tasks.forward import ForwardSolver, SolverOptions
@@ -198,14 +172,7 @@ def _path(args: argparse.Namespace) -> int:
     print(f"problem: {problem.name}, path of {len(steps)} steps (friction {friction})")
     print(result.table())
     print(f"{'converged' if result.success else 'FAILED'}: {result.message} ({result.solve_time:.2f} s)")
-    if args.csv:
-        header = "step,tip_x,tip_y,tip_z," + ",".join(f"{n}_length" for n in names) + "," + \
-            ",".join(f"{n}_base_force" for n in names)
-        rows = [[k, *step.tip_position, *step.rod_lengths, *(r.base_axial_force for r in step.actuation_rods)]
-                for k, step in enumerate(result.steps)]
-        np.savetxt(args.csv, np.array(rows, dtype=float).reshape(-1, 4 + 2 * len(names)), delimiter=",",
-                   header=header, comments="", fmt="%.12g")
-        print(f"path written to {args.csv}")
+    _write(result, args)
     if args.plot and result.steps:
         from rodbot.plotting import plot_path
 
@@ -223,6 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--set", action="append", metavar="KEY=VALUE",
                        help="override a field, e.g. --set 'loads[0].mass=0.2' (value in TOML syntax)")
     solve.add_argument("--json", metavar="OUT.json", help="write the full result as JSON")
+    solve.add_argument("--csv", metavar="OUT.csv", help="write the disk table: centre and z axis of every disk")
     solve.add_argument("--plot", metavar="OUT.png", help="write a figure of the solved robot")
     solve.add_argument("--method", choices=("collocation", "shooting"), default="collocation",
                        help="collocation NLP (default), or the paper's shooting method (slow; see docs/benchmarks.md)")
@@ -239,6 +207,7 @@ def build_parser() -> argparse.ArgumentParser:
     inverse.add_argument("--orientation", metavar="RX,RY,RZ", help="tip orientation as a rotation vector [rad]")
     inverse.add_argument("--stroke", type=float, metavar="M", help="each rod within +-M of its straight length")
     inverse.add_argument("--force-limit", type=float, metavar="N", help="|rod base force| <= N")
+    inverse.add_argument("--json", metavar="OUT.json", help="write the result (and its equilibrium) as JSON")
     inverse.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a problem field")
     inverse.add_argument("--allow-large", action="store_true", help="build NLPs above the size limit")
     inverse.set_defaults(run=_inverse)
@@ -250,6 +219,7 @@ def build_parser() -> argparse.ArgumentParser:
     path.add_argument("--substeps", type=int, default=4,
                       help="steps between consecutive waypoints, 1 to 1000 (default 4)")
     path.add_argument("--csv", metavar="OUT.csv", help="write tip positions, rod lengths and forces per step")
+    path.add_argument("--json", metavar="OUT.json", help="write every step's full result as JSON")
     path.add_argument("--plot", metavar="OUT.png", help="write a figure of the tip along the path")
     path.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a problem field")
     path.add_argument("--allow-large", action="store_true", help="build NLPs above the size limit")

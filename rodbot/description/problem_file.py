@@ -15,6 +15,7 @@ from typing import Any, cast
 import numpy as np
 
 from rodbot.description.errors import ProblemError
+from rodbot.description.files import read_text_file
 from rodbot.description.ranges import RANGES, check_range, check_vector, safe_norm
 from rodbot.description.problem import (STANDARD_GRAVITY, DiskLoad, Discretization, Friction, Problem, RopeDisks,
                                         StrainModel)
@@ -27,7 +28,6 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-MAX_TEXT_FILE_BYTES = 16 * 2**20  # problem and waypoint files are text of a few kB
 _ACTUATION_MODES = ("rod_lengths", "length_changes", "configuration")
 _TOP_LEVEL = {"name", "description", "materials", "backbone", "modules", "gravity", "loads", "actuation",
               "model", "discretization", "friction"}
@@ -453,38 +453,6 @@ def parse_override(text: str) -> tuple[str, Any]:
     except tomllib.TOMLDecodeError:
         parsed = value.strip()  # bare words are strings
     return key.strip(), parsed
-
-
-def read_text_file(path: str | Path, what: str) -> str:
-    """The text of a UTF-8 file, or a :class:`ProblemError` naming the file and why it cannot be read.
-
-    Parameters
-    ----------
-    path : str or Path
-        The file.
-    what : str
-        What the file should be, for the message (e.g. ``"problem file"``).
-    """
-    path = Path(path)
-    if path.is_dir():
-        raise ProblemError(str(path), f"is a directory, not a {what}")
-    if path.exists() and not path.is_file():
-        raise ProblemError(str(path), f"is not a regular file, not a {what}")
-    try:
-        with path.open("rb") as handle:
-            raw = handle.read(MAX_TEXT_FILE_BYTES + 1)
-    except FileNotFoundError:
-        raise ProblemError(str(path), "file not found") from None
-    except OSError as error:
-        raise ProblemError(str(path), f"cannot be read: {error.strerror or error}") from None
-    if len(raw) > MAX_TEXT_FILE_BYTES:
-        raise ProblemError(str(path), f"is larger than {MAX_TEXT_FILE_BYTES // 2**20} MiB: not a {what}")
-    if b"\x00" in raw:
-        raise ProblemError(str(path), f"is a binary file, not a {what} (it contains NUL bytes)")
-    try:
-        return raw.decode("utf-8")
-    except UnicodeDecodeError as error:
-        raise ProblemError(str(path), f"is not a {what}: not valid UTF-8 text (byte {error.start})") from None
 
 
 def load_problem(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Problem:

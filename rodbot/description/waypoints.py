@@ -19,7 +19,7 @@ import numpy as np
 
 from rodbot.description.errors import ProblemError
 from rodbot.description.problem import Problem, check_rod_lengths
-from rodbot.description.problem_file import read_text_file
+from rodbot.description.files import read_text_file
 from rodbot.description.ranges import RANGES, safe_norm
 
 TIP_FORCE_COLUMNS = ("tip_fx", "tip_fy", "tip_fz")

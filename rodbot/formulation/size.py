@@ -17,9 +17,13 @@ problems above :data:`LARGE_NLP` unless asked. The count mirrors
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
+from rodbot.description.errors import ProblemError
+from rodbot.description.problem import Problem
 from rodbot.description.robot import Robot
 from rodbot.model.rod import STATE_SIZE
-from rodbot.model.topology import Topology
+from rodbot.model.topology import Topology, build_topology
 
 # NLPs above this many variables take more than about a minute to build (docs/problem-format.md)
 LARGE_NLP = 40_000
@@ -79,3 +83,38 @@ def minimum_variable_count(robot: Robot, degree: int) -> int:
     rod_segments = sum(m.rods.count * robot.end_disk(w) for w, m in enumerate(robot.modules))
     segments = backbone_segments + rod_segments
     return DISK_POSE * (robot.disk_count - 1) + (FORCE + STATE_SIZE * degree) * segments
+
+
+def checked_variable_count(problem: Problem, allow_large: bool = False, how_to_allow: str = "allow_large=True",
+                           announce: Callable[[int], None] | None = None) -> int:
+    """The NLP size of `problem`, refused above :data:`LARGE_NLP` unless `allow_large`.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem a solver would be built for.
+    allow_large : bool
+        Accept NLPs above the limit (their build takes minutes).
+    how_to_allow : str
+        How the caller allows large problems, for the message (the command line's ``--allow-large``).
+    announce : callable, optional
+        Called with the size as soon as it is known, before a refusal (the command line prints it).
+
+    Raises
+    ------
+    ProblemError
+        Naming ``discretization`` when the NLP is above the limit.
+    """
+    degree = problem.discretization.degree
+    advice = (f"building it takes minutes (the limit is {LARGE_NLP} variables, about a minute); lower "
+              f"discretization.elements_per_length or the disk count, or pass {how_to_allow}")
+    minimum = minimum_variable_count(problem.robot, degree)
+    if minimum > LARGE_NLP and not allow_large:
+        raise ProblemError("discretization", f"the NLP would have at least {minimum} variables: {advice}")
+    topology = build_topology(problem.robot, problem.discretization, problem.strain_model)
+    count = variable_count(topology, degree, problem.friction is not None)
+    if announce is not None:
+        announce(count)
+    if count > LARGE_NLP and not allow_large:
+        raise ProblemError("discretization", f"the NLP has {count} variables: {advice}")
+    return count

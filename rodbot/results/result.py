@@ -240,7 +240,7 @@ class StaticsResult(JsonResult):
     def summary(self) -> str:
         """A few lines for the terminal: status, tip position [mm], rod base forces [N], time."""
         tip = 1e3 * self.tip_position
-        lines = [f"status: {'converged' if self.success else 'FAILED'} ({self.status.value}) after {self.iterations} "
+        lines = [f"status: {self.status.value if self.success else 'FAILED (' + self.status.value + ')'} after {self.iterations} "
                  f"iterations" + (f", {self.continuation_steps} continuation steps" if self.continuation_steps else ""),
                  f"tip position [mm]: x={tip[0]:.3f}  y={tip[1]:.3f}  z={tip[2]:.3f}",
                  "tip orientation: z axis [" + ", ".join(f"{v:+.5f}" for v in self.tip_rotation[:, 2])
