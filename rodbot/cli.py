@@ -19,6 +19,7 @@ if TYPE_CHECKING:
     import numpy as np
 
     from rodbot.description.problem import Problem
+    from rodbot.formulation.statics_nlp import BuildProgress
     from rodbot.results.serialisation import JsonResult
 
 
@@ -29,12 +30,26 @@ def _positive_option(value: float | None, option: str) -> None:
         raise ProblemError(option, f"must be a finite number > 0, got {value!r}")
 
 
-def _check_size(problem: "Problem", allow_large: bool) -> None:
-    """Print the NLP size; refuse a problem that takes minutes to build, unless --allow-large."""
+# NLPs from this many variables take tens of seconds to build: the build shows its progress
+SHOW_BUILD_FROM = 10_000
+
+
+def _check_size(problem: "Problem", allow_large: bool) -> "BuildProgress | None":
+    """Print the NLP size; refuse a problem that takes minutes to build, unless --allow-large.
+
+    Returns a progress printer for the build of a large NLP, else None.
+    """
     from rodbot.formulation.size import checked_variable_count
 
-    checked_variable_count(problem, allow_large, "--allow-large",
-                           announce=lambda count: print(f"NLP: {count} variables", flush=True))
+    count = checked_variable_count(problem, allow_large, "--allow-large",
+                                   announce=lambda count: print(f"NLP: {count} variables", flush=True))
+    return _print_build_progress if count >= SHOW_BUILD_FROM else None
+
+
+def _print_build_progress(stage: str, fraction: float) -> None:
+    """One line per stage and step on stderr: the build of a large NLP takes a while."""
+    label = {"equations": "building the equations", "derivatives": "deriving the Jacobian"}.get(stage, stage)
+    print(f"{label}: {100 * fraction:.0f} %", file=sys.stderr, flush=True)
 
 
 def _vector(text: str, name: str) -> "np.ndarray":
@@ -77,8 +92,8 @@ def _solve(args: argparse.Namespace) -> int:
     check_output(args.plot, "--plot", figure=True)
     method = method_named(args.method)
     if isinstance(method, Collocation):  # its options and its NLP's size; shooting has neither
-        method = Collocation(SolverOptions(print_level=5 if args.verbose else 0))
-        _check_size(problem, args.allow_large)
+        progress = _check_size(problem, args.allow_large)
+        method = Collocation(SolverOptions(print_level=5 if args.verbose else 0), progress)
     solver = build_solver(problem, method)
     result = solver.solve()
     report = None if args.no_stability else stability_of(solver, result, problem)
@@ -160,12 +175,12 @@ def _path(args: argparse.Namespace) -> int:
     check_output(args.csv, "--csv")
     check_output(args.json, "--json")
     check_output(args.plot, "--plot", figure=True)
-    _check_size(problem, args.allow_large)
+    progress = _check_size(problem, args.allow_large)
 
     from rodbot.tasks.forward import ForwardSolver, SolverOptions
     from rodbot.tasks.path import solve_path, waypoint_problems
 
-    solver = ForwardSolver(problem, SolverOptions(verify=False))
+    solver = ForwardSolver(problem, SolverOptions(verify=False), progress)
     steps = [problem] + waypoint_problems(problem, waypoints.length_changes, args.substeps, waypoints.tip_forces)
     result = solve_path(solver, steps)
     friction = "off" if problem.friction is None else f"coefficient {problem.friction.coefficient:g}"

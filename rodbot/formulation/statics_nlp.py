@@ -16,6 +16,7 @@ moment balances by F L).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Literal
@@ -60,6 +61,9 @@ def fischer_burmeister(a: ca.SX, b: ca.SX, relaxation: ca.SX) -> ca.SX:
     return a + b - ca.sqrt(a**2 + b**2 + 2 * relaxation)
 
 
+# (stage, fraction done in [0, 1]) -> None
+BuildProgress = Callable[[str, float], None]
+
 EquationKind = Literal["unit_quaternion", "force_balance", "moment_balance", "start_torsion", "position",
                        "orientation", "axial_force", "axial_moment", "friction", "slip", "slip_ahead", "slip_back",
                        "continuity", "collocation"]
@@ -96,6 +100,9 @@ class StaticsNLP:
     friction : bool
         Whether sliding crossings obey the friction law (otherwise the disk
         exerts no axial force on a sliding rod).
+    progress : callable, optional
+        Called as ``progress(stage, fraction)`` while the equations are built
+        (large robots take a while).
 
     Attributes
     ----------
@@ -130,7 +137,8 @@ class StaticsNLP:
         Per rod, n(0) . tangent(0) [N] (tension positive), for force limits.
     """
 
-    def __init__(self, topology: Topology, degree: int, friction: bool = False) -> None:
+    def __init__(self, topology: Topology, degree: int, friction: bool = False,
+                 progress: BuildProgress | None = None) -> None:
         self.topology = topology
         self.friction = friction
         self.friction_crossings: list[FrictionCrossing] = []
@@ -152,6 +160,7 @@ class StaticsNLP:
         self._crossing_moment: list[ca.SX] = []
         self.base_axial_forces: list[ca.SX] = []  # per rod: n(0) . tangent(0), tension positive
         self._segment_index: dict[tuple[int, int], int] = {}
+        self._progress = progress
         self._build()
 
     # ------------------------------------------------------------------ parameters
@@ -199,6 +208,8 @@ class StaticsNLP:
         self._disk_moment = [ca.SX.zeros(3) for _ in range(disks)]
 
         for r, rod in enumerate(self.topology.rods):
+            if self._progress is not None:
+                self._progress("equations", r / len(self.topology.rods))
             self._build_rod(r, rod)
 
         # ---- disk equilibria ----

@@ -25,7 +25,7 @@ from rodbot.formulation.assembly import SolveOutcome, assemble_result
 from rodbot.formulation.chord_newton import ChordNewton
 from rodbot.formulation.initial_guess import constant_curvature_guess, friction_start
 from rodbot.formulation.problem_values import parameter_values, slip_references, with_relaxation
-from rodbot.formulation.statics_nlp import StaticsNLP
+from rodbot.formulation.statics_nlp import BuildProgress, StaticsNLP
 from rodbot.model.topology import build_topology
 from rodbot.results.result import SolveStatus, StaticsResult
 from rodbot.tasks.continuation import ramp
@@ -145,6 +145,10 @@ class ForwardSolver:
         for; its actuation and loads are the defaults of :meth:`solve`.
     options : SolverOptions, optional
         Solver settings.
+    progress : callable, optional
+        ``progress(stage, fraction)`` while building: stage ``"equations"``
+        (per rod), then ``"derivatives"`` (0 when CasADi starts deriving the
+        Jacobian, 1 when done).
 
     Attributes
     ----------
@@ -163,17 +167,23 @@ class ForwardSolver:
     >>> result.success, result.tip_position                      # doctest: +SKIP
     """
 
-    def __init__(self, problem: Problem, options: SolverOptions | None = None) -> None:
+    def __init__(self, problem: Problem, options: SolverOptions | None = None,
+                 progress: BuildProgress | None = None) -> None:
         self.problem = problem
         self.options = options or SolverOptions()
         start = time.perf_counter()
         self.topology = build_topology(problem.robot, problem.discretization, problem.strain_model)
-        self.nlp = StaticsNLP(self.topology, problem.discretization.degree, friction=problem.friction is not None)
+        self.nlp = StaticsNLP(self.topology, problem.discretization.degree, friction=problem.friction is not None,
+                              progress=progress)
+        if progress is not None:
+            progress("derivatives", 0.0)
         self._solver = ca.nlpsol("statics", "ipopt", {"x": self.nlp.x, "p": self.nlp.p, "g": self.nlp.g, "f": 0},
                                  square_system_options(self.nlp, self.options))
         self._residual = ca.Function("residual", [self.nlp.x, self.nlp.p], [self.nlp.g])
         # the Jacobian Ipopt already uses: no derivative is built twice
         self._newton = ChordNewton(self._residual, self.constraint_jacobian(), self.options.tolerance)
+        if progress is not None:
+            progress("derivatives", 1.0)
         self.build_time = time.perf_counter() - start
         self.last_stats: dict = {}
 

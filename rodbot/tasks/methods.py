@@ -15,6 +15,7 @@ from typing import ClassVar, Literal, Protocol, get_args
 
 from rodbot.description.errors import ProblemError
 from rodbot.description.problem import Problem
+from rodbot.formulation.statics_nlp import BuildProgress
 from rodbot.results.result import StaticsResult
 from rodbot.results.stability import StabilityReport
 from rodbot.tasks.forward import ForwardSolver, SolverOptions
@@ -38,14 +39,22 @@ class StaticsSolver(Protocol):
 
 @dataclass(frozen=True)
 class Collocation:
-    """The collocation NLP solved by Ipopt and chord Newton (the default method)."""
+    """The collocation NLP solved by Ipopt and chord Newton (the default method).
+
+    Parameters
+    ----------
+    options : SolverOptions
+    progress : callable, optional
+        ``progress(stage, fraction)`` while the NLP is built (see :class:`ForwardSolver`).
+    """
 
     options: SolverOptions = field(default_factory=SolverOptions)
+    progress: BuildProgress | None = None
     name: ClassVar[MethodName] = "collocation"
 
     def build(self, problem: Problem) -> ForwardSolver:
         """A solver of `problem`'s robot (builds the NLP: seconds for the paper's robot)."""
-        return ForwardSolver(problem, self.options)
+        return ForwardSolver(problem, self.options, self.progress)
 
 
 @dataclass(frozen=True)
