@@ -16,8 +16,8 @@ cost one integration of the whole robot per unknown.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import NamedTuple, Protocol
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -26,6 +26,8 @@ from scipy.integrate import solve_ivp
 from rodbot.model.rod import STATE_SIZE
 from rodbot.model.scales import Scales
 from rodbot.model.topology import Topology
+from rodbot.tasks.shooting.crossings import (CrossingVariant, DiskTerm, ResetCrossing, RodTrack, SlidingCrossing,
+                                             clamp)
 from rodbot.tasks.shooting.functions import AUGMENTED_SIZE, SENSITIVITY_COLUMNS, ShootingFunctions
 from rodbot.tasks.shooting.layout import ShootingLayout
 from rodbot.tasks.shooting.loads import Loads
@@ -34,37 +36,6 @@ from rodbot.tasks.shooting.options import ShootingOptions
 
 class IntegrationFailure(RuntimeError):
     """solve_ivp failed on a segment (or a wild iterate needed too many steps)."""
-
-
-@dataclass
-class RodTrack:
-    """One rod's running state x = [p, q, m] (10) and internal force n [N] (3).
-
-    ``dx`` (10, unknowns) and ``dn`` (3, unknowns) are their derivatives with
-    respect to the scaled unknowns, None when no Jacobian is asked for.
-    """
-
-    x: np.ndarray
-    n: np.ndarray
-    dx: np.ndarray | None
-    dn: np.ndarray | None
-
-
-class DiskTerm(NamedTuple):
-    """What one rod contributes at a disk: its equations and the wrench it applies to the disk.
-
-    ``rod_jump`` is the change of the rod's force [N] and moment [N m] across
-    the disk (minus the force and moment it arrives with at its end), for the
-    reactions of the result. Jacobians are None without derivatives.
-    """
-
-    residual: np.ndarray
-    residual_jacobian: np.ndarray | None
-    force: np.ndarray
-    force_jacobian: np.ndarray | None
-    moment: np.ndarray
-    moment_jacobian: np.ndarray | None
-    rod_jump: tuple[np.ndarray, np.ndarray]
 
 
 class Sample(NamedTuple):
@@ -94,90 +65,6 @@ class Evaluation:
     shape: ShapeRecord | None = None
 
 
-def chain_rule(jacobian: np.ndarray, derivatives: list[np.ndarray]) -> np.ndarray:
-    """Jacobian w.r.t. stacked inputs times the inputs' derivatives w.r.t. the unknowns."""
-    out, offset = np.zeros(0), 0
-    for d in derivatives:
-        rows = d.shape[0]
-        term = jacobian[:, offset:offset + rows] @ d
-        out = term if offset == 0 else out + term
-        offset += rows
-    return out
-
-
-def _selection(block: slice, size: int) -> np.ndarray:
-    """Derivative of z[block] w.r.t. z, shape (block length, size)."""
-    e = np.zeros((block.stop - block.start, size))
-    e[:, block] = np.eye(block.stop - block.start)
-    return e
-
-
-def _outputs(function: ca.Function, *args: object) -> list[np.ndarray]:
-    return [np.asarray(o) for o in function(*args)]
-
-
-class CrossingVariant(Protocol):
-    """How a sliding rod crosses an intermediate disk; updates `rod` to its state after the disk."""
-
-    def cross(self, rod: RodTrack, disk: RodTrack, hole: np.ndarray, unknowns: np.ndarray,
-              block: slice) -> DiskTerm: ...
-
-
-class SlidingCrossing:
-    """Single shooting: the rod slides through its hole; the unknowns are its force and moment jumps."""
-
-    def __init__(self, function: ca.Function) -> None:
-        self._function = function
-
-    def cross(self, rod: RodTrack, disk: RodTrack, hole: np.ndarray, unknowns: np.ndarray,
-              block: slice) -> DiskTerm:
-        res, m_after, f_jump, m_disk, *jacobians = _outputs(self._function, rod.x, disk.x, hole, unknowns[block])
-        res, m_after, f_jump, m_disk = res.ravel(), m_after.ravel(), f_jump.ravel(), m_disk.ravel()
-        jres = jf = jm = None
-        if rod.dx is not None and rod.dn is not None and disk.dx is not None:
-            jres_all, jm_after, jf_jump, jm_disk = jacobians
-            chain = [rod.dx, disk.dx, _selection(block, rod.dx.shape[1])]
-            jres, jf, jm = (chain_rule(j, chain) for j in (jres_all, jf_jump, jm_disk))
-            rod.dx[7:10] = chain_rule(jm_after, chain)
-            rod.dn = rod.dn + jf
-        m_before, n_before = rod.x[7:10].copy(), rod.n
-        rod.x[7:10] = m_after
-        rod.n = rod.n + f_jump
-        return DiskTerm(res, jres, f_jump, jf, m_disk, jm, (rod.n - n_before, m_after - m_before))
-
-
-class ResetCrossing:
-    """Shooting reset at the disk: the rod restarts at its hole with unknown twist, force and moment."""
-
-    def __init__(self, function: ca.Function) -> None:
-        self._function = function
-
-    def cross(self, rod: RodTrack, disk: RodTrack, hole: np.ndarray, unknowns: np.ndarray,
-              block: slice) -> DiskTerm:
-        out = _outputs(self._function, rod.x, rod.n, disk.x, hole, unknowns[block])
-        res, x_after, n_after, f_disk, m_disk = (o.ravel() for o in out[:5])
-        jres = jf = jm = None
-        if rod.dx is not None and rod.dn is not None and disk.dx is not None:
-            jres_all, jx, jn, jf_disk, jm_disk = out[5:]
-            chain = [rod.dx, rod.dn, disk.dx, _selection(block, rod.dx.shape[1])]
-            jres, jf, jm = (chain_rule(j, chain) for j in (jres_all, jf_disk, jm_disk))
-            rod.dx, rod.dn = chain_rule(jx, chain), chain_rule(jn, chain)
-        jump = (n_after - rod.n, x_after[7:10] - rod.x[7:10])
-        rod.x, rod.n = x_after, n_after
-        return DiskTerm(res, jres, f_disk, jf, m_disk, jm, jump)
-
-
-def clamp(function: ca.Function, rod: RodTrack, disk: RodTrack, hole: np.ndarray) -> DiskTerm:
-    """A rod clamped at its end disk: pose equations and the wrench it applies to the disk."""
-    out = _outputs(function, rod.x, disk.x, hole, rod.n)
-    res, f_disk, m_disk = (o.ravel() for o in out[:3])
-    jres = jf = jm = None
-    if rod.dx is not None and rod.dn is not None and disk.dx is not None:
-        chain = [rod.dx, disk.dx, rod.dn]
-        jres, jf, jm = (chain_rule(j, chain) for j in out[3:])
-    return DiskTerm(res, jres, f_disk, jf, m_disk, jm, (-rod.n, -rod.x[7:10]))
-
-
 @dataclass
 class _DiskBalance:
     """Force [N] and moment [N m] on one disk from its loads and the rods, with derivatives."""
@@ -201,7 +88,7 @@ class _Equations:
     """The residual and its Jacobian rows, filled by named slices of the layout."""
 
     residual: np.ndarray
-    jacobian: np.ndarray | None = field(default=None)
+    jacobian: np.ndarray | None = None
 
     def set(self, rows: slice, value: np.ndarray, derivative: np.ndarray | None) -> None:
         self.residual[rows] = value
