@@ -90,8 +90,8 @@ def test_failure_is_returned() -> None:
     solver = ShootingSolver(problem, options)
     result = solver.solve()
     assert not result.success and result.method == "shooting"
-    assert "iteration limit" in result.status and "iteration limit" in result.message
-    assert f"{result.max_residual:.2e}" in result.status  # the residual it reports is the result's
+    assert result.status == "iteration_limit" and "iteration limit" in result.message
+    assert f"{result.max_residual:.2e}" in result.message  # the residual it reports is the result's
     assert result.max_residual > options.tolerance
     assert np.all(np.isfinite(result.tip_position)) and len(result.rods) == len(solver.topology.rods)
     # the start and at least one evaluation per Newton step; the result's own evaluation is not counted
@@ -105,7 +105,7 @@ def test_integration_failure_is_returned_without_a_shape() -> None:
     """If not even the start can be integrated, no pose is presented: NaN tip, infinite residuals."""
     problem = load_problem(PROBLEMS / "single_module.toml")
     result = ShootingSolver(problem, ShootingOptions(max_rhs_calls=1, continuation=False)).solve()
-    assert not result.success and result.status == "integration failed"
+    assert not result.success and result.status == "diverged"
     assert "could not be integrated" in result.message
     assert np.all(np.isnan(result.tip_position)) and result.rods == ()
     assert result.max_residual == float("inf")

@@ -233,24 +233,25 @@ class Problem:
         return replace(self, rod_lengths=reference + fraction * (self.rod_lengths - reference),
                        gravity=fraction * self.gravity, loads=loads)
 
-    def same_model(self, other: "Problem") -> bool:
+    def same_model(self, other: "Problem", discretization: bool = True) -> bool:
         """Whether `other` has this problem's robot, strain model, discretisation and friction on/off.
 
         Those define the equations a solver is built for; actuation, loads,
         gravity and friction values may differ between solves of one solver.
+        A method that does not discretise (shooting) passes ``discretization=False``.
         """
         same_robot = other.robot is self.robot or repr(other.robot) == repr(self.robot)
         return (same_robot and other.strain_model == self.strain_model
-                and other.discretization == self.discretization
+                and (not discretization or other.discretization == self.discretization)
                 and (other.friction is None) == (self.friction is None))
 
-    def require_same_model(self, other: "Problem") -> "Problem":
+    def require_same_model(self, other: "Problem", discretization: bool = True) -> "Problem":
         """`other`, if a solver built for this problem can solve it; else a ProblemError saying why."""
         if (other.friction is None) != (self.friction is None):
             raise ProblemError("problem.friction", "this solver was built " + ("without" if self.friction is None
                                else "with") + " friction; build a new solver for it (a coefficient of 0 "
                                "turns friction off without a rebuild)")
-        if not self.same_model(other):
+        if not self.same_model(other, discretization):
             raise ProblemError("problem", "this solver was built for another robot, strain model or "
                                "discretisation; build a new solver for it")
         return other

@@ -7,8 +7,6 @@ residuals that say how far to trust it, in physical units.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from rodbot.description.problem import Problem
@@ -17,43 +15,11 @@ from rodbot.formulation.problem_values import friction_coefficients
 from rodbot.formulation.statics_nlp import StaticsNLP
 from rodbot.formulation.verification import reintegration_deviation
 from rodbot.model.quaternion import rotations
-from rodbot.results.result import RodResult, SolveStatus, StaticsResult
+from rodbot.results.result import Residuals, RodResult, SolveOutcome, StaticsResult
 
 # A crossing whose friction is within 1 % of its bound counts as slipping: with the relaxed law
 # its slip has then exceeded about 100 times the regularisation length.
 STICK_LIMIT = 0.99
-
-
-@dataclass(frozen=True)
-class SolveOutcome:
-    """How a solve went, before its solution is unpacked.
-
-    Attributes
-    ----------
-    status : SolveStatus
-    message : str
-    iterations : int
-        Solver iterations, summed over attempts.
-    solve_time : float
-        Wall time of the solve [s].
-    continuation_steps : int
-        Steps of a continuation, 0 for a direct solve.
-    """
-
-    status: SolveStatus
-    message: str
-    iterations: int
-    solve_time: float
-    continuation_steps: int = 0
-
-
-@dataclass(frozen=True)
-class Residuals:
-    """Residuals of a solution: scaled, and of the disk balances in physical units."""
-
-    scaled: float
-    force: float  # [N]
-    moment: float  # [N m]
 
 
 def residuals(nlp: StaticsNLP, residual: np.ndarray) -> Residuals:
@@ -97,15 +63,9 @@ def assemble_result(nlp: StaticsNLP, problem: Problem, x: np.ndarray, lam: np.nd
     deviation = float("nan")
     if verify and np.all(np.isfinite(x)):
         deviation = reintegration_deviation(nlp, values, problem.discretization.samples_per_element)
-    errors = residuals(nlp, residual)
-    return StaticsResult(
-        success=outcome.status.converged, status=outcome.status, message=outcome.message,
-        iterations=int(outcome.iterations), build_time=build_time, solve_time=outcome.solve_time,
-        method="collocation", continuation_steps=outcome.continuation_steps,
-        tip_position=disk_positions[:, -1].copy(), tip_rotation=disk_rotations[:, :, -1].copy(),
-        disk_positions=disk_positions, disk_rotations=disk_rotations, rods=_rod_results(nlp, values, problem, params),
-        rod_lengths=problem.rod_lengths.copy(), max_residual=errors.scaled, force_residual=errors.force,
-        moment_residual=errors.moment, verification_deviation=deviation, solution=x, multipliers=lam)
+    rods = _rod_results(nlp, values, problem, params)
+    return StaticsResult.of_shape(outcome, "collocation", build_time, disk_positions, disk_rotations, rods,
+                                  problem.rod_lengths, residuals(nlp, residual), x, lam, deviation)
 
 
 def _rod_results(nlp: StaticsNLP, values: NlpValues, problem: Problem, params: np.ndarray) -> tuple[RodResult, ...]:

@@ -57,6 +57,39 @@ class SolveStatus(str, Enum):
 ContactState = Literal["start", "fixed", "clamped", "free", "stick", "slip_distal", "slip_proximal"]
 CONTACT_STATES: tuple[ContactState, ...] = get_args(ContactState)
 RodKind = Literal["backbone", "actuation"]
+MethodName = Literal["collocation", "shooting"]
+
+
+@dataclass(frozen=True)
+class SolveOutcome:
+    """How a solve went, before its solution is unpacked (any method).
+
+    Attributes
+    ----------
+    status : SolveStatus
+    message : str
+    iterations : int
+        Solver iterations, summed over attempts.
+    solve_time : float
+        Wall time of the solve [s].
+    continuation_steps : int
+        Steps of a continuation, 0 for a direct solve.
+    """
+
+    status: SolveStatus
+    message: str
+    iterations: int
+    solve_time: float
+    continuation_steps: int = 0
+
+
+@dataclass(frozen=True)
+class Residuals:
+    """Residuals of a solution: the largest scaled one, and the disk balances in physical units."""
+
+    scaled: float
+    force: float  # [N]
+    moment: float  # [N m]
 
 
 @dataclass(frozen=True, eq=False)
@@ -210,7 +243,7 @@ class StaticsResult(JsonResult):
     iterations: int
     build_time: float
     solve_time: float
-    method: str
+    method: MethodName
     continuation_steps: int
     tip_position: np.ndarray
     tip_rotation: np.ndarray
@@ -224,6 +257,52 @@ class StaticsResult(JsonResult):
     verification_deviation: float = float("nan")
     solution: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
     multipliers: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+
+    @classmethod
+    def of_shape(cls, outcome: SolveOutcome, method: MethodName, build_time: float, disk_positions: np.ndarray,
+                 disk_rotations: np.ndarray, rods: tuple[RodResult, ...], rod_lengths: np.ndarray,
+                 residuals: Residuals, solution: np.ndarray, multipliers: np.ndarray | None = None,
+                 verification_deviation: float = float("nan")) -> "StaticsResult":
+        """The result of a solve from its outcome and its shape; the tip is the last disk.
+
+        Parameters
+        ----------
+        outcome : SolveOutcome
+            ``success`` is whether its status is a converged one.
+        method : {"collocation", "shooting"}
+        build_time : float
+            [s]
+        disk_positions, disk_rotations : numpy.ndarray
+            Shapes (3, disk_count) [m] and (3, 3, disk_count).
+        rods : tuple of RodResult
+        rod_lengths : numpy.ndarray
+            Shape (rod_count,) [m].
+        residuals : Residuals
+        solution, multipliers : numpy.ndarray
+            The method's unknowns (for warm starts) and constraint multipliers (none: empty).
+        verification_deviation : float
+            [m], NaN if not checked.
+        """
+        return cls(success=outcome.status.converged, status=outcome.status, message=outcome.message,
+                   iterations=int(outcome.iterations), build_time=build_time, solve_time=outcome.solve_time,
+                   method=method, continuation_steps=outcome.continuation_steps,
+                   tip_position=disk_positions[:, -1].copy(), tip_rotation=disk_rotations[:, :, -1].copy(),
+                   disk_positions=disk_positions, disk_rotations=disk_rotations, rods=tuple(rods),
+                   rod_lengths=np.array(rod_lengths, dtype=float), max_residual=residuals.scaled,
+                   force_residual=residuals.force, moment_residual=residuals.moment,
+                   verification_deviation=verification_deviation, solution=np.array(solution, dtype=float),
+                   multipliers=np.zeros(0) if multipliers is None else multipliers)
+
+    @classmethod
+    def without_shape(cls, outcome: SolveOutcome, method: MethodName, build_time: float, disk_count: int,
+                      rod_lengths: np.ndarray, solution: np.ndarray) -> "StaticsResult":
+        """A failed result with no shape to show: NaN poses, no rods, infinite residuals."""
+        if outcome.status.converged:
+            raise ValueError("outcome: a result without a shape cannot be a converged one")
+        nan = float("nan")
+        return cls.of_shape(outcome, method, build_time, np.full((3, disk_count), nan),
+                            np.full((3, 3, disk_count), nan), (), rod_lengths,
+                            Residuals(float("inf"), float("inf"), float("inf")), solution)
 
     @property
     def actuation_rods(self) -> tuple[RodResult, ...]:

@@ -21,13 +21,13 @@ import scipy.sparse.linalg as spla
 
 from rodbot.description.configuration import rod_lengths_to_configuration
 from rodbot.description.problem import Problem
-from rodbot.formulation.assembly import SolveOutcome, assemble_result
+from rodbot.formulation.assembly import assemble_result
 from rodbot.formulation.chord_newton import ChordNewton
 from rodbot.formulation.initial_guess import constant_curvature_guess, friction_start
 from rodbot.formulation.problem_values import parameter_values, slip_references, with_relaxation
 from rodbot.formulation.statics_nlp import BuildProgress, StaticsNLP
 from rodbot.model.topology import build_topology
-from rodbot.results.result import SolveStatus, StaticsResult
+from rodbot.results.result import SolveOutcome, SolveStatus, StaticsResult
 from rodbot.tasks.continuation import ramp
 # Looser relaxation lengths [m] of the friction law, tried in turn before the requested one
 RELAXATION_LEVELS = (1e-4, 1e-6, 1e-8)

@@ -11,18 +11,17 @@ builds a solver for a problem; every solver it builds has the same
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import ClassVar, Literal, Protocol, get_args
+from typing import ClassVar, Protocol, get_args
 
 from rodbot.description.errors import ProblemError
 from rodbot.description.problem import Problem
 from rodbot.formulation.statics_nlp import BuildProgress
-from rodbot.results.result import StaticsResult
+from rodbot.results.result import MethodName, StaticsResult
 from rodbot.results.stability import StabilityReport
 from rodbot.tasks.forward import ForwardSolver, SolverOptions
 from rodbot.tasks.shooting import ShootingOptions, ShootingSolver
 from rodbot.tasks.stability import stability
 
-MethodName = Literal["collocation", "shooting"]
 
 
 class StaticsSolver(Protocol):

@@ -31,11 +31,10 @@ class Loads:
 
 def ramped_loads(problem: Problem, fraction: float) -> Loads:
     """`problem`'s actuation, gravity and disk loads at `fraction` (0: straight and unloaded, 1: full)."""
+    ramped = problem.ramped(fraction)
     robot = problem.robot
-    reference = robot.reference_rod_lengths()
     masses = np.array([0.0] + [robot.modules[robot.module_of_disk(d)].disk_mass
                                for d in range(1, robot.disk_count)])
-    gravity = fraction * problem.gravity
-    wrenches = fraction * problem.disk_wrenches()
-    wrenches[:3] += masses[None, :] * gravity[:, None]  # disk weights at the disk centres
-    return Loads(reference + fraction * (problem.rod_lengths - reference), gravity, wrenches)
+    wrenches = ramped.disk_wrenches()
+    wrenches[:3] += masses[None, :] * ramped.gravity[:, None]  # disk weights at the disk centres
+    return Loads(ramped.rod_lengths, ramped.gravity, wrenches)

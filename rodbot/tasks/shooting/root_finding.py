@@ -20,6 +20,7 @@ from typing import NamedTuple, Protocol
 import numpy as np
 from scipy.optimize import root
 
+from rodbot.results.result import SolveStatus
 from rodbot.tasks.shooting.options import RootMethod, ShootingOptions
 from rodbot.tasks.shooting.residual import IntegrationFailure
 
@@ -38,7 +39,8 @@ class RootResult(NamedTuple):
 
     z: np.ndarray
     success: bool
-    status: str
+    status: SolveStatus
+    message: str
     jacobian_evaluations: int
 
 
@@ -86,16 +88,16 @@ def newton(residual: Residual, z: np.ndarray, tolerance: float, max_iterations: 
     try:
         value, jacobian = _with_jacobian(residual, z)
     except IntegrationFailure as error:
-        return RootResult(z, False, f"the start could not be integrated: {error}", 1)
+        return RootResult(z, False, SolveStatus.DIVERGED, f"the start could not be integrated: {error}", 1)
     evaluations = 1
     for _ in range(max_iterations):
         worst = _worst(value)
         if worst <= tolerance:
-            return RootResult(z, True, f"Newton converged (max scaled residual {worst:.2e})", evaluations)
+            return RootResult(z, True, SolveStatus.CONVERGED, f"Newton converged (max scaled residual {worst:.2e})", evaluations)
         try:
             step = np.linalg.solve(jacobian, -value)
         except np.linalg.LinAlgError:
-            return RootResult(z, False, f"singular shooting Jacobian (max scaled residual {worst:.2e})", evaluations)
+            return RootResult(z, False, SolveStatus.FAILED, f"singular shooting Jacobian (max scaled residual {worst:.2e})", evaluations)
         norm, damping = np.linalg.norm(value), 1.0
         while True:
             try:
@@ -107,12 +109,13 @@ def newton(residual: Residual, z: np.ndarray, tolerance: float, max_iterations: 
                 evaluations += 1
             damping /= 4.0
             if damping < 1e-3:
-                return RootResult(z, False, f"line search failed (max scaled residual {worst:.2e})", evaluations)
+                return RootResult(z, False, SolveStatus.FAILED, f"line search failed (max scaled residual {worst:.2e})", evaluations)
         z, (value, jacobian) = z + damping * step, trial
     worst = _worst(value)
     ok = worst <= tolerance
-    return RootResult(z, ok, f"Newton {'converged' if ok else 'iteration limit'} (max scaled residual "
-                      f"{worst:.2e})", evaluations)
+    return RootResult(z, ok, SolveStatus.CONVERGED if ok else SolveStatus.ITERATION_LIMIT,
+                      f"Newton {'converged' if ok else 'iteration limit'} (max scaled residual {worst:.2e})",
+                      evaluations)
 
 
 def minpack(residual: Residual, z0: np.ndarray, method: RootMethod, tolerance: float,
@@ -159,12 +162,13 @@ def minpack(residual: Residual, z0: np.ndarray, method: RootMethod, tolerance: f
         else:
             sol = root(fun, z0, jac=jac, method="hybr", options={"maxfev": max_evaluations, "xtol": 1e-13})
     except Exception as error:  # noqa: BLE001 - a failed solve is returned, not raised
-        return RootResult(z0, False, f"root finding raised {type(error).__name__}: {error}", 0)
+        return RootResult(z0, False, SolveStatus.FAILED, f"root finding raised {type(error).__name__}: {error}", 0)
     z = np.asarray(sol.x, dtype=float)
     value = fun(z) if np.all(np.isfinite(z)) else np.full(size, np.inf)
     worst = _worst(value)
     ok = bool(np.all(np.isfinite(value)) and worst <= tolerance)
-    return RootResult(z, ok, f"{sol.message.strip()} (max scaled residual {worst:.2e})", jacobians[0])
+    status = SolveStatus.CONVERGED if ok else SolveStatus.ITERATION_LIMIT if sol.status in (2, 5) else SolveStatus.FAILED
+    return RootResult(z, ok, status, f"{sol.message.strip()} (max scaled residual {worst:.2e})", jacobians[0])
 
 
 def find_root(residual: Residual, z0: np.ndarray, method: RootMethod, tolerance: float,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from collections.abc import Callable
 
 import numpy as np
@@ -11,14 +12,14 @@ from rodbot.description.errors import ProblemError
 from rodbot.description.problem import Problem
 from rodbot.model.scales import Scales
 from rodbot.model.topology import Topology, build_topology
-from rodbot.results.result import StaticsResult
+from rodbot.results.result import SolveOutcome, SolveStatus, StaticsResult
 from rodbot.tasks.shooting.functions import ShootingFunctions
 from rodbot.tasks.shooting.initial_guess import constant_curvature_guess
 from rodbot.tasks.shooting.layout import ShootingLayout, build_layout
 from rodbot.tasks.shooting.loads import ramped_loads
 from rodbot.tasks.shooting.options import ShootingOptions
 from rodbot.tasks.shooting.residual import IntegrationFailure, ShootingMap
-from rodbot.tasks.shooting.result import SolveReport, failed_result, shooting_result
+from rodbot.tasks.shooting.result import shooting_result
 from rodbot.tasks.shooting.root_finding import Residual, continuation, find_root
 
 
@@ -130,28 +131,28 @@ class ShootingSolver:
         options = self.options
         direct = find_root(self._residual_at(problem)(1.0, options.rtol), z0, options.root_method,
                            options.tolerance, options.max_evaluations)
-        z, ok, status, iterations = direct
-        message = f"{options.root_method}: {status}"
+        z, ok, status, iterations = direct.z, direct.success, direct.status, direct.jacobian_evaluations
+        message = f"{options.root_method}: {direct.message}"
         steps = 0
         if not ok and options.continuation:
             ramped = continuation(self._residual_at(problem), self.initial_guess(problem, fraction=0.0), options)
             iterations += ramped.jacobian_evaluations
             steps = ramped.steps
             if ramped.success:
-                z, ok = ramped.z, True
+                z, status = ramped.z, SolveStatus.CONVERGED_BY_CONTINUATION
                 message = (f"cold solve failed ({message}); converged by continuation from the straight "
                            f"state in {steps} steps")
-                status = "converged by continuation"
             else:
                 message = f"cold solve failed ({message}); continuation from the straight state failed too"
-        solve_time = time.perf_counter() - start
-        report = SolveReport(status, message, iterations, self.build_time, solve_time, steps)
+        outcome = SolveOutcome(status, message, iterations, time.perf_counter() - start, steps)
         try:  # the same integration (with sensitivities) as the converged iterate, so the same residual
             evaluation = self._map.evaluate(z, ramped_loads(problem, 1.0), jacobian=True, record=True)
         except IntegrationFailure as error:
-            report.message = f"{message}; {error}"
-            return failed_result(problem, self.topology.disk_count, z, report)
-        return shooting_result(problem, self.topology, self.scales, evaluation, z, ok, options.tolerance, report)
+            failed = replace(outcome, status=SolveStatus.DIVERGED, message=f"{message}; {error}")
+            return StaticsResult.without_shape(failed, "shooting", self.build_time, self.topology.disk_count,
+                                               problem.rod_lengths, z)
+        return shooting_result(problem, self.topology, self.scales, evaluation, z, options.tolerance, outcome,
+                               self.build_time)
 
     def residual(self, z: np.ndarray, problem: Problem | None = None) -> np.ndarray:
         """Scaled residual, shape (unknown_count,), of scaled unknowns `z` (order: :attr:`layout`)."""
@@ -185,11 +186,8 @@ class ShootingSolver:
                                         ramped_loads(problem, fraction))
 
     def _compatible(self, problem: Problem) -> Problem:
-        same_robot = problem.robot is self.problem.robot or repr(problem.robot) == repr(self.problem.robot)
-        if not (same_robot and problem.strain_model == self.problem.strain_model):
-            raise ValueError("problem: this solver was built for another robot or strain model; "
-                             "build a new ShootingSolver for it")
-        return problem
+        # shooting integrates adaptively: the problem's discretisation plays no part
+        return self.problem.require_same_model(problem, discretization=False)
 
     def _residual_at(self, problem: Problem) -> Callable[[float, float], Residual]:
         """The system of `problem` at a load fraction and integration rtol, as root finding calls it."""
