@@ -155,11 +155,13 @@ def _materials(table: _Table) -> dict[str, Material]:
         # read outside the try: these errors already carry the full path
         shear = entry.positive("shear_modulus") if entry.has("shear_modulus") else None
         poisson = entry.number("poisson_ratio") if shear is None else 0.0
+        stress, strain = (entry.positive(key) if entry.has(key) else None
+                          for key in ("allowable_stress", "allowable_strain"))
         try:
             if shear is not None:
-                material = Material(name, youngs, shear, density)
+                material = Material(name, youngs, shear, density, stress, strain)
             else:
-                material = Material.from_poisson_ratio(name, youngs, poisson, density)
+                material = Material.from_poisson_ratio(name, youngs, poisson, density, stress, strain)
         except ProblemError as error:
             raise error.within(entry.path) from None
         entry.finish()

@@ -50,6 +50,8 @@ RANGES: dict[str, Range] = {
     "youngs_modulus": Range(1e3, 1e13, "Pa"),
     "shear_modulus": Range(1e3, 1e13, "Pa"),
     "density": Range(0.0, 1e5, "kg/m^3"),
+    "allowable_stress": Range(1.0, 1e13, "Pa"),
+    "allowable_strain": Range(1e-9, 1.0, "-"),
     # masses and loads
     "disk_mass": Range(0.0, 1e5, "kg"),
     "mass": Range(-1e5, 1e5, "kg"),              # a hanging weight (negative pulls the other way)

@@ -76,21 +76,40 @@ class Material:
         Shear modulus G [Pa].
     density : float
         Mass density rho [kg/m^3].
+    allowable_stress : float or None
+        Largest normal stress (bending plus axial) the rods may carry [Pa]; None: no stress limit.
+    allowable_strain : float or None
+        Largest normal strain [-] (superelastic NiTi: a few percent); None: no strain limit.
+        With both given, the smaller of ``allowable_stress`` and ``E * allowable_strain`` holds.
     """
 
     name: str
     youngs_modulus: float
     shear_modulus: float
     density: float
+    allowable_stress: float | None = None
+    allowable_strain: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "youngs_modulus", _positive(self.youngs_modulus, "youngs_modulus", "youngs_modulus"))
         object.__setattr__(self, "shear_modulus", _positive(self.shear_modulus, "shear_modulus", "shear_modulus"))
         object.__setattr__(self, "density", _non_negative(self.density, "density", "density"))
+        for name in ("allowable_stress", "allowable_strain"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, _positive(getattr(self, name), name, name))
+
+    @property
+    def allowable_normal_stress(self) -> float | None:
+        """The normal stress limit [Pa] of ``allowable_stress`` and ``allowable_strain``; None if neither."""
+        limits = [value for value in (self.allowable_stress,
+                                      None if self.allowable_strain is None
+                                      else self.youngs_modulus * self.allowable_strain) if value is not None]
+        return min(limits) if limits else None
 
     @classmethod
     def from_poisson_ratio(cls, name: str, youngs_modulus: float, poisson_ratio: float,
-                           density: float) -> "Material":
+                           density: float, allowable_stress: float | None = None,
+                           allowable_strain: float | None = None) -> "Material":
         """Material from E and the Poisson ratio nu, with G = E / (2 (1 + nu)).
 
         Raises
@@ -108,7 +127,7 @@ class Material:
         if shear_modulus > bounds.high:
             raise ProblemError("poisson_ratio", f"{nu!r} gives a shear modulus of {shear_modulus:g} Pa, above "
                                f"the accepted {bounds.describe()}")
-        return cls(name, youngs_modulus, shear_modulus, density)
+        return cls(name, youngs_modulus, shear_modulus, density, allowable_stress, allowable_strain)
 
 
 @dataclass(frozen=True)

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import ClassVar, Literal
 
 import numpy as np
 
+from rodbot.results.optimisation import ActiveLimit
 from rodbot.results.result import StaticsResult
 from rodbot.results.serialisation import JsonResult
+from rodbot.results.stability import StabilityReport
+
+IKMethod = Literal["nlp", "reduced_space"]
 
 # Levenberg-Marquardt damping of the scaled step at a cold start (and its largest value carried along)
 INITIAL_DAMPING = 1e-6
@@ -44,12 +48,22 @@ class IKResult(JsonResult):
         NLP parameter vector of `statics` (rod lengths, loads, gravity), so that
         a warm start from this result with an unchanged problem skips its re-solve.
     damping : float
-        Levenberg-Marquardt damping at the end; a warm start from this result
+        Levenberg-Marquardt damping at the end (reduced space); a warm start from this result
         continues from it (after a few successful steps it is small, and the
         next point of a trajectory converges at the Gauss-Newton rate).
+    method : {"nlp", "reduced_space"}
+        IK inside the statics NLP (Ipopt, exact Hessian), or reduced-space Gauss-Newton.
+    limits : tuple of ActiveLimit
+        With ``method = "nlp"``: the active limits with where they act and their multipliers.
+    limit_violation : float
+        Largest violation of a limit relative to its scale (NaN if not measured).
+    stability : StabilityReport or None
+        Stability of the final equilibrium, if checked.
+    warm : numpy.ndarray
+        With ``method = "nlp"``: the optimisation's unknowns and multipliers, for warm starts.
     """
 
-    json_exclude: ClassVar[tuple[str, ...]] = ("parameters",)  # for warm starts only
+    json_exclude: ClassVar[tuple[str, ...]] = ("parameters", "warm")  # for warm starts only
 
     reached: bool
     success: bool
@@ -63,3 +77,8 @@ class IKResult(JsonResult):
     solve_time: float
     parameters: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
     damping: float = INITIAL_DAMPING
+    method: IKMethod = "reduced_space"
+    limits: tuple[ActiveLimit, ...] = ()
+    limit_violation: float = float("nan")
+    stability: StabilityReport | None = None
+    warm: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)

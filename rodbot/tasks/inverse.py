@@ -1,10 +1,31 @@
-"""Inverse kinematics: rod lengths that bring the tip to a target, within actuator limits.
+"""Inverse kinematics: rod lengths that bring the tip to a target, within hard limits.
 
-Reduced-space Gauss-Newton on the rod lengths. Each iteration solves the
-forward statics at the current rod lengths (warm, so usually a few chord-Newton
-steps), takes the tip Jacobian and the rods' force sensitivities from the same
-equations by the implicit function theorem (:mod:`rodbot.tasks.sensitivity`),
-and solves a small bounded least-squares problem for the step:
+Two methods behind one interface (:class:`InverseSolver`, ``method``):
+
+``"nlp"`` (default): inside the statics NLP. The rod lengths are unknowns
+next to the equilibrium state (:mod:`rodbot.formulation.optimisation`), and
+Ipopt with the exact Hessian minimises the tip pose error
+
+    (|p_tip - p_target|^2 + (l_o theta)^2) / (2 mm^2) + mu |(L - L_start) / 1 mm|^2 / 2
+
+subject to the statics, stroke limits, actuator force limits and the
+materials' allowable stresses, all hard. The second term (``mu =
+regularisation``, 1e-8 by default) resolves redundancy (more rods than
+controlled tip coordinates, and each module's common pretension of its rods)
+by the actuation closest to the start; it moves a reachable target's solution
+by about ``mu`` mm. The objective is divided by its value at the start (when
+that exceeds 1), which keeps Ipopt's line search from stalling on far targets.
+The solve starts from the forward equilibrium at the starting rod lengths
+(clipped to the strokes), or from the previous solution and its multipliers.
+An unreachable target ends at the closest pose that respects every limit,
+with ``reached = False``.
+
+``"reduced_space"``: damped Gauss-Newton on the rod lengths. Each iteration
+solves the forward statics at the current rod lengths (warm, so usually a
+few chord-Newton steps), takes the tip Jacobian and the rods' force
+sensitivities from the same equations by the implicit function theorem
+(:mod:`rodbot.tasks.sensitivity`), and solves a small bounded least-squares
+problem for the step:
 
     min |W (e - J dL)|^2 + mu |dL / s_L|^2
     s.t. length_lower <= L + dL <= length_upper,
@@ -13,19 +34,10 @@ and solves a small bounded least-squares problem for the step:
 with e the tip error (position, and orientation weighted by
 ``orientation_weight`` metres per radian), s_L = 1 mm and mu a
 Levenberg-Marquardt damping that grows when a step does not reduce the error.
-Redundancy (more rods than controlled tip coordinates) is resolved by taking
-minimum-norm steps from the starting rod lengths: the solution is the one
-closest to where the search started (the warm start's, or the problem's,
-actuation).
-
-Why not the full-space NLP with the rod lengths as decision variables: that
-was tried first, and Ipopt (exact Hessian, MUMPS) needed 300 iterations and
-still stopped 24 mm from a reachable target on a single module, at about
-0.1 s per iteration (docs/model.md). The reduced space has 6 unknowns and
-keeps every forward solve on the converged equilibrium manifold.
-
-An unreachable target is not a failure: the result is the closest pose found,
-with ``reached = False``, the remaining error and the active bounds.
+Redundancy is resolved by minimum-norm steps from the starting rod lengths.
+Strokes hold exactly; force limits are linearised per step, so they hold only
+approximately, and material limits are not imposed: use it on smooth
+trajectories without active force limits.
 """
 
 from __future__ import annotations
@@ -41,85 +53,18 @@ from scipy.spatial.transform import Rotation
 from rodbot.description.errors import ProblemError
 from rodbot.description.problem import Problem
 from rodbot.model.quaternion import rotations
-from rodbot.results.inverse import INITIAL_DAMPING, IKResult
+from rodbot.formulation.optimisation import POSE_SCALE
+from rodbot.results.inverse import INITIAL_DAMPING, IKMethod, IKResult
+from rodbot.results.optimisation import OptimisationResult
 from rodbot.results.result import StaticsResult
 from rodbot.tasks.forward import ForwardSolver, SolverOptions
+from rodbot.tasks.optimise import Limits, Objective, OptimiserOptions, StaticsOptimiser
 from rodbot.tasks.sensitivity import state_derivative_at, tip_twist
+from rodbot.tasks.targets import ActuationBounds, IKTarget
 
 LENGTH_SCALE = 1e-3  # m
 # Levenberg-Marquardt damping of the scaled step: cold start, and the least it falls to
 SMALLEST_DAMPING = 1e-9
-
-
-@dataclass(frozen=True)
-class IKTarget:
-    """A tip target.
-
-    Parameters
-    ----------
-    position : numpy.ndarray
-        Target tip position, world frame, shape (3,) [m].
-    rotation : numpy.ndarray or None
-        Target tip orientation, shape (3, 3); None for a position-only target.
-    orientation_weight : float
-        Metres of position error worth one radian of orientation error [m/rad].
-    """
-
-    position: np.ndarray
-    rotation: np.ndarray | None = None
-    orientation_weight: float = 0.1
-
-    def __post_init__(self) -> None:
-        position = np.asarray(self.position, dtype=float)
-        if position.shape != (3,) or not np.all(np.isfinite(position)):
-            raise ProblemError("target.position", f"must be 3 finite numbers, got {self.position!r}")
-        object.__setattr__(self, "position", position)
-        if self.rotation is not None:
-            rotation = np.asarray(self.rotation, dtype=float)
-            if rotation.shape != (3, 3) or np.abs(rotation.T @ rotation - np.eye(3)).max() > 1e-6:
-                raise ProblemError("target.rotation", "must be a 3 x 3 rotation matrix")
-            object.__setattr__(self, "rotation", rotation)
-        if not self.orientation_weight > 0:
-            raise ProblemError("target.orientation_weight", "must be positive")
-
-
-@dataclass(frozen=True)
-class ActuationBounds:
-    """Limits of the actuation, per rod (in ``Problem.rod_lengths`` order).
-
-    Parameters
-    ----------
-    length_lower, length_upper : numpy.ndarray
-        Rod length limits, shape (rod_count,) [m].
-    force_lower, force_upper : numpy.ndarray or None
-        Limits of each rod's axial base force, tension positive, shape (rod_count,) [N];
-        None for no limit.
-    """
-
-    length_lower: np.ndarray
-    length_upper: np.ndarray
-    force_lower: np.ndarray | None = None
-    force_upper: np.ndarray | None = None
-
-    def __post_init__(self) -> None:
-        for name in ("length_lower", "length_upper", "force_lower", "force_upper"):
-            value = getattr(self, name)
-            if value is not None:
-                object.__setattr__(self, name, np.asarray(value, dtype=float).reshape(-1))
-        if np.any(self.length_lower > self.length_upper):
-            raise ProblemError("bounds.length", "lower limits must not exceed upper limits")
-        if (self.force_lower is not None and self.force_upper is not None
-                and np.any(self.force_lower > self.force_upper)):
-            raise ProblemError("bounds.force", "lower limits must not exceed upper limits")
-
-    @classmethod
-    def stroke(cls, problem: Problem, stroke: float, force_limit: float | None = None) -> "ActuationBounds":
-        """Each rod within +-`stroke` [m] of its straight length, and |force| <= `force_limit` [N]."""
-        reference = problem.robot.reference_rod_lengths()
-        if force_limit is None:
-            return cls(reference - stroke, reference + stroke)
-        limit = np.full(reference.size, float(force_limit))
-        return cls(reference - stroke, reference + stroke, -limit, limit)
 
 
 class InverseSolver:
@@ -140,20 +85,41 @@ class InverseSolver:
         it was made within this distance (max norm of the scaled NLP state) of
         the current equilibrium, instead of factorising afresh (an approximate
         tip Jacobian; a step it spoils is redone with the exact one). 0 always
-        factorises.
+        factorises (reduced space only).
+    method : {"nlp", "reduced_space"}
+        Default method of :meth:`solve` (see the module docstring).
+    regularisation : float
+        Weight ``mu`` of the distance from the starting actuation (``"nlp"``).
+    optimiser_options : OptimiserOptions, optional
+        Ipopt settings of the ``"nlp"`` method (stability of the result is checked by default).
     """
 
     def __init__(self, problem: Problem, position_tolerance: float = 1e-7, orientation_tolerance: float = 1e-6,
-                 options: SolverOptions | None = None, reuse_within: float = 1.0) -> None:
+                 options: SolverOptions | None = None, reuse_within: float = 1.0, method: IKMethod = "nlp",
+                 regularisation: float = 1e-8, optimiser_options: OptimiserOptions | None = None) -> None:
         start = time.perf_counter()
         self.problem = problem
         self.reuse_within = reuse_within
+        self.method: IKMethod = method
+        self.regularisation = regularisation
+        self._optimiser_options = optimiser_options
+        self._optimiser: StaticsOptimiser | None = None
         self.forward = ForwardSolver(problem, options or SolverOptions(verify=False))
         self.position_tolerance = position_tolerance
         self.orientation_tolerance = orientation_tolerance
         self.names = [rod.name for rod in self.forward.topology.rods if rod.kind == "actuation"]
         self.forward.nlp.actuation_force_jacobians  # built now, not in the first solve
+        if method == "nlp":
+            self.optimiser
         self.build_time = time.perf_counter() - start
+
+    @property
+    def optimiser(self) -> StaticsOptimiser:
+        """The optimisation solver of the ``"nlp"`` method (built on first use, sharing the forward NLP)."""
+        if self._optimiser is None:
+            self._optimiser = StaticsOptimiser(self.problem, rod_lengths=True, options=self._optimiser_options,
+                                               forward=self.forward)
+        return self._optimiser
 
     def default_bounds(self, problem: Problem | None = None) -> ActuationBounds:
         """The paper's workspace: each rod within r pi/2 per module crossed of its straight length."""
@@ -164,8 +130,9 @@ class InverseSolver:
         return ActuationBounds(reference - 0.5 * np.pi * radii * modules, reference + 0.5 * np.pi * radii * modules)
 
     def solve(self, target: IKTarget, bounds: ActuationBounds | None = None, problem: Problem | None = None,
-              warm_start: IKResult | None = None, max_iterations: int = 50) -> IKResult:
-        """Rod lengths bringing the tip to `target`, or as close as the bounds allow.
+              warm_start: IKResult | None = None, max_iterations: int = 50,
+              method: IKMethod | None = None) -> IKResult:
+        """Rod lengths bringing the tip to `target`, or as close as the limits allow.
 
         Parameters
         ----------
@@ -178,11 +145,15 @@ class InverseSolver:
         warm_start : IKResult, optional
             A previous result, e.g. the previous point of a trajectory.
         max_iterations : int
-            Gauss-Newton iteration limit.
+            Gauss-Newton iteration limit (reduced space).
+        method : {"nlp", "reduced_space"}, optional
+            Default: the solver's.
         """
         start = time.perf_counter()
         problem = problem or self.problem
         bounds = bounds or self.default_bounds(problem)
+        if (method or self.method) == "nlp":
+            return self._solve_nlp(target, bounds, problem, warm_start, start)
         iterate = self._start(problem, bounds, warm_start)
         if isinstance(iterate, StaticsResult):
             return self._result(problem, target, bounds, iterate.rod_lengths, iterate, False, 0, start,
@@ -225,6 +196,53 @@ class InverseSolver:
         why = "target reached" if reached else ("closest pose found: no step within the bounds reduces the error"
                                                 if stalled else "iteration limit reached")
         return self._result(problem, target, bounds, lengths, statics, converged, iteration, start, why, damping)
+
+    # ------------------------------------------------------------------ in the NLP
+    def _solve_nlp(self, target: IKTarget, bounds: ActuationBounds, problem: Problem, warm_start: IKResult | None,
+                   start: float) -> IKResult:
+        optimiser = self.optimiser
+        warm = warm_start.warm if warm_start is not None and warm_start.method == "nlp" else None
+        if warm is not None and warm.size:
+            lengths = np.clip(warm_start.rod_lengths, bounds.length_lower, bounds.length_upper)  # type: ignore[union-attr]
+            position = warm_start.statics.tip_position  # type: ignore[union-attr]
+            statics = None
+        else:
+            iterate = self._start(problem, bounds, warm_start)
+            if isinstance(iterate, StaticsResult):
+                return self._result(problem, target, bounds, iterate.rod_lengths, iterate, False, 0, start,
+                                    f"forward solve at the starting rod lengths failed: {iterate.message}")
+            lengths, state = iterate
+            statics = self.forward.solve_from_state(problem.with_rod_lengths(lengths), state)
+            position = statics.tip_position
+            warm = None
+        # the objective is divided by its starting value: a far target would otherwise make
+        # Ipopt's line search crawl (docs/optimisation.md)
+        weight = 1.0 / max(1.0, 0.5 * float(np.sum((position - target.position) ** 2)) / POSE_SCALE**2)
+        objective = Objective(pose=weight, actuation=weight * self.regularisation)
+        outcome = optimiser.solve(objective, Limits(bounds, material=True), problem, target, statics, warm=warm,
+                                  reference_rod_lengths=lengths, label="closest pose")
+        return self._nlp_result(problem, target, bounds, outcome, start)
+
+    def _nlp_result(self, problem: Problem, target: IKTarget, bounds: ActuationBounds, outcome: OptimisationResult,
+                    start: float) -> IKResult:
+        statics = outcome.statics
+        distance, angle = self._errors(target, statics.tip_position, statics.tip_rotation)
+        reached = bool(outcome.success and self._reached(target, statics.tip_position, statics.tip_rotation))
+        if not outcome.success:
+            why = f"NOT converged: {outcome.message}"
+        elif reached:
+            why = "target reached"
+        else:
+            why = "target not reachable within the limits: closest pose found"
+        message = f"{why}; tip {1e3 * distance:.4g} mm and {angle:.3g} rad from the target"
+        names = tuple(limit.name.replace(".stroke.", ".length.") for limit in outcome.active_limits)
+        return IKResult(reached, outcome.success, message, distance, angle, outcome.rod_lengths.copy(), names,
+                        statics, outcome.iterations, time.perf_counter() - start,
+                        self.forward.parameter_values(problem.with_rod_lengths(outcome.rod_lengths)),
+                        method="nlp", limits=outcome.active_limits, limit_violation=outcome.limit_violation,
+                        stability=outcome.stability,
+                        warm=np.concatenate([outcome.solution, outcome.multipliers]) if outcome.success
+                        else np.zeros(0))
 
     # ------------------------------------------------------------------ internals
     def _start(self, problem: Problem, bounds: ActuationBounds,

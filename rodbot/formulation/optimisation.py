@@ -1,0 +1,313 @@
+"""Optimisation on the statics NLP: promoted inputs, limits and objectives, as symbols.
+
+The statics equations ``g(x, p) = 0`` of :class:`StaticsNLP`, built once, stay
+the equality constraints. Chosen inputs become decision variables next to the
+equilibrium state ``x`` through :meth:`ParameterRegistry.substitute`:
+
+- the rod lengths, ``L = L_ref + LENGTH_SCALE * u`` (``u`` dimensionless);
+- a load scale ``s``: the disk wrenches become ``W_fixed + F s W_unit`` with
+  ``F`` the NLP's force scale and both wrench tables new parameters.
+
+Inequality rows, each scaled to order one, sit after the statics rows of
+``g``; which of them bind is chosen at solve time through their bounds (an
+unlimited row gets infinite bounds), so one Ipopt solver serves every set of
+limits:
+
+- ``force``: each actuation rod's axial base force, by ``F``;
+- ``stress``: at every node of every rod (each element's start, its
+  collocation points and its end), the largest normal stress of the
+  section, ``|m_b| r / I + N / A`` and ``|m_b| r / I - N / A`` (two rows, their
+  maximum is ``|m_b| r / I + |N| / A``), by the rod material's allowable
+  stress (or by ``E / 100`` if it has none); ``m_b`` is the moment minus its
+  component along the section's normal, ``N`` the axial force;
+- ``deflection``: ``|p_tip - p_ref|^2 / L^2`` with the reference tip a parameter;
+- ``target_distance``: ``|p_tip - p_target|^2 / L^2``.
+
+The objective is a weighted sum whose weights are parameters:
+
+    f = w_pose (|p_tip - p_target|^2 + l_o^2 * 4 |vec(q_target^* q_tip)|^2) / (2 e^2)
+        - w_load s
+        + w_energy U / (F L)
+        + w_actuation |(L - L_0) / LENGTH_SCALE|^2 / 2
+
+with ``e = POSE_SCALE``, ``l_o`` the orientation weight [m/rad] (the second
+term is the squared rotation angle for small angles), ``U`` the elastic energy
+of every rod (Gauss quadrature over the collocation points of
+``m^T C_bt m + n^T C_se n`` halves, C in the section frame) and ``L_0`` a
+reference actuation (the current one).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+
+from rodbot.formulation.statics_nlp import StaticsNLP
+from rodbot.formulation.symbols import ParameterRegistry
+from rodbot.model.quaternion import quaternion_axis, quaternion_conjugate, quaternion_product, quaternion_to_matrix
+from rodbot.model.rod import MOMENT, QUATERNION
+
+LENGTH_SCALE = 1e-3  # m: unit of the rod-length unknowns and of the actuation regulariser
+POSE_SCALE = 1e-3  # m: unit of the tip error in the objective
+# the bending moment's magnitude is smoothed by this fraction of the moment scale, so that
+# its derivative stays finite on a straight rod
+MOMENT_FLOOR = 1e-9
+
+LimitKind = Literal["stroke", "force", "stress", "deflection", "target_distance"]
+Side = Literal["lower", "upper"]
+WEIGHTS = ("pose", "load", "energy", "actuation")
+
+
+@dataclass(frozen=True)
+class LimitRow:
+    """One inequality row of the optimisation (or a bounded unknown, for strokes).
+
+    Attributes
+    ----------
+    kind : {"stroke", "force", "stress", "deflection", "target_distance"}
+    rod : str
+        The rod it belongs to (``""`` for the tip rows).
+    row : int
+        Row in the optimisation's g (for strokes: entry of its unknowns w).
+    scale : float
+        Physical value of one unit of the row (N, Pa, m^2 or m).
+    rod_index : int
+        Index of the rod in ``nlp.topology.rods`` (-1 for the tip rows).
+    sign : int
+        For stress rows: +1 for ``|m_b| r / I + N / A``, -1 for ``... - N / A``.
+    """
+
+    kind: LimitKind
+    rod: str
+    row: int
+    scale: float
+    rod_index: int = -1
+    sign: int = 0
+
+
+@dataclass(frozen=True)
+class _ElementNodes:
+    """The nodes of one element: rod index, states (10, d + 2), forces (3, d + 2) [N],
+    arc lengths (1, d + 2) [m] and the element's length [m]."""
+
+    rod: int
+    states: ca.SX
+    forces: ca.SX
+    arcs: ca.SX
+    length: ca.SX
+
+
+class OptimisationNLP:
+    """Decision variables, constraints and objective of an optimisation on the statics NLP.
+
+    Parameters
+    ----------
+    nlp : StaticsNLP
+        The statics NLP (not modified).
+    rod_lengths : bool
+        Promote the actuation rod lengths to unknowns.
+    load : bool
+        Promote a load scale ``s`` to an unknown (disk wrenches
+        ``W_fixed + F s W_unit``).
+
+    Attributes
+    ----------
+    w : casadi.SX
+        All unknowns: ``x`` (scaled statics state), then ``u`` (rod_count) if
+        promoted, then ``s`` (1) if promoted.
+    p : casadi.SX
+        All parameters: the statics parameters that stay parameters, then
+        the task's (:attr:`task`).
+    statics_names : list of str
+        Statics parameter blocks that remain parameters, in registry order.
+    task : ParameterRegistry
+        The task's parameter blocks: ``target_position`` (3),
+        ``target_quaternion`` (4), ``orientation_weight`` (1) [m/rad],
+        ``weights`` (4: pose, load, energy, actuation), ``reference_rod_lengths``
+        (rod_count) [m] (the actuation regulariser's L_0), ``reference_tip`` (3)
+        [m] (the deflection row's reference) and, with a promoted load,
+        ``fixed_wrenches`` and ``unit_wrenches`` (6, disks).
+    f : casadi.SX
+        Objective.
+    g : casadi.SX
+        Statics rows (equalities), then the limit rows of :attr:`rows`.
+    rows : list of LimitRow
+        The inequality rows (and the stroke unknowns).
+    node_arc_lengths : casadi.Function
+        (w, p) -> arc length of every stress node along its rod [m], one entry per
+        pair of stress rows, in their order.
+    """
+
+    def __init__(self, nlp: StaticsNLP, rod_lengths: bool = True, load: bool = False) -> None:
+        self.nlp = nlp
+        self.promotes_rod_lengths = rod_lengths
+        self.promotes_load = load
+        robot = nlp.topology.robot
+        n = nlp.variable_count
+        self.task = ParameterRegistry()
+        task = self.task
+        target = task.new("target_position", 3)
+        target_q = task.new("target_quaternion", 4)
+        orientation_weight = task.new("orientation_weight", 1)
+        weights = task.new("weights", len(WEIGHTS))
+        reference_lengths = task.new("reference_rod_lengths", robot.rod_count)
+        reference_tip = task.new("reference_tip", 3)
+
+        unknowns = [nlp.x]
+        replacements: dict[str, ca.SX] = {}
+        reference = ca.DM(robot.reference_rod_lengths())
+        if rod_lengths:
+            self.u = ca.SX.sym("u", robot.rod_count)
+            unknowns.append(self.u)
+            lengths = reference + LENGTH_SCALE * self.u
+            replacements["rod_lengths"] = lengths
+        else:
+            self.u = ca.SX(0, 1)
+            lengths = nlp.parameters.symbols["rod_lengths"]
+        if load:
+            self.s = ca.SX.sym("s")
+            unknowns.append(self.s)
+            disks = nlp.topology.disk_count
+            fixed = task.new("fixed_wrenches", 6, disks)
+            unit = task.new("unit_wrenches", 6, disks)
+            replacements["disk_wrenches"] = fixed + nlp.scales.force * self.s * unit
+            load_value = self.s
+        else:
+            self.s = ca.SX(0, 1)
+            load_value = ca.SX(0)
+        self.statics_names = [name for name in nlp.parameters.blocks if name not in replacements]
+        self.w = ca.vertcat(*unknowns)
+        self.p = ca.vertcat(nlp.parameters.vector_of(self.statics_names), task.vector)
+        self.rod_length_expression = lengths
+
+        def promoted(expression: ca.SX) -> ca.SX:
+            return nlp.parameters.substitute(expression, replacements)
+
+        statics = promoted(nlp.g)
+        tip_position, tip_quaternion = self._tip()
+        length = nlp.scales.length
+        rows: list[ca.SX] = []
+        self.rows: list[LimitRow] = []
+        offset = n
+        # ---- strokes: bounds on the rod-length unknowns ----
+        names = [rod.name for rod in nlp.topology.rods if rod.kind == "actuation"]
+        if rod_lengths:
+            for j, name in enumerate(names):
+                self.rows.append(LimitRow("stroke", name, n + j, LENGTH_SCALE))
+        # ---- actuator forces ----
+        force_scale = nlp.scales.force
+        for r, (rod, force) in enumerate(zip(nlp.topology.rods, nlp.base_axial_forces)):
+            if rod.kind == "actuation":
+                self.rows.append(LimitRow("force", rod.name, offset + len(rows), force_scale, r))
+                rows.append(promoted(force) / force_scale)
+        # ---- material: the largest normal stress at every node ----
+        stresses = self._stresses()
+        arc_expressions = []
+        for r, plus, minus, arc, scale in stresses:
+            for sign, value in ((1, plus), (-1, minus)):
+                self.rows.append(LimitRow("stress", nlp.topology.rods[r].name, offset + len(rows), scale, r, sign))
+                rows.append(promoted(value) / scale)
+            arc_expressions.append(arc)
+        # ---- tip deflection and distance to target ----
+        self.rows.append(LimitRow("deflection", "", offset + len(rows), length**2))
+        rows.append(ca.sumsqr(tip_position - reference_tip) / length**2)
+        self.rows.append(LimitRow("target_distance", "", offset + len(rows), length**2))
+        rows.append(ca.sumsqr(tip_position - target) / length**2)
+        self.g = ca.vertcat(statics, *rows)
+        self.statics_rows = n
+
+        # ---- objective ----
+        relative = quaternion_product(quaternion_conjugate(target_q), tip_quaternion)
+        pose = (ca.sumsqr(tip_position - target) + orientation_weight**2 * 4 * ca.sumsqr(relative[1:])) / (
+            2 * POSE_SCALE**2)
+        energy = promoted(self._energy()) / nlp.scales.moment
+        actuation = 0.5 * ca.sumsqr((lengths - reference_lengths) / LENGTH_SCALE)
+        self.f = (weights[0] * pose - weights[1] * load_value + weights[2] * energy
+                  + weights[3] * promoted(actuation))
+        self.node_arc_lengths = ca.Function("node_arc_lengths", [self.w, self.p],
+                                            [promoted(ca.vertcat(*arc_expressions))])
+        self.tip_pose = ca.Function("tip_pose", [self.w], [tip_position, tip_quaternion])
+
+    # ------------------------------------------------------------------ pieces
+    def _tip(self) -> tuple[ca.SX, ca.SX]:
+        nlp = self.nlp
+        p_slice, q_slice = nlp.disk_pose_slices(nlp.topology.disk_count - 1)
+        return (nlp.x[p_slice] * ca.DM(nlp.x_scale[p_slice]), nlp.x[q_slice] * ca.DM(nlp.x_scale[q_slice]))
+
+    def _node_states(self) -> list[_ElementNodes]:
+        """Every element's nodes: its start, its collocation points and its end."""
+        nlp = self.nlp
+        scheme = nlp.scheme
+        d = scheme.degree
+        nodes, segment_force, segment_length = nlp.outputs(nlp.x, nlp.p)[:3]
+        gravity = nlp.parameters.symbols["gravity"]
+        starts: dict[tuple[int, int], ca.SX] = {}
+        for r, rod in enumerate(nlp.topology.rods):
+            arc = ca.SX(0)
+            for k in range(rod.segment_count):
+                starts[(r, k)] = arc
+                arc = arc + segment_length[nlp.segment_slot(r, k)]
+        result = []
+        for i, element in enumerate(nlp.elements):
+            rod = nlp.topology.rods[element.rod]
+            columns = nodes[:, i * (d + 1):(i + 1) * (d + 1)]
+            h = 1.0 / element.elements
+            tau = (element.element + np.concatenate([scheme.nodes, [1.0]])) * h
+            slot = nlp.segment_slot(element.rod, element.segment)
+            length = segment_length[slot]
+            weight = rod.section.mass_per_length * gravity
+            result.append(_ElementNodes(
+                element.rod, ca.horzcat(columns, columns @ ca.DM(scheme.end_weights)),
+                ca.horzcat(*[segment_force[:, slot] - weight * length * t for t in tau]),
+                starts[(element.rod, element.segment)] + length * ca.DM(tau).T, h * length))
+        return result
+
+    def _stresses(self) -> list[tuple[int, ca.SX, ca.SX, ca.SX, float]]:
+        """Per node: rod, the two stress expressions [Pa], its arc length [m] and the rows' scale [Pa]."""
+        nlp = self.nlp
+        floor = MOMENT_FLOOR * nlp.scales.moment
+        out = []
+        for nodes in self._node_states():
+            section = nlp.topology.rods[nodes.rod].section
+            allowable = section.material.allowable_normal_stress
+            scale = allowable if allowable is not None else section.material.youngs_modulus / 100
+            radius = section.diameter / 2
+            for j in range(nodes.states.shape[1]):
+                state = nodes.states[:, j]
+                normal = quaternion_axis(state[QUATERNION], 2)
+                moment = state[MOMENT]
+                bending = ca.sqrt(ca.sumsqr(moment - ca.dot(moment, normal) * normal) + floor**2)
+                axial = ca.dot(nodes.forces[:, j], normal) / section.area
+                flexural = bending * radius / section.second_moment
+                out.append((nodes.rod, flexural + axial, flexural - axial, nodes.arcs[j], scale))
+        return out
+
+    def _energy(self) -> ca.SX:
+        """Elastic energy of every rod [J]: Gauss quadrature of the strain energy per length."""
+        nlp = self.nlp
+        _, gauss = np.polynomial.legendre.leggauss(nlp.scheme.degree)
+        energy = ca.SX(0)
+        for nodes in self._node_states():
+            rod = nlp.topology.rods[nodes.rod]
+            for j in range(1, nlp.scheme.degree + 1):
+                rotation = quaternion_to_matrix(nodes.states[QUATERNION, j])
+                local_m = rotation.T @ nodes.states[MOMENT, j]
+                local_n = rotation.T @ nodes.forces[:, j]
+                density = 0.5 * (ca.dot(local_m, ca.DM(rod.compliance_bt) * local_m)
+                                 + ca.dot(local_n, ca.DM(rod.compliance_se) * local_n))
+                energy = energy + 0.5 * gauss[j - 1] * nodes.length * density
+        return energy
+
+    # ------------------------------------------------------------------ values
+    @property
+    def size(self) -> int:
+        """Number of unknowns."""
+        return int(self.w.numel())
+
+    def limit_rows(self, kind: LimitKind) -> list[LimitRow]:
+        """The rows of one kind, in order."""
+        return [row for row in self.rows if row.kind == kind]
+

@@ -1,0 +1,201 @@
+"""Results of optimisations on the statics NLP: limits that bind, what they cost, the equilibrium."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import ClassVar, Literal
+
+import numpy as np
+
+from rodbot.results.result import SolveStatus, StaticsResult
+from rodbot.results.serialisation import JsonResult
+from rodbot.results.stability import StabilityReport
+
+LimitName = Literal["stroke", "force", "stress", "deflection", "target_distance"]
+LimitSide = Literal["lower", "upper"]
+
+
+@dataclass(frozen=True)
+class ActiveLimit(JsonResult):
+    """A limit the solution sits on.
+
+    Attributes
+    ----------
+    kind : {"stroke", "force", "stress", "deflection", "target_distance"}
+        Rod length, actuator (axial base) force, largest normal stress of a
+        section, tip deflection from the reference pose, tip distance to the target.
+    rod : str
+        The rod (``""`` for the tip limits).
+    side : {"lower", "upper"}
+    value : float
+        The limited quantity at the solution, SI (m, N, Pa, m, m).
+    limit : float
+        The limit, same unit.
+    arc_length : float
+        Where along the rod, from its start [m] (NaN where it does not apply).
+    multiplier : float
+        The solver's multiplier of the scaled row (positive on an upper bound).
+    cost : float
+        d(objective)/d(limit): how much the optimum gains per unit the limit
+        is relaxed, in objective units per SI unit (for a load capacity,
+        newtons of capacity per newton, pascal or metre of limit, with the sign
+        of the objective -capacity).
+    """
+
+    kind: LimitName
+    rod: str
+    side: LimitSide
+    value: float
+    limit: float
+    arc_length: float
+    multiplier: float
+    cost: float
+
+    @property
+    def name(self) -> str:
+        """``"<rod>.<kind>.<side>"``, or ``"tip.<kind>.<side>"`` for the tip limits."""
+        return f"{self.rod or 'tip'}.{self.kind}.{self.side}"
+
+
+@dataclass(frozen=True, eq=False)
+class OptimisationResult(JsonResult):
+    """The outcome of an optimisation on the statics NLP.
+
+    Attributes
+    ----------
+    success : bool
+        Ipopt converged to its tolerance, the statics equations hold and every
+        limit holds (within ``limit_tolerance`` of its scale).
+    status : SolveStatus
+    message : str
+    objective : float
+        Objective value at the solution (dimensionless, see
+        :mod:`rodbot.formulation.optimisation`).
+    iterations : int
+        Ipopt iterations, summed over homotopy steps.
+    solve_time : float
+        [s]
+    rod_lengths : numpy.ndarray
+        Actuation at the solution, shape (rod_count,) [m].
+    load : float
+        The promoted load scale at the solution [N] (NaN if no load is promoted).
+    active_limits : tuple of ActiveLimit
+        Limits the solution sits on.
+    limit_violation : float
+        Largest violation of any limit, relative to its scale (0 when all hold).
+    stationarity : float
+        Largest entry of the gradient of the Lagrangian (scaled unknowns).
+    complementarity : float
+        Largest |multiplier x distance to its bound| over all limit rows and bounded unknowns.
+    statics : StaticsResult
+        The equilibrium at the solution.
+    stability : StabilityReport or None
+        Stability of that equilibrium (None if not checked).
+    solution : numpy.ndarray
+        Unknowns of the optimisation (scaled), for warm starts.
+    multipliers : numpy.ndarray
+        Multipliers of its constraint rows and then of its unknowns' bounds, for warm starts.
+    """
+
+    json_exclude: ClassVar[tuple[str, ...]] = ("solution", "multipliers")
+
+    success: bool
+    status: SolveStatus
+    message: str
+    objective: float
+    iterations: int
+    solve_time: float
+    rod_lengths: np.ndarray
+    load: float
+    active_limits: tuple[ActiveLimit, ...]
+    limit_violation: float
+    stationarity: float
+    complementarity: float
+    statics: StaticsResult
+    stability: StabilityReport | None = None
+    solution: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+    multipliers: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+
+    def active(self, kind: LimitName) -> tuple[ActiveLimit, ...]:
+        """The active limits of one kind."""
+        return tuple(limit for limit in self.active_limits if limit.kind == kind)
+
+    def summary(self) -> str:
+        """A few lines for the terminal."""
+        lines = [f"optimisation: {self.status.value if self.success else 'FAILED (' + self.status.value + ')'} after "
+                 f"{self.iterations} iterations, {1e3 * self.solve_time:.0f} ms; {self.message}"]
+        if self.active_limits:
+            lines.append("active limits: " + ", ".join(
+                f"{limit.name}" + (f" at s={1e3 * limit.arc_length:.1f} mm" if np.isfinite(limit.arc_length) else "")
+                for limit in self.active_limits))
+        else:
+            lines.append("active limits: none")
+        lines.append(f"KKT: stationarity {self.stationarity:.1e}, complementarity {self.complementarity:.1e}, "
+                     f"largest limit violation {self.limit_violation:.1e} of its scale")
+        if self.stability is not None:
+            lines.append(self.stability.summary())
+        return "\n".join(lines)
+
+
+CapacityCriterion = Literal["deflection", "stress", "force", "stability", "none"]
+
+
+@dataclass(frozen=True, eq=False)
+class CapacityResult(JsonResult):
+    """The largest load a configured robot holds before a criterion fails.
+
+    Attributes
+    ----------
+    success : bool
+        The optimisation converged and the limiting criterion was identified.
+    message : str
+    capacity : float
+        Largest load [N] along `direction` on `disk`.
+    capacity_mass : float
+        The same as a hanging mass [kg] (capacity over |gravity|; NaN without gravity).
+    disk : int
+        The loaded disk.
+    direction : numpy.ndarray
+        Unit direction of the load, shape (3,).
+    criterion : {"deflection", "stress", "force", "stability", "none"}
+        The criterion that limits it (``"stability"``: the equilibrium loses
+        stability, or the loaded branch ends at a fold).
+    rod : str
+        Where it is active: the rod (``""`` for the tip criteria).
+    arc_length : float
+        ... and along the rod [m] (NaN where it does not apply).
+    deflection : float
+        Tip deflection from the unloaded pose at the capacity [m].
+    optimisation : OptimisationResult
+        The optimisation at the capacity, with the equilibrium and its stability.
+    """
+
+    success: bool
+    message: str
+    capacity: float
+    capacity_mass: float
+    disk: int
+    direction: np.ndarray
+    criterion: CapacityCriterion
+    rod: str
+    arc_length: float
+    deflection: float
+    optimisation: OptimisationResult
+
+    @property
+    def statics(self) -> StaticsResult:
+        """The equilibrium at the capacity."""
+        return self.optimisation.statics
+
+    def summary(self) -> str:
+        """A few lines for the terminal."""
+        where = f" ({self.rod}" + (f", s = {1e3 * self.arc_length:.1f} mm" if np.isfinite(self.arc_length) else "") \
+            + ")" if self.rod else ""
+        mass = f" = {1e3 * self.capacity_mass:.1f} g hanging" if np.isfinite(self.capacity_mass) else ""
+        lines = [f"capacity: {self.capacity:.6g} N along [{', '.join(f'{v:+.3f}' for v in self.direction)}] on disk "
+                 f"{self.disk}{mass}; limited by {self.criterion}{where}",
+                 f"tip deflection at the capacity: {1e3 * self.deflection:.3f} mm",
+                 self.optimisation.summary()]
+        if not self.success:
+            lines.append(f"NOT converged: {self.message}")
+        return "\n".join(lines)

@@ -1,0 +1,423 @@
+"""Optimisation on the statics NLP with Ipopt: build once, re-solve with new targets and limits.
+
+:class:`StaticsOptimiser` wraps one :class:`OptimisationNLP` (the statics
+equations with promoted inputs, limit rows and a weighted objective) in one
+Ipopt solver with CasADi's exact Hessian of the Lagrangian. Targets, weights
+and reference poses are parameters and limits are bounds, so a new target or
+a new set of limits never rebuilds anything. Every solve starts from a solved
+forward equilibrium (a point that satisfies the statics equations), or from a
+previous solution with its multipliers.
+
+What makes Ipopt converge here (measured on the paper's robot, docs/optimisation.md):
+
+- ``bound_relax_factor = 0``: Ipopt otherwise relaxes every bound by 1e-8
+  relative, and hard limits would not hold exactly;
+- the unknowns and rows are scaled to order one by the NLP's scales, and the
+  tip error of the objective is measured in millimetres;
+- MUMPS with AMD ordering and without its scaling preprocessing, as for the
+  square system (:func:`rodbot.tasks.forward.square_system_options`);
+- a start on the equilibrium manifold: a cold start from the
+  constant-curvature guess is not an equilibrium and the first iterations
+  are spent restoring one.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from rodbot.description.problem import DiskLoad, Problem
+from rodbot.formulation.assembly import assemble_result
+from rodbot.formulation.optimisation import LENGTH_SCALE, WEIGHTS, LimitRow, OptimisationNLP
+from rodbot.formulation.problem_values import parameter_values
+from rodbot.model.quaternion import matrix_to_quaternion
+from rodbot.results.optimisation import ActiveLimit, OptimisationResult
+from rodbot.results.result import SolveOutcome, SolveStatus, StaticsResult
+from rodbot.tasks.forward import ForwardSolver, SolverOptions, residual_is_small
+from rodbot.tasks.stability import stability
+from rodbot.tasks.targets import ActuationBounds, IKTarget
+
+# a limit row counts as active within this distance of its bound (scaled units)
+ACTIVE_WITHIN = 1e-6
+
+
+@dataclass(frozen=True)
+class Objective:
+    """Weights of the objective's terms (:mod:`rodbot.formulation.optimisation`).
+
+    Parameters
+    ----------
+    pose : float
+        Tip pose error, ``(|dp|^2 + (l_o theta)^2) / (2 mm^2)``.
+    load : float
+        Minus the promoted load scale (in units of the NLP force scale).
+    energy : float
+        Elastic energy in units of F L.
+    actuation : float
+        Distance from the reference actuation, ``|dL / 1 mm|^2 / 2``.
+    """
+
+    pose: float = 0.0
+    load: float = 0.0
+    energy: float = 0.0
+    actuation: float = 0.0
+
+    def vector(self) -> np.ndarray:
+        """The weights in the order of ``WEIGHTS``, shape (4,)."""
+        return np.array([getattr(self, name) for name in WEIGHTS], dtype=float)
+
+
+@dataclass(frozen=True)
+class LoadDirection:
+    """The load a promoted load scale multiplies: a force (and moment) per newton on one disk.
+
+    Parameters
+    ----------
+    disk : int
+        Loaded disk.
+    force : numpy.ndarray
+        Force per unit load scale, shape (3,) [N/N].
+    moment : numpy.ndarray
+        Moment per unit load scale, shape (3,) [N m/N].
+    """
+
+    disk: int
+    force: np.ndarray
+    moment: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def wrench(self, disk_count: int) -> np.ndarray:
+        """The unit wrench table, shape (6, disk_count)."""
+        table = np.zeros((6, disk_count))
+        table[:3, self.disk] = self.force
+        table[3:, self.disk] = self.moment
+        return table
+
+    def applied(self, problem: Problem, load: float) -> Problem:
+        """`problem` with `load` [N] times this direction added to its loads."""
+        return problem.with_loads(problem.loads + (DiskLoad(self.disk, load * np.asarray(self.force, float),
+                                                            load * np.asarray(self.moment, float)),))
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Hard limits of an optimisation; None switches a limit off.
+
+    Parameters
+    ----------
+    actuation : ActuationBounds, optional
+        Rod length (stroke) and actuator force limits.
+    material : bool
+        Hold every rod below its material's allowable normal stress
+        (``Material.allowable_stress`` / ``allowable_strain``; rods without one are unlimited).
+    tip_deflection : float, optional
+        Largest distance of the tip from ``reference_tip`` [m].
+    reference_tip : numpy.ndarray, optional
+        Shape (3,) [m], needed with ``tip_deflection``.
+    target_distance : float, optional
+        Largest distance of the tip from the target [m].
+    load_upper : float
+        Largest promoted load scale [N].
+    """
+
+    actuation: ActuationBounds | None = None
+    material: bool = True
+    tip_deflection: float | None = None
+    reference_tip: np.ndarray | None = None
+    target_distance: float | None = None
+    load_upper: float = 1e6
+
+
+@dataclass(frozen=True)
+class OptimiserOptions:
+    """Ipopt settings of :class:`StaticsOptimiser`.
+
+    Parameters
+    ----------
+    tolerance : float
+        Ipopt's ``tol`` and ``constr_viol_tol``.
+    max_iterations : int
+        Ipopt's iteration limit per solve.
+    limit_tolerance : float
+        A limit counts as held within this fraction of its scale.
+    check_stability : bool
+        Check the stability of the final equilibrium.
+    ipopt : dict
+        Further Ipopt options, applied last.
+    """
+
+    tolerance: float = 1e-10
+    max_iterations: int = 200
+    limit_tolerance: float = 1e-6
+    check_stability: bool = True
+    ipopt: dict | None = None
+
+
+def optimiser_ipopt_options(options: OptimiserOptions) -> dict:
+    """CasADi/Ipopt options of the optimisation solver (exact Hessian; see the module docstring)."""
+    ipopt = {"tol": options.tolerance, "constr_viol_tol": options.tolerance, "max_iter": options.max_iterations,
+             "print_level": 0, "sb": "yes", "bound_relax_factor": 0.0,
+             "mumps_pivot_order": 0, "mumps_permuting_scaling": 0, "mumps_scaling": 0}
+    ipopt.update(options.ipopt or {})
+    return {"ipopt": ipopt, "print_time": False, "error_on_fail": False}
+
+
+class StaticsOptimiser:
+    """Optimisation problems on one robot's statics NLP.
+
+    Parameters
+    ----------
+    problem : Problem
+        Robot, discretisation, loads and gravity; its actuation is the default start.
+    rod_lengths : bool
+        Rod lengths are unknowns.
+    load : LoadDirection, optional
+        A load scale along this direction is an unknown.
+    options : OptimiserOptions, optional
+    forward : ForwardSolver, optional
+        A forward solver of the same problem to share (its NLP is used).
+    """
+
+    def __init__(self, problem: Problem, rod_lengths: bool = True, load: LoadDirection | None = None,
+                 options: OptimiserOptions | None = None, forward: ForwardSolver | None = None) -> None:
+        start = time.perf_counter()
+        self.problem = problem
+        self.options = options or OptimiserOptions()
+        self.forward = forward or ForwardSolver(problem, SolverOptions(verify=False))
+        self.load_direction = load
+        self.nlp = self.forward.nlp
+        self.opt = OptimisationNLP(self.nlp, rod_lengths, load is not None)
+        self._solver = ca.nlpsol("optimisation", "ipopt", {"x": self.opt.w, "p": self.opt.p, "f": self.opt.f,
+                                                           "g": self.opt.g}, optimiser_ipopt_options(self.options))
+        self._gradients = ca.Function("kkt", [self.opt.w, self.opt.p],
+                                      [ca.gradient(self.opt.f, self.opt.w), ca.jacobian(self.opt.g, self.opt.w),
+                                       self.opt.f, self.opt.g])
+        self.build_time = time.perf_counter() - start
+        self.last_stats: dict = {}
+
+    # ------------------------------------------------------------------ values
+    def parameters(self, problem: Problem, objective: Objective, target: IKTarget | None = None,
+                   reference_rod_lengths: np.ndarray | None = None,
+                   reference_tip: np.ndarray | None = None) -> np.ndarray:
+        """The optimisation's parameter vector (statics parameters that stay, then the task's)."""
+        nlp, opt = self.nlp, self.opt
+        statics = nlp.parameters.pack(nlp.parameters.unpack(parameter_values(nlp, problem)), opt.statics_names)
+        values: dict[str, np.ndarray | float] = {
+            "target_position": np.zeros(3) if target is None else target.position,
+            "target_quaternion": (np.array([1.0, 0, 0, 0]) if target is None or target.rotation is None
+                                  else matrix_to_quaternion(target.rotation)),
+            "orientation_weight": 0.0 if target is None or target.rotation is None else target.orientation_weight,
+            "weights": objective.vector(),
+            "reference_rod_lengths": problem.rod_lengths if reference_rod_lengths is None else reference_rod_lengths,
+            "reference_tip": np.zeros(3) if reference_tip is None else reference_tip}
+        if self.load_direction is not None:
+            values["fixed_wrenches"] = problem.disk_wrenches()
+            values["unit_wrenches"] = self.load_direction.wrench(nlp.topology.disk_count)
+        return np.concatenate([statics, opt.task.pack(values)])
+
+    def _bounds(self, problem: Problem, limits: Limits) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """lbx, ubx, lbg, ubg of `limits` (scaled)."""
+        opt, nlp = self.opt, self.nlp
+        n = nlp.variable_count
+        lbx, ubx = np.full(opt.size, -np.inf), np.full(opt.size, np.inf)
+        lbg, ubg = np.zeros(opt.g.numel()), np.zeros(opt.g.numel())
+        lbg[n:], ubg[n:] = -np.inf, np.inf
+        reference = problem.robot.reference_rod_lengths()
+        bounds = limits.actuation
+        if opt.promotes_rod_lengths:
+            where = slice(n, n + reference.size)
+            if bounds is not None:
+                lbx[where] = (bounds.length_lower - reference) / LENGTH_SCALE
+                ubx[where] = (bounds.length_upper - reference) / LENGTH_SCALE
+        if opt.promotes_load:
+            lbx[-1], ubx[-1] = 0.0, limits.load_upper / nlp.scales.force
+        if bounds is not None:
+            for j, row in enumerate(opt.limit_rows("force")):
+                if bounds.force_lower is not None:
+                    lbg[row.row] = bounds.force_lower[j] / row.scale
+                if bounds.force_upper is not None:
+                    ubg[row.row] = bounds.force_upper[j] / row.scale
+        if limits.material:
+            for row in opt.limit_rows("stress"):
+                allowable = nlp.topology.rods[row.rod_index].section.material.allowable_normal_stress
+                if allowable is not None:
+                    ubg[row.row] = allowable / row.scale
+        if limits.tip_deflection is not None:
+            if limits.reference_tip is None:
+                raise ValueError("limits.reference_tip: a deflection limit needs the reference tip position")
+            (row,) = opt.limit_rows("deflection")
+            ubg[row.row] = limits.tip_deflection**2 / row.scale
+        if limits.target_distance is not None:
+            (row,) = opt.limit_rows("target_distance")
+            ubg[row.row] = limits.target_distance**2 / row.scale
+        return lbx, ubx, lbg, ubg
+
+    # ------------------------------------------------------------------ solve
+    def solve(self, objective: Objective, limits: Limits, problem: Problem | None = None,
+              target: IKTarget | None = None, start: StaticsResult | None = None, load: float = 0.0,
+              warm: np.ndarray | None = None, reference_rod_lengths: np.ndarray | None = None,
+              label: str = "optimum") -> OptimisationResult:
+        """Minimise `objective` subject to the statics and `limits`.
+
+        Parameters
+        ----------
+        objective : Objective
+        limits : Limits
+        problem : Problem, optional
+            Loads, gravity, and (when the rod lengths are not unknowns) the actuation; default the
+            optimiser's problem.
+        target : IKTarget, optional
+            Tip target of the pose objective and the target-distance limit.
+        start : StaticsResult, optional
+            A solved equilibrium of `problem` (with `load` applied) to start from; default a forward solve.
+        load : float
+            Starting load scale [N] (with a promoted load).
+        warm : numpy.ndarray, optional
+            A previous solution of this optimiser, ``concatenate([solution, multipliers])`` of its
+            result: its unknowns and multipliers start the solve (takes precedence over `start`).
+        reference_rod_lengths : numpy.ndarray, optional
+            L_0 of the actuation term [m]; default the problem's.
+        label : str
+            What the message calls a converged solution.
+        """
+        clock = time.perf_counter()
+        problem = self.problem.require_same_model(problem or self.problem)
+        nlp, opt = self.nlp, self.opt
+        params = self.parameters(problem, objective, target, reference_rod_lengths, limits.reference_tip)
+        lbx, ubx, lbg, ubg = self._bounds(problem, limits)
+        rows = opt.g.numel()
+        if warm is not None and warm.size == 2 * opt.size + rows:
+            w0, lam_g0, lam_x0 = warm[:opt.size], warm[opt.size:opt.size + rows], warm[opt.size + rows:]
+        else:
+            loaded = self._with_load(problem, load)
+            if start is None:
+                start = self.forward.solve(loaded)
+                if not start.success:
+                    return self._failed(problem, start, clock, "the forward solve at the start failed: "
+                                        + start.message)
+            parts = [start.solution]
+            if opt.promotes_rod_lengths:
+                parts.append((start.rod_lengths - problem.robot.reference_rod_lengths()) / LENGTH_SCALE)
+            if opt.promotes_load:
+                parts.append([load / nlp.scales.force])
+            w0 = np.concatenate(parts)
+            lam_g0, lam_x0 = np.zeros(opt.g.numel()), np.zeros(opt.size)
+        w0 = np.clip(w0, lbx, ubx)
+        solution = self._solver(x0=w0, p=params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=lam_g0, lam_x0=lam_x0)
+        stats = dict(self._solver.stats())
+        self.last_stats = stats
+        w = np.asarray(solution["x"]).ravel()
+        lam_g, lam_x = np.asarray(solution["lam_g"]).ravel(), np.asarray(solution["lam_x"]).ravel()
+        return self._result(problem, params, w, lam_g, lam_x, (lbx, ubx, lbg, ubg), stats, clock, label)
+
+    def _with_load(self, problem: Problem, load: float) -> Problem:
+        if self.load_direction is None or load == 0.0:
+            return problem
+        return self.load_direction.applied(problem, load)
+
+    def unknowns(self, w: np.ndarray, problem: Problem) -> tuple[np.ndarray, np.ndarray, float]:
+        """Scaled statics state, rod lengths [m] and load scale [N] of optimisation unknowns `w`."""
+        n = self.nlp.variable_count
+        lengths = problem.rod_lengths
+        if self.opt.promotes_rod_lengths:
+            lengths = problem.robot.reference_rod_lengths() + LENGTH_SCALE * w[n:n + lengths.size]
+        load = float(w[-1]) * self.nlp.scales.force if self.opt.promotes_load else float("nan")
+        return w[:n], lengths, load
+
+    def _result(self, problem: Problem, params: np.ndarray, w: np.ndarray, lam_g: np.ndarray, lam_x: np.ndarray,
+                bounds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], stats: dict, clock: float,
+                label: str) -> OptimisationResult:
+        nlp, opt = self.nlp, self.opt
+        lbx, ubx, lbg, ubg = bounds
+        x, lengths, load = self.unknowns(w, problem)
+        solved = problem.with_rod_lengths(lengths)
+        if opt.promotes_load:
+            solved = self._with_load(solved, load)
+        status = (SolveStatus.of_ipopt(str(stats["return_status"])) if np.all(np.isfinite(w))
+                  else SolveStatus.DIVERGED)
+        gradient_dm, jacobian_dm, f_dm, g_dm = self._gradients(w, params)
+        gradient, g = np.asarray(gradient_dm).ravel(), np.asarray(g_dm).ravel()
+        jacobian = jacobian_dm.sparse()
+        stationarity = float(np.abs(gradient + jacobian.T @ lam_g + lam_x).max(initial=0.0))
+        violation = float(max(np.max(lbg - g, initial=0.0), np.max(g - ubg, initial=0.0),
+                              np.max(lbx - w, initial=0.0), np.max(w - ubx, initial=0.0)) if np.all(np.isfinite(g))
+                          else np.inf)
+        complementarity = _complementarity(g[nlp.variable_count:], lam_g[nlp.variable_count:],
+                                           lbg[nlp.variable_count:], ubg[nlp.variable_count:])
+        complementarity = max(complementarity, _complementarity(w, lam_x, lbx, ubx))
+        statics_params = parameter_values(nlp, solved)
+        residual = g[:nlp.variable_count]
+        message = f"Ipopt: {stats['return_status']}"
+        if status.converged and not residual_is_small(residual, self.options.tolerance):
+            status = SolveStatus.RESIDUAL_TOO_LARGE
+            message += f"; but the largest statics residual is {np.abs(residual).max():.3g}"
+        limits_hold = violation <= self.options.limit_tolerance
+        if status.converged and not limits_hold:
+            status = SolveStatus.FAILED
+            message += f"; but a limit is violated by {violation:.3g} of its scale"
+        # the equilibrium is an answer if its equations hold, whatever the optimisation's status
+        equilibrium = SolveStatus.CONVERGED if residual_is_small(residual, self.options.tolerance) else (
+            SolveStatus.RESIDUAL_TOO_LARGE)
+        outcome = SolveOutcome(equilibrium, message, int(stats["iter_count"]), time.perf_counter() - clock)
+        statics = assemble_result(nlp, solved, x, lam_g[:nlp.variable_count], statics_params, residual, outcome,
+                                  self.forward.build_time, False)
+        active = self._active(w, params, g, lam_g, lam_x, bounds)
+        report = None
+        if self.options.check_stability and statics.success:
+            report = stability(self.forward, statics, solved)
+        success = status.converged and limits_hold
+        if success:
+            message = f"{label} found ({message})"
+        return OptimisationResult(success, status, message, float(f_dm), int(stats["iter_count"]),
+                                  time.perf_counter() - clock, np.array(lengths, dtype=float), load, active,
+                                  violation, stationarity, complementarity, statics, report, w,
+                                  np.concatenate([lam_g, lam_x]))
+
+    def _active(self, w: np.ndarray, params: np.ndarray, g: np.ndarray, lam_g: np.ndarray, lam_x: np.ndarray,
+                bounds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]) -> tuple[ActiveLimit, ...]:
+        lbx, ubx, lbg, ubg = bounds
+        opt = self.opt
+        arcs = np.asarray(opt.node_arc_lengths(w, params)).ravel()
+        stress_rows = {row.row: k // 2 for k, row in enumerate(opt.limit_rows("stress"))}
+        out = []
+        for row in opt.rows:
+            on_x = row.kind == "stroke"
+            value, lower, upper, lam = ((w[row.row], lbx[row.row], ubx[row.row], lam_x[row.row]) if on_x
+                                        else (g[row.row], lbg[row.row], ubg[row.row], lam_g[row.row]))
+            for side, bound in (("lower", lower), ("upper", upper)):
+                if not np.isfinite(bound) or abs(value - bound) > ACTIVE_WITHIN:
+                    continue
+                out.append(self._limit(row, side, value, bound, lam, arcs[stress_rows[row.row]]
+                                       if row.row in stress_rows and not on_x else float("nan")))
+        return tuple(out)
+
+    def _limit(self, row: LimitRow, side: str, value: float, bound: float, lam: float, arc: float) -> ActiveLimit:
+        """An active row in physical units (squared distances back to distances)."""
+        reference = self.problem.robot.reference_rod_lengths()
+        if row.kind == "stroke":
+            j = row.row - self.nlp.variable_count
+            physical, limit = reference[j] + row.scale * value, reference[j] + row.scale * bound
+            cost = -lam / row.scale
+        elif row.kind in ("deflection", "target_distance"):
+            physical, limit = float(np.sqrt(max(value, 0.0) * row.scale)), float(np.sqrt(max(bound, 0.0) * row.scale))
+            # d f / d(limit) with the row (limit^2 / scale): chain rule
+            cost = -lam * 2 * limit / row.scale
+        else:
+            physical, limit = value * row.scale, bound * row.scale
+            cost = -lam / row.scale
+        return ActiveLimit(row.kind, row.rod, side, float(physical), float(limit), float(arc), float(lam),  # type: ignore[arg-type]
+                           float(cost))
+
+    def _failed(self, problem: Problem, start: StaticsResult, clock: float, message: str) -> OptimisationResult:
+        return OptimisationResult(False, start.status if not start.success else SolveStatus.FAILED, message,
+                                  float("nan"), 0, time.perf_counter() - clock, problem.rod_lengths.copy(),
+                                  float("nan"), (), float("nan"), float("nan"), float("nan"), start)
+
+
+def _complementarity(values: np.ndarray, multipliers: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float:
+    """Largest |multiplier x distance to the bound it acts on| (positive multipliers on upper bounds)."""
+    distance = np.where(multipliers > 0, upper - values, values - lower)
+    finite = np.isfinite(distance)
+    return float(np.abs(multipliers[finite] * distance[finite]).max(initial=0.0))
