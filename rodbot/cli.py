@@ -140,21 +140,31 @@ def _inverse(args: argparse.Namespace) -> int:
     from scipy.spatial.transform import Rotation
 
     from rodbot.tasks.inverse import ActuationBounds, IKTarget, InverseSolver
+    from rodbot.tasks.optimise import OptimiserOptions
 
     rotation = None if orientation is None else Rotation.from_rotvec(orientation).as_matrix()
     target = IKTarget(position, rotation)
-    solver = InverseSolver(problem)
+    solver = InverseSolver(problem, method=args.method,
+                           optimiser_options=OptimiserOptions(check_stability=not args.no_stability))
     bounds = None
     if args.stroke is not None or args.force_limit is not None:
         stroke = args.stroke if args.stroke is not None else solver.default_bounds().length_upper.max()
         bounds = ActuationBounds.stroke(problem, stroke, args.force_limit)
     result = solver.solve(target, bounds)
-    print(f"problem: {problem.name}")
+    print(f"problem: {problem.name} (IK method: {result.method})")
     print(f"{'reached' if result.reached else 'NOT reached'}: {result.message} ({result.iterations} iterations, "
           f"{result.solve_time:.2f} s)")
     print("rod lengths [mm]: " + "  ".join(f"{n}={1e3 * v:.4f}" for n, v in zip(solver.names, result.rod_lengths)))
-    print("active bounds: " + (", ".join(result.active_bounds) or "none"))
+    if result.limits:
+        print("active limits: " + ", ".join(
+            f"{limit.name} ({limit.value:.6g} of {limit.limit:.6g}"
+            + (f", at s={1e3 * limit.arc_length:.1f} mm" if math.isfinite(limit.arc_length) else "") + ")"
+            for limit in result.limits))
+    else:
+        print("active bounds: " + (", ".join(result.active_bounds) or "none"))
     print(result.statics.summary())
+    if result.stability is not None:
+        print(result.stability.summary())
     _write(result, args)
     return 0 if result.success else 1
 
@@ -222,6 +232,10 @@ def build_parser() -> argparse.ArgumentParser:
     inverse.add_argument("--orientation", metavar="RX,RY,RZ", help="tip orientation as a rotation vector [rad]")
     inverse.add_argument("--stroke", type=float, metavar="M", help="each rod within +-M of its straight length")
     inverse.add_argument("--force-limit", type=float, metavar="N", help="|rod base force| <= N")
+    inverse.add_argument("--method", choices=("nlp", "reduced_space"), default="nlp",
+                         help="IK inside the statics NLP with hard limits (default), or reduced-space Gauss-Newton "
+                              "(linearised force limits; docs/optimisation.md)")
+    inverse.add_argument("--no-stability", action="store_true", help="skip the stability check of the result")
     inverse.add_argument("--json", metavar="OUT.json", help="write the result (and its equilibrium) as JSON")
     inverse.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a problem field")
     inverse.add_argument("--allow-large", action="store_true", help="build NLPs above the size limit")

@@ -91,7 +91,8 @@ class InverseSolver:
     regularisation : float
         Weight ``mu`` of the distance from the starting actuation (``"nlp"``).
     optimiser_options : OptimiserOptions, optional
-        Ipopt settings of the ``"nlp"`` method (stability of the result is checked by default).
+        Ipopt settings of the ``"nlp"`` method; by default the stability of the result is not
+        checked (it costs more than the solve; ``OptimiserOptions(check_stability=True)`` does).
     """
 
     def __init__(self, problem: Problem, position_tolerance: float = 1e-7, orientation_tolerance: float = 1e-6,
@@ -117,8 +118,8 @@ class InverseSolver:
     def optimiser(self) -> StaticsOptimiser:
         """The optimisation solver of the ``"nlp"`` method (built on first use, sharing the forward NLP)."""
         if self._optimiser is None:
-            self._optimiser = StaticsOptimiser(self.problem, rod_lengths=True, options=self._optimiser_options,
-                                               forward=self.forward)
+            options = self._optimiser_options or OptimiserOptions(check_stability=False)
+            self._optimiser = StaticsOptimiser(self.problem, rod_lengths=True, options=options, forward=self.forward)
         return self._optimiser
 
     def default_bounds(self, problem: Problem | None = None) -> ActuationBounds:

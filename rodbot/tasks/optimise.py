@@ -16,9 +16,13 @@ What makes Ipopt converge here (measured on the paper's robot, docs/optimisation
   tip error of the objective is measured in millimetres;
 - MUMPS with AMD ordering and without its scaling preprocessing, as for the
   square system (:func:`rodbot.tasks.forward.square_system_options`);
-- a start on the equilibrium manifold: a cold start from the
-  constant-curvature guess is not an equilibrium and the first iterations
-  are spent restoring one.
+- a start on the equilibrium manifold and within the limits: a start outside
+  a limit reaches it by a limit homotopy (each limit moved from the start's
+  value to its own in steps), so that every solve starts feasible;
+- with such starts, a small initial barrier parameter (``mu_init = 1e-6``,
+  ``warm_start_init_point``): with Ipopt's default 0.1 the first iterations
+  re-centre the iterate away from the feasible start, and a force-limited IK
+  on one module wandered for 200 iterations instead of converging in 33.
 """
 
 from __future__ import annotations
@@ -144,6 +148,9 @@ class OptimiserOptions:
         A limit counts as held within this fraction of its scale.
     check_stability : bool
         Check the stability of the final equilibrium.
+    homotopy_steps : int
+        A start outside the limits reaches them in this many solves, each limit moving from the
+        start's value to its own in equal steps.
     ipopt : dict
         Further Ipopt options, applied last.
     """
@@ -152,6 +159,7 @@ class OptimiserOptions:
     max_iterations: int = 200
     limit_tolerance: float = 1e-6
     check_stability: bool = True
+    homotopy_steps: int = 4
     ipopt: dict | None = None
 
 
@@ -159,6 +167,9 @@ def optimiser_ipopt_options(options: OptimiserOptions) -> dict:
     """CasADi/Ipopt options of the optimisation solver (exact Hessian; see the module docstring)."""
     ipopt = {"tol": options.tolerance, "constr_viol_tol": options.tolerance, "max_iter": options.max_iterations,
              "print_level": 0, "sb": "yes", "bound_relax_factor": 0.0,
+             # every solve starts on the equilibrium manifold and within its (homotopy) limits:
+             # a small barrier parameter keeps Ipopt near that point instead of re-centring
+             "mu_init": 1e-6, "warm_start_init_point": "yes",
              "mumps_pivot_order": 0, "mumps_permuting_scaling": 0, "mumps_scaling": 0}
     ipopt.update(options.ipopt or {})
     return {"ipopt": ipopt, "print_time": False, "error_on_fail": False}
@@ -191,9 +202,9 @@ class StaticsOptimiser:
         self.opt = OptimisationNLP(self.nlp, rod_lengths, load is not None)
         self._solver = ca.nlpsol("optimisation", "ipopt", {"x": self.opt.w, "p": self.opt.p, "f": self.opt.f,
                                                            "g": self.opt.g}, optimiser_ipopt_options(self.options))
-        self._gradients = ca.Function("kkt", [self.opt.w, self.opt.p],
-                                      [ca.gradient(self.opt.f, self.opt.w), ca.jacobian(self.opt.g, self.opt.w),
-                                       self.opt.f, self.opt.g])
+        # the derivatives Ipopt uses, for the KKT residuals of the result: none is built twice
+        self._gradient = self._solver.get_function("nlp_grad_f")
+        self._jacobian = self._solver.get_function("nlp_jac_g")
         self.build_time = time.perf_counter() - start
         self.last_stats: dict = {}
 
@@ -305,12 +316,36 @@ class StaticsOptimiser:
             w0 = np.concatenate(parts)
             lam_g0, lam_x0 = np.zeros(opt.g.numel()), np.zeros(opt.size)
         w0 = np.clip(w0, lbx, ubx)
+        g0 = np.asarray(self._jacobian(w0, params)[0]).ravel()
+        excess = np.maximum(lbg - g0, 0.0) + np.maximum(g0 - ubg, 0.0)
+        excess[:nlp.variable_count] = 0.0
+        iterations, notes = 0, []
+        if np.any(excess > 0) and np.all(np.isfinite(excess)):
+            # a start outside the limits: tighten them from the start's values in steps, each
+            # solve starting where the last ended on a feasible point (a limit homotopy)
+            for fraction in np.linspace(0.0, 1.0, self.options.homotopy_steps + 1)[1:-1]:
+                relaxed_lbg = np.where(g0 < lbg, g0 + fraction * (lbg - g0), lbg)
+                relaxed_ubg = np.where(g0 > ubg, g0 + fraction * (ubg - g0), ubg)
+                w, lam_g, lam_x, stats = self._run(w0, params, lbx, ubx, relaxed_lbg, relaxed_ubg, lam_g0, lam_x0)
+                iterations += int(stats["iter_count"])
+                if stats["return_status"] != "Solve_Succeeded":
+                    notes.append(f"limit homotopy step {fraction:.2f} failed ({stats['return_status']})")
+                    break
+                w0, lam_g0, lam_x0 = w, lam_g, lam_x
+            notes.append(f"limits tightened from the start's values in {self.options.homotopy_steps} steps")
+        w, lam_g, lam_x, stats = self._run(w0, params, lbx, ubx, lbg, ubg, lam_g0, lam_x0)
+        stats["iter_count"] = iterations + int(stats["iter_count"])
+        return self._result(problem, params, w, lam_g, lam_x, (lbx, ubx, lbg, ubg), stats, clock, label,
+                            "; ".join(notes))
+
+    def _run(self, w0: np.ndarray, params: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray,
+             ubg: np.ndarray, lam_g0: np.ndarray, lam_x0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+        """One Ipopt solve: unknowns, row multipliers, bound multipliers and statistics."""
         solution = self._solver(x0=w0, p=params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=lam_g0, lam_x0=lam_x0)
         stats = dict(self._solver.stats())
         self.last_stats = stats
-        w = np.asarray(solution["x"]).ravel()
-        lam_g, lam_x = np.asarray(solution["lam_g"]).ravel(), np.asarray(solution["lam_x"]).ravel()
-        return self._result(problem, params, w, lam_g, lam_x, (lbx, ubx, lbg, ubg), stats, clock, label)
+        return (np.asarray(solution["x"]).ravel(), np.asarray(solution["lam_g"]).ravel(),
+                np.asarray(solution["lam_x"]).ravel(), stats)
 
     def _with_load(self, problem: Problem, load: float) -> Problem:
         if self.load_direction is None or load == 0.0:
@@ -328,7 +363,7 @@ class StaticsOptimiser:
 
     def _result(self, problem: Problem, params: np.ndarray, w: np.ndarray, lam_g: np.ndarray, lam_x: np.ndarray,
                 bounds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], stats: dict, clock: float,
-                label: str) -> OptimisationResult:
+                label: str, notes: str = "") -> OptimisationResult:
         nlp, opt = self.nlp, self.opt
         lbx, ubx, lbg, ubg = bounds
         x, lengths, load = self.unknowns(w, problem)
@@ -337,7 +372,8 @@ class StaticsOptimiser:
             solved = self._with_load(solved, load)
         status = (SolveStatus.of_ipopt(str(stats["return_status"])) if np.all(np.isfinite(w))
                   else SolveStatus.DIVERGED)
-        gradient_dm, jacobian_dm, f_dm, g_dm = self._gradients(w, params)
+        f_dm, gradient_dm = self._gradient(w, params)
+        g_dm, jacobian_dm = self._jacobian(w, params)
         gradient, g = np.asarray(gradient_dm).ravel(), np.asarray(g_dm).ravel()
         jacobian = jacobian_dm.sparse()
         stationarity = float(np.abs(gradient + jacobian.T @ lam_g + lam_x).max(initial=0.0))
@@ -349,7 +385,7 @@ class StaticsOptimiser:
         complementarity = max(complementarity, _complementarity(w, lam_x, lbx, ubx))
         statics_params = parameter_values(nlp, solved)
         residual = g[:nlp.variable_count]
-        message = f"Ipopt: {stats['return_status']}"
+        message = f"Ipopt: {stats['return_status']}" + (f"; {notes}" if notes else "")
         if status.converged and not residual_is_small(residual, self.options.tolerance):
             status = SolveStatus.RESIDUAL_TOO_LARGE
             message += f"; but the largest statics residual is {np.abs(residual).max():.3g}"

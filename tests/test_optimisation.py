@@ -1,0 +1,153 @@
+"""Optimisation on the statics NLP: IK with hard limits, first-order optimality, load capacity.
+
+Every check compares with something the code under test does not compute:
+a forward solve at known inputs, the reduced-space IK, finite differences of
+forward solves (for the KKT conditions), stresses recomputed from the rods'
+moments and forces, and closed forms.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import nnls
+
+from rodbot import load_problem
+from rodbot.results.inverse import IKResult
+from rodbot.tasks.inverse import ActuationBounds, IKTarget, InverseSolver
+from tests.factories import PROBLEMS
+
+LIMIT_TOLERANCE = 1e-6  # of the limit's scale
+# allowable stress of the module's NiTi [Pa]: above the stresses of the start and of the targets of
+# the first tests, below those of the material-limit test's target
+ALLOWABLE = 560e6
+
+
+@pytest.fixture(scope="module")
+def module_ik() -> InverseSolver:
+    problem = load_problem(PROBLEMS / "single_module.toml", [f"materials.niti.allowable_stress={ALLOWABLE!r}"])
+    return InverseSolver(problem)
+
+
+def _pose_at(ik: InverseSolver, change_mm) -> np.ndarray:
+    result = ik.forward.solve(ik.problem.with_rod_lengths(ik.problem.rod_lengths + 1e-3 * np.asarray(change_mm)))
+    assert result.success
+    return result
+
+
+def _forces(result: IKResult) -> np.ndarray:
+    return np.array([rod.base_axial_force for rod in result.statics.actuation_rods])
+
+
+def _largest_stress(statics) -> float:
+    """The largest |m_b| r / I + |N| / A over the samples of every rod, from the rods' own fields."""
+    largest = 0.0
+    for rod, section in zip(statics.rods, _sections(statics)):
+        normal = rod.rotation[:, 2, :]
+        axial = np.einsum("in,in->n", rod.force, normal)
+        bending = rod.moment - np.einsum("in,in->n", rod.moment, normal) * normal
+        stress = (np.linalg.norm(bending, axis=0) * section.diameter / 2 / section.second_moment
+                  + np.abs(axial) / section.area)
+        largest = max(largest, float(stress.max()))
+    return largest
+
+
+def _sections(statics):
+    problem = load_problem(PROBLEMS / "single_module.toml")
+    return [problem.robot.backbone] + [problem.robot.modules[0].rods.section] * len(statics.actuation_rods)
+
+
+def _reduced_kkt_residual(ik: InverseSolver, result: IKResult, target: np.ndarray,
+                          bounds: ActuationBounds) -> tuple[float, float]:
+    """First-order optimality of an IK result in the space of rod lengths, by finite differences.
+
+    The objective is the squared tip distance, phi(L) = |p_tip(L) - target|^2 / 2, with the
+    equilibrium solved by forward solves; the active limits are the rod lengths on their
+    strokes and the base forces on their limits. Returns the relative residual
+    ``min_{mu >= 0} |grad phi + sum mu_i grad c_i| / |grad phi|`` (c_i written as c_i <= 0) and
+    ``|grad phi|``.
+    """
+    lengths, h = result.rod_lengths, 1e-6
+    grad_phi, grad_force = np.zeros(lengths.size), np.zeros((lengths.size, lengths.size))
+    for j in range(lengths.size):
+        values = []
+        for sign in (+1, -1):
+            step = lengths.copy()
+            step[j] += sign * h
+            solved = ik.forward.solve(ik.problem.with_rod_lengths(step), warm_start=result.statics)
+            assert solved.success
+            forces = np.array([rod.base_axial_force for rod in solved.actuation_rods])
+            values.append((0.5 * np.sum((solved.tip_position - target) ** 2), forces))
+        grad_phi[j] = (values[0][0] - values[1][0]) / (2 * h)
+        grad_force[:, j] = (values[0][1] - values[1][1]) / (2 * h)
+    forces = _forces(result)
+    gradients = []  # of the active c_i <= 0
+    for j in range(lengths.size):
+        unit = np.eye(lengths.size)[j]
+        if abs(lengths[j] - bounds.length_upper[j]) < 1e-9:
+            gradients.append(unit)
+        if abs(lengths[j] - bounds.length_lower[j]) < 1e-9:
+            gradients.append(-unit)
+        if bounds.force_upper is not None and abs(forces[j] - bounds.force_upper[j]) < 1e-6 * abs(bounds.force_upper[j]):
+            gradients.append(grad_force[j])
+        if bounds.force_lower is not None and abs(forces[j] - bounds.force_lower[j]) < 1e-6 * abs(bounds.force_lower[j]):
+            gradients.append(-grad_force[j])
+    if not gradients:
+        return float(np.linalg.norm(grad_phi)), float(np.linalg.norm(grad_phi))
+    _, residual = nnls(np.column_stack(gradients), -grad_phi)
+    return residual / np.linalg.norm(grad_phi), float(np.linalg.norm(grad_phi))
+
+
+def test_in_nlp_and_reduced_space_ik_agree_on_a_reachable_target(module_ik: InverseSolver) -> None:
+    pose = _pose_at(module_ik, [2.0, -1.5, 0.5])
+    target = IKTarget(pose.tip_position)
+    nlp = module_ik.solve(target)
+    reduced = module_ik.solve(target, method="reduced_space")
+    assert nlp.method == "nlp" and reduced.method == "reduced_space"
+    assert nlp.reached and nlp.success and reduced.reached, (nlp.message, reduced.message)
+    assert np.linalg.norm(nlp.statics.tip_position - pose.tip_position) < 1e-6
+    # three rods, three tip coordinates: both must find the actuation of the forward solve
+    np.testing.assert_allclose(nlp.rod_lengths, pose.rod_lengths, atol=1e-8)
+    np.testing.assert_allclose(nlp.rod_lengths, reduced.rod_lengths, atol=1e-8)
+    assert not nlp.limits
+
+
+def test_force_limits_hold_and_the_solution_is_first_order_optimal(module_ik: InverseSolver) -> None:
+    pose = _pose_at(module_ik, [4.0, -3.0, -1.0])
+    peak = float(np.abs([rod.base_axial_force for rod in pose.actuation_rods]).max())
+    limit = 0.5 * peak
+    bounds = ActuationBounds.stroke(module_ik.problem, 0.01, force_limit=limit)
+    result = module_ik.solve(IKTarget(pose.tip_position), bounds=bounds)
+    assert result.success and not result.reached, result.message
+    assert np.all(np.abs(_forces(result)) <= limit * (1 + LIMIT_TOLERANCE))
+    assert any(active.kind == "force" for active in result.limits)
+    assert result.limit_violation <= LIMIT_TOLERANCE
+    residual, gradient = _reduced_kkt_residual(module_ik, result, pose.tip_position, bounds)
+    assert gradient > 1e-6  # the limits bind: the error alone is not stationary
+    assert residual < 1e-4
+
+
+def test_unreachable_target_ends_fast_at_the_closest_pose_within_every_limit(module_ik: InverseSolver) -> None:
+    target = np.array([0.3, 0.0, 0.05])  # farther from the base than the module is long
+    bounds = ActuationBounds.stroke(module_ik.problem, 0.005, force_limit=5.0)
+    result = module_ik.solve(IKTarget(target), bounds=bounds)
+    assert result.success and not result.reached, result.message
+    assert result.position_error == pytest.approx(np.linalg.norm(result.statics.tip_position - target), rel=1e-12)
+    assert np.all(result.rod_lengths >= bounds.length_lower) and np.all(result.rod_lengths <= bounds.length_upper)
+    assert np.all(np.abs(_forces(result)) <= 5.0 * (1 + LIMIT_TOLERANCE))
+    assert result.iterations < 100
+    residual, _ = _reduced_kkt_residual(module_ik, result, target, bounds)
+    assert residual < 1e-4
+
+
+def test_material_limit_holds_along_every_rod(module_ik: InverseSolver) -> None:
+    pose = _pose_at(module_ik, [-6.0, 3.0, 3.0])
+    # the only actuation reaching this target (three rods, three coordinates) overloads the rods
+    assert _largest_stress(pose) > 1.05 * ALLOWABLE
+    limited = module_ik.solve(IKTarget(pose.tip_position))
+    assert limited.success and not limited.reached, limited.message
+    stress = [active for active in limited.limits if active.kind == "stress"]
+    assert stress and all(active.value <= ALLOWABLE * (1 + LIMIT_TOLERANCE) for active in stress)
+    assert all(0.0 <= active.arc_length <= 0.3 for active in stress)
+    # between the nodes the limit is not imposed: the rods' samples may exceed it by the interpolation error
+    assert _largest_stress(limited.statics) <= ALLOWABLE * (1 + 1e-3)
