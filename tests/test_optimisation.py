@@ -12,10 +12,12 @@ import numpy as np
 import pytest
 from scipy.optimize import nnls
 
-from rodbot import load_problem
+from rodbot import (ActuationRods, Discretization, Material, Module, Problem, Robot, RodSection,
+                    load_problem)
 from rodbot.results.inverse import IKResult
+from rodbot.tasks.capacity import CapacityCriteria, CapacitySolver
 from rodbot.tasks.inverse import ActuationBounds, IKTarget, InverseSolver
-from tests.factories import PROBLEMS
+from tests.factories import PAPER_CONFIGURATIONS, PROBLEMS, configured, paper_problem
 
 LIMIT_TOLERANCE = 1e-6  # of the limit's scale
 # allowable stress of the module's NiTi [Pa]: above the stresses of the start and of the targets of
@@ -151,3 +153,39 @@ def test_material_limit_holds_along_every_rod(module_ik: InverseSolver) -> None:
     assert all(0.0 <= active.arc_length <= 0.3 for active in stress)
     # between the nodes the limit is not imposed: the rods' samples may exceed it by the interpolation error
     assert _largest_stress(limited.statics) <= ALLOWABLE * (1 + 1e-3)
+
+
+# ---------------------------------------------------------------------------- load capacity
+def test_cantilever_capacity_under_a_stress_limit_is_the_beam_value() -> None:
+    length, diameter, allowable = 0.5, 2e-3, 2e6  # m, m, Pa: a small deflection (about 1 mm)
+    steel = Material.from_poisson_ratio("steel", 200e9, 0.3, 0.0, allowable_stress=allowable)
+    empty = ActuationRods(None, np.zeros((2, 0)), np.zeros((2, 0)))
+    robot = Robot((Module(length, 1, 0.0, 0.01, empty),), RodSection(diameter, steel), "cantilever")
+    problem = Problem(robot, np.zeros(0), discretization=Discretization(4, 16))
+    direction = np.array([1.0, 0.0, 0.0])
+    result = CapacitySolver(problem, direction=direction).solve(CapacityCriteria(stress=True))
+    assert result.success, result.message
+    assert result.criterion == "stress" and result.rod == "backbone"
+    assert result.arc_length == pytest.approx(0.0, abs=1e-9)  # the clamp carries the largest moment
+    second_moment = np.pi * diameter**4 / 64
+    # the clamp moment of a transverse tip force P is P times the tip's height z_tip (statics of the
+    # whole rod); the stress there is that moment's bending stress (no axial force at the clamp)
+    z_tip = result.statics.tip_position[2]
+    assert allowable * second_moment / (diameter / 2 * z_tip) == pytest.approx(result.capacity, rel=1e-6)
+    # and for this small deflection, Euler-Bernoulli's sigma = P L r / I to the deflection's order
+    assert allowable * second_moment / (diameter / 2 * length) == pytest.approx(result.capacity, rel=1e-4)
+
+
+@pytest.mark.slow  # the paper's robot: the optimisation NLP with its exact Hessian takes about a minute to build
+def test_capacity_under_a_deflection_limit_is_the_load_of_that_deflection() -> None:
+    problem = configured(paper_problem(4), PAPER_CONFIGURATIONS["Conf4"], tip_mass=0.0)
+    solver = CapacitySolver(problem)  # a hanging mass at the tip, along gravity
+    unloaded = solver.forward.solve(problem)
+    load = 0.8  # N
+    loaded = solver.forward.solve(solver.load.applied(problem, load))
+    deflection = float(np.linalg.norm(loaded.tip_position - unloaded.tip_position))
+    result = solver.solve(CapacityCriteria(deflection=deflection, stress=False, stability=False))
+    assert result.success and result.criterion == "deflection", result.message
+    assert result.capacity == pytest.approx(load, rel=1e-6)
+    assert result.capacity_mass == pytest.approx(load / 9.80665, rel=1e-6)
+    assert result.deflection == pytest.approx(deflection, rel=1e-6)

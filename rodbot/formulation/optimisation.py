@@ -16,10 +16,14 @@ limits:
 - ``force``: each actuation rod's axial base force, by ``F``;
 - ``stress``: at every node of every rod (each element's start, its
   collocation points and its end), the largest normal stress of the
-  section, ``|m_b| r / I + N / A`` and ``|m_b| r / I - N / A`` (two rows, their
-  maximum is ``|m_b| r / I + |N| / A``), by the rod material's allowable
-  stress (or by ``E / 100`` if it has none); ``m_b`` is the moment minus its
-  component along the section's normal, ``N`` the axial force;
+  section, ``|m_b| r / I + |N| / A``, at most the allowable ``sigma`` (a
+  parameter per rod); ``m_b`` is the moment minus its component along the
+  section's normal, ``N`` the axial force. As smooth rows, for each sign of
+  ``N``: ``((r / I)^2 |m_b|^2 - (sigma -+ N / A)^2) / S^2 <= 0`` and
+  ``(+-N / A - sigma) / S <= 0``, with ``S`` the material's allowable (or
+  ``E / 100``). ``|m_b|`` itself is not differentiable on a straight rod,
+  and a smoothed one made Ipopt stall at the unloaded start of a capacity
+  search;
 - ``deflection``: ``|p_tip - p_ref|^2 / L^2`` with the reference tip a parameter;
 - ``target_distance``: ``|p_tip - p_target|^2 / L^2``.
 
@@ -52,9 +56,6 @@ from rodbot.model.rod import MOMENT, QUATERNION
 
 LENGTH_SCALE = 1e-3  # m: unit of the rod-length unknowns and of the actuation regulariser
 POSE_SCALE = 1e-3  # m: unit of the tip error in the objective
-# the bending moment's magnitude is smoothed by this fraction of the moment scale, so that
-# its derivative stays finite on a straight rod
-MOMENT_FLOOR = 1e-9
 
 LimitKind = Literal["stroke", "force", "stress", "deflection", "target_distance"]
 Side = Literal["lower", "upper"]
@@ -77,7 +78,11 @@ class LimitRow:
     rod_index : int
         Index of the rod in ``nlp.topology.rods`` (-1 for the tip rows).
     sign : int
-        For stress rows: +1 for ``|m_b| r / I + N / A``, -1 for ``... - N / A``.
+        For stress rows: the sign of ``N`` the row limits (+1: tension side).
+    node : int
+        For stress rows: the node (an entry of ``node_arc_lengths`` and ``node_stresses``).
+    axial : bool
+        For stress rows: the row of ``|N| / A`` alone (else the bending row).
     """
 
     kind: LimitKind
@@ -86,6 +91,8 @@ class LimitRow:
     scale: float
     rod_index: int = -1
     sign: int = 0
+    node: int = -1
+    axial: bool = False
 
 
 @dataclass(frozen=True)
@@ -128,7 +135,8 @@ class OptimisationNLP:
         ``target_quaternion`` (4), ``orientation_weight`` (1) [m/rad],
         ``weights`` (4: pose, load, energy, actuation), ``reference_rod_lengths``
         (rod_count) [m] (the actuation regulariser's L_0), ``reference_tip`` (3)
-        [m] (the deflection row's reference) and, with a promoted load,
+        [m] (the deflection row's reference), ``allowable_stress`` (one per rod
+        of the topology) [Pa] and, with a promoted load,
         ``fixed_wrenches`` and ``unit_wrenches`` (6, disks).
     f : casadi.SX
         Objective.
@@ -137,8 +145,9 @@ class OptimisationNLP:
     rows : list of LimitRow
         The inequality rows (and the stroke unknowns).
     node_arc_lengths : casadi.Function
-        (w, p) -> arc length of every stress node along its rod [m], one entry per
-        pair of stress rows, in their order.
+        (w, p) -> arc length of every stress node along its rod [m].
+    node_stresses : casadi.Function
+        (w, p) -> ``|m_b| r / I + N / A`` and ``|m_b| r / I - N / A`` of every node, interleaved [Pa].
     """
 
     def __init__(self, nlp: StaticsNLP, rod_lengths: bool = True, load: bool = False) -> None:
@@ -155,6 +164,7 @@ class OptimisationNLP:
         weights = task.new("weights", len(WEIGHTS))
         reference_lengths = task.new("reference_rod_lengths", robot.rod_count)
         reference_tip = task.new("reference_tip", 3)
+        self.p_allowable = task.new("allowable_stress", len(nlp.topology.rods))
 
         unknowns = [nlp.x]
         replacements: dict[str, ca.SX] = {}
@@ -204,13 +214,18 @@ class OptimisationNLP:
                 self.rows.append(LimitRow("force", rod.name, offset + len(rows), force_scale, r))
                 rows.append(promoted(force) / force_scale)
         # ---- material: the largest normal stress at every node ----
-        stresses = self._stresses()
-        arc_expressions = []
-        for r, plus, minus, arc, scale in stresses:
-            for sign, value in ((1, plus), (-1, minus)):
-                self.rows.append(LimitRow("stress", nlp.topology.rods[r].name, offset + len(rows), scale, r, sign))
-                rows.append(promoted(value) / scale)
+        arc_expressions, stress_expressions = [], []
+        for node, (r, flexural_squared, axial, arc, scale) in enumerate(self._stresses()):
+            allowable = self.p_allowable[r]
+            name = nlp.topology.rods[r].name
+            for sign in (1, -1):
+                self.rows.append(LimitRow("stress", name, offset + len(rows), scale, r, sign, node))
+                rows.append(promoted(flexural_squared - (allowable - sign * axial) ** 2) / scale**2)
+                self.rows.append(LimitRow("stress", name, offset + len(rows), scale, r, sign, node, axial=True))
+                rows.append(promoted(sign * axial - allowable) / scale)
             arc_expressions.append(arc)
+            flexural = ca.sqrt(flexural_squared)
+            stress_expressions += [flexural + axial, flexural - axial]
         # ---- tip deflection and distance to target ----
         self.rows.append(LimitRow("deflection", "", offset + len(rows), length**2))
         rows.append(ca.sumsqr(tip_position - reference_tip) / length**2)
@@ -229,6 +244,8 @@ class OptimisationNLP:
                   + weights[3] * promoted(actuation))
         self.node_arc_lengths = ca.Function("node_arc_lengths", [self.w, self.p],
                                             [promoted(ca.vertcat(*arc_expressions))])
+        self.node_stresses = ca.Function("node_stresses", [self.w, self.p],
+                                         [promoted(ca.vertcat(*stress_expressions))])
         self.tip_pose = ca.Function("tip_pose", [self.w], [tip_position, tip_quaternion])
 
     # ------------------------------------------------------------------ pieces
@@ -266,9 +283,8 @@ class OptimisationNLP:
         return result
 
     def _stresses(self) -> list[tuple[int, ca.SX, ca.SX, ca.SX, float]]:
-        """Per node: rod, the two stress expressions [Pa], its arc length [m] and the rows' scale [Pa]."""
+        """Per node: rod, (|m_b| r / I)^2 and N / A [Pa^2, Pa], its arc length [m] and the rows' scale [Pa]."""
         nlp = self.nlp
-        floor = MOMENT_FLOOR * nlp.scales.moment
         out = []
         for nodes in self._node_states():
             section = nlp.topology.rods[nodes.rod].section
@@ -279,10 +295,10 @@ class OptimisationNLP:
                 state = nodes.states[:, j]
                 normal = quaternion_axis(state[QUATERNION], 2)
                 moment = state[MOMENT]
-                bending = ca.sqrt(ca.sumsqr(moment - ca.dot(moment, normal) * normal) + floor**2)
+                bending_squared = ca.sumsqr(moment - ca.dot(moment, normal) * normal)
                 axial = ca.dot(nodes.forces[:, j], normal) / section.area
-                flexural = bending * radius / section.second_moment
-                out.append((nodes.rod, flexural + axial, flexural - axial, nodes.arcs[j], scale))
+                flexural_squared = bending_squared * (radius / section.second_moment) ** 2
+                out.append((nodes.rod, flexural_squared, axial, nodes.arcs[j], scale))
         return out
 
     def _energy(self) -> ca.SX:

@@ -222,7 +222,9 @@ class StaticsOptimiser:
             "orientation_weight": 0.0 if target is None or target.rotation is None else target.orientation_weight,
             "weights": objective.vector(),
             "reference_rod_lengths": problem.rod_lengths if reference_rod_lengths is None else reference_rod_lengths,
-            "reference_tip": np.zeros(3) if reference_tip is None else reference_tip}
+            "reference_tip": np.zeros(3) if reference_tip is None else reference_tip,
+            "allowable_stress": [rod.section.material.allowable_normal_stress or rod.section.material.youngs_modulus
+                                 for rod in nlp.topology.rods]}
         if self.load_direction is not None:
             values["fixed_wrenches"] = problem.disk_wrenches()
             values["unit_wrenches"] = self.load_direction.wrench(nlp.topology.disk_count)
@@ -252,9 +254,8 @@ class StaticsOptimiser:
                     ubg[row.row] = bounds.force_upper[j] / row.scale
         if limits.material:
             for row in opt.limit_rows("stress"):
-                allowable = nlp.topology.rods[row.rod_index].section.material.allowable_normal_stress
-                if allowable is not None:
-                    ubg[row.row] = allowable / row.scale
+                if nlp.topology.rods[row.rod_index].section.material.allowable_normal_stress is not None:
+                    ubg[row.row] = 0.0
         if limits.tip_deflection is not None:
             if limits.reference_tip is None:
                 raise ValueError("limits.reference_tip: a deflection limit needs the reference tip position")
@@ -306,7 +307,7 @@ class StaticsOptimiser:
             if start is None:
                 start = self.forward.solve(loaded)
                 if not start.success:
-                    return self._failed(problem, start, clock, "the forward solve at the start failed: "
+                    return self.failed_result(problem, start, clock, "the forward solve at the start failed: "
                                         + start.message)
             parts = [start.solution]
             if opt.promotes_rod_lengths:
@@ -416,7 +417,7 @@ class StaticsOptimiser:
         lbx, ubx, lbg, ubg = bounds
         opt = self.opt
         arcs = np.asarray(opt.node_arc_lengths(w, params)).ravel()
-        stress_rows = {row.row: k // 2 for k, row in enumerate(opt.limit_rows("stress"))}
+        stresses = np.asarray(opt.node_stresses(w, params)).ravel()
         out = []
         for row in opt.rows:
             on_x = row.kind == "stroke"
@@ -425,11 +426,29 @@ class StaticsOptimiser:
             for side, bound in (("lower", lower), ("upper", upper)):
                 if not np.isfinite(bound) or abs(value - bound) > ACTIVE_WITHIN:
                     continue
-                out.append(self._limit(row, side, value, bound, lam, arcs[stress_rows[row.row]]
-                                       if row.row in stress_rows and not on_x else float("nan")))
+                if row.kind == "stress":
+                    out.append(self._stress_limit(row, lam, stresses, arcs[row.node], params))
+                else:
+                    out.append(self._limit(row, side, value, bound, lam))
         return tuple(out)
 
-    def _limit(self, row: LimitRow, side: str, value: float, bound: float, lam: float, arc: float) -> ActiveLimit:
+    def _stress_limit(self, row: LimitRow, lam: float, stresses: np.ndarray, arc: float,
+                      params: np.ndarray) -> ActiveLimit:
+        """An active stress row: the node's largest normal stress against the allowable [Pa].
+
+        The bending row is ``(flexural^2 - (sigma -+ N / A)^2) / S^2``, so relaxing sigma by
+        d sigma lowers it by ``2 flexural / S^2`` d sigma at the limit, where
+        ``sigma -+ N / A = flexural``; the axial row lowers by ``d sigma / S``.
+        """
+        allowable = float(self.opt.task.unpack(params[-self.opt.task.size:])["allowable_stress"].ravel()[row.rod_index])
+        plus, minus = stresses[2 * row.node], stresses[2 * row.node + 1]
+        flexural = 0.5 * (plus + minus)
+        value = flexural + abs(0.5 * (plus - minus))
+        slope = 1.0 / row.scale if row.axial else 2.0 * flexural / row.scale**2
+        return ActiveLimit("stress", row.rod, "upper", float(value), allowable, float(arc), float(lam),
+                           float(-lam * slope))
+
+    def _limit(self, row: LimitRow, side: str, value: float, bound: float, lam: float) -> ActiveLimit:
         """An active row in physical units (squared distances back to distances)."""
         reference = self.problem.robot.reference_rod_lengths()
         if row.kind == "stroke":
@@ -443,10 +462,11 @@ class StaticsOptimiser:
         else:
             physical, limit = value * row.scale, bound * row.scale
             cost = -lam / row.scale
-        return ActiveLimit(row.kind, row.rod, side, float(physical), float(limit), float(arc), float(lam),  # type: ignore[arg-type]
-                           float(cost))
+        return ActiveLimit(row.kind, row.rod, side, float(physical), float(limit), float("nan"),  # type: ignore[arg-type]
+                           float(lam), float(cost))
 
-    def _failed(self, problem: Problem, start: StaticsResult, clock: float, message: str) -> OptimisationResult:
+    def failed_result(self, problem: Problem, start: StaticsResult, clock: float, message: str) -> OptimisationResult:
+        """A result that is no answer: `start` as its equilibrium, `message` says why."""
         return OptimisationResult(False, start.status if not start.success else SolveStatus.FAILED, message,
                                   float("nan"), 0, time.perf_counter() - clock, problem.rod_lengths.copy(),
                                   float("nan"), (), float("nan"), float("nan"), float("nan"), start)
