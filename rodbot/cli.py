@@ -1,4 +1,4 @@
-"""The ``rodbot`` command line: ``rodbot solve``, ``rodbot ik`` and ``rodbot path`` on a problem file.
+"""The ``rodbot`` command line: ``rodbot solve``, ``ik``, ``capacity`` and ``path`` on a problem file.
 
 Exit codes: 0 converged, 1 not converged (the summary says why), 2 invalid
 input (``rodbot: invalid problem: <field>: <reason>`` on stderr), 130
@@ -169,6 +169,75 @@ def _inverse(args: argparse.Namespace) -> int:
     return 0 if result.success else 1
 
 
+CAPACITY_CRITERIA = ("deflection", "stress", "force", "stability")
+
+
+def _capacity_criteria(args: argparse.Namespace, problem: "Problem") -> tuple[str, ...]:
+    """The --criteria asked for (default: every criterion that has a limit), checked against the limits given."""
+    _positive_option(args.deflection_limit, "--deflection-limit")
+    _positive_option(args.force_limit, "--force-limit")
+    has_allowable = any(section is not None and section.material.allowable_normal_stress is not None
+                        for section in [problem.robot.backbone, *(m.rods.section for m in problem.robot.modules)])
+    if args.criteria is None:
+        chosen = [name for name, given in (("deflection", args.deflection_limit is not None),
+                                           ("stress", has_allowable), ("force", args.force_limit is not None),
+                                           ("stability", True)) if given]
+        return tuple(chosen)
+    chosen = [name.strip() for name in args.criteria.split(",") if name.strip()]
+    for name in chosen:
+        if name not in CAPACITY_CRITERIA:
+            raise ProblemError("--criteria", f"unknown criterion {name!r}; choose from {', '.join(CAPACITY_CRITERIA)}")
+    if "deflection" in chosen and args.deflection_limit is None:
+        raise ProblemError("--deflection-limit", "the deflection criterion needs a limit in metres")
+    if "force" in chosen and args.force_limit is None:
+        raise ProblemError("--force-limit", "the force criterion needs a limit in newtons")
+    if "stress" in chosen and not has_allowable:
+        raise ProblemError("--criteria", "the stress criterion needs an allowable_stress or allowable_strain "
+                           "in a material of the problem file")
+    if not chosen:
+        raise ProblemError("--criteria", "give at least one criterion")
+    return tuple(chosen)
+
+
+def _disk(text: str, problem: "Problem") -> int:
+    """The --disk: ``tip`` or a disk index 1..disk_count - 1."""
+    last = problem.robot.disk_count - 1
+    if text == "tip":
+        return last
+    try:
+        disk = int(text)
+    except ValueError:
+        raise ProblemError("--disk", f"must be 'tip' or a disk index, got {text!r}") from None
+    if not 0 < disk <= last:
+        raise ProblemError("--disk", f"must be 'tip' or a disk index in 1..{last}, got {disk}")
+    return disk
+
+
+def _capacity(args: argparse.Namespace) -> int:
+    from rodbot.description.files import check_output
+    from rodbot.description.problem_file import load_problem
+
+    problem = load_problem(args.problem, args.set or [])
+    disk = _disk(args.disk, problem)
+    direction = None if args.direction is None else _vector(args.direction, "--direction")
+    criteria = _capacity_criteria(args, problem)
+    check_output(args.json, "--json")
+    _check_size(problem, args.allow_large)
+
+    from rodbot.tasks.capacity import CapacityCriteria, CapacitySolver, load_direction
+
+    load_direction(problem, direction)  # a bad direction is an input error, before the build
+    solver = CapacitySolver(problem, disk, direction)
+    result = solver.solve(CapacityCriteria(
+        deflection=args.deflection_limit if "deflection" in criteria else None, stress="stress" in criteria,
+        force_limit=args.force_limit if "force" in criteria else None, stability="stability" in criteria))
+    print(f"problem: {problem.name}; criteria: {', '.join(criteria)}")
+    print(result.summary())
+    print(result.statics.summary())
+    _write(result, args)
+    return 0 if result.success else 1
+
+
 def _path(args: argparse.Namespace) -> int:
     from rodbot.description.files import check_output
     from rodbot.description.problem_file import load_problem
@@ -240,6 +309,22 @@ def build_parser() -> argparse.ArgumentParser:
     inverse.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a problem field")
     inverse.add_argument("--allow-large", action="store_true", help="build NLPs above the size limit")
     inverse.set_defaults(run=_inverse)
+    capacity = commands.add_parser("capacity", help="load capacity: the largest load before the first criterion fails")
+    capacity.add_argument("problem", help="TOML problem file: the configured robot (its actuation is held)")
+    capacity.add_argument("--disk", default="tip", help="loaded disk: 'tip' (default) or an index")
+    capacity.add_argument("--direction", metavar="X,Y,Z",
+                          help="load direction (default: along gravity, a hanging mass); "
+                               "write --direction=-1,0,0 when it starts with a minus")
+    capacity.add_argument("--criteria", metavar="C1,C2",
+                          help="criteria among deflection, stress, force, stability (default: stability, stress "
+                               "if a material has an allowable, and those whose limit is given)")
+    capacity.add_argument("--deflection-limit", type=float, metavar="M",
+                          help="largest tip deflection from the unloaded pose [m]")
+    capacity.add_argument("--force-limit", type=float, metavar="N", help="largest |rod base force| [N]")
+    capacity.add_argument("--json", metavar="OUT.json", help="write the result (and the equilibrium) as JSON")
+    capacity.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a problem field")
+    capacity.add_argument("--allow-large", action="store_true", help="build NLPs above the size limit")
+    capacity.set_defaults(run=_capacity)
     path = commands.add_parser("path", help="quasi-static path through actuation/load waypoints (friction, hysteresis)")
     path.add_argument("problem", help="TOML problem file: the path's start")
     path.add_argument("--waypoints", required=True, metavar="W.csv",

@@ -36,6 +36,8 @@ from rodbot.tasks.targets import ActuationBounds
 
 # bisection steps on the load when the optimum is unstable
 STABILITY_BISECTIONS = 8
+# growth of the load's upper bound between the solves of the load homotopy
+LOAD_GROWTH = 2.0
 
 
 @dataclass(frozen=True)
@@ -132,9 +134,31 @@ class CapacitySolver:
             bounds = ActuationBounds(problem.rod_lengths, problem.rod_lengths, -limit, limit)
         limits = Limits(bounds, material=criteria.stress, tip_deflection=criteria.deflection,
                         reference_tip=unloaded.tip_position, load_upper=criteria.load_limit)
+        broken = self.optimiser.violated(problem, limits, unloaded)
+        if broken:
+            first = broken[0]
+            kind: CapacityCriterion = "stress" if first.kind == "stress" else (
+                "force" if first.kind == "force" else "deflection")
+            message = (f"the problem's own loads already break the {kind} criterion ({first.rod or 'tip'}): "
+                       "no load can be added")
+            outcome = replace(self.optimiser.failed_result(problem, unloaded, clock, message), success=True,
+                              load=0.0, status=unloaded.status)
+            return self._result(problem, outcome, unloaded, kind, first.rod, float("nan"), clock, message)
         vector = None if warm is None else np.concatenate([warm.solution, warm.multipliers])
-        outcome = self.optimiser.solve(Objective(load=1.0), limits, problem, start=unloaded, warm=vector,
-                                       label="capacity")
+        # a load homotopy: the load's upper bound grows by LOAD_GROWTH while it is what binds.
+        # Without it Ipopt's first step takes the load (a linear objective) far beyond the
+        # capacity, where the equilibrium iteration is lost
+        bound = min(criteria.load_limit, self.optimiser.nlp.scales.force if warm is None else 2 * warm.load)
+        iterations = 0
+        while True:
+            outcome = self.optimiser.solve(Objective(load=1.0), replace(limits, load_upper=bound), problem,
+                                           start=unloaded, warm=vector, label="capacity")
+            iterations += outcome.iterations
+            if not outcome.success or outcome.load < bound * (1 - 1e-6) or bound >= criteria.load_limit:
+                break
+            vector = np.concatenate([outcome.solution, outcome.multipliers])
+            bound = min(criteria.load_limit, LOAD_GROWTH * bound)
+        outcome = replace(outcome, iterations=iterations)
         if not outcome.success:
             return self._result(problem, outcome, unloaded, "none", "", float("nan"), clock,
                                 f"capacity NOT found: {outcome.message}")

@@ -28,7 +28,7 @@ What makes Ipopt converge here (measured on the paper's robot, docs/optimisation
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
@@ -46,6 +46,8 @@ from rodbot.tasks.targets import ActuationBounds, IKTarget
 
 # a limit row counts as active within this distance of its bound (scaled units)
 ACTIVE_WITHIN = 1e-6
+# friction relaxation lengths [m] solved first with friction, as the forward solver does
+FRICTION_RELAXATIONS = (1e-4, 1e-6)
 
 
 @dataclass(frozen=True)
@@ -149,14 +151,14 @@ class OptimiserOptions:
     check_stability : bool
         Check the stability of the final equilibrium.
     homotopy_steps : int
-        A start outside the limits reaches them in this many solves, each limit moving from the
-        start's value to its own in equal steps.
+        If the direct solve from a start outside the limits fails, the limits are reached in
+        this many solves, each limit moving from the start's value to its own in equal steps.
     ipopt : dict
         Further Ipopt options, applied last.
     """
 
     tolerance: float = 1e-10
-    max_iterations: int = 200
+    max_iterations: int = 150
     limit_tolerance: float = 1e-6
     check_stability: bool = True
     homotopy_steps: int = 4
@@ -223,8 +225,8 @@ class StaticsOptimiser:
             "weights": objective.vector(),
             "reference_rod_lengths": problem.rod_lengths if reference_rod_lengths is None else reference_rod_lengths,
             "reference_tip": np.zeros(3) if reference_tip is None else reference_tip,
-            "allowable_stress": [rod.section.material.allowable_normal_stress or rod.section.material.youngs_modulus
-                                 for rod in nlp.topology.rods]}
+            "allowable_stress": np.array([rod.section.material.allowable_normal_stress
+                                          or rod.section.material.youngs_modulus for rod in nlp.topology.rods])}
         if self.load_direction is not None:
             values["fixed_wrenches"] = problem.disk_wrenches()
             values["unit_wrenches"] = self.load_direction.wrench(nlp.topology.disk_count)
@@ -300,44 +302,102 @@ class StaticsOptimiser:
         params = self.parameters(problem, objective, target, reference_rod_lengths, limits.reference_tip)
         lbx, ubx, lbg, ubg = self._bounds(problem, limits)
         rows = opt.g.numel()
+        relaxations: list[float] = []
         if warm is not None and warm.size == 2 * opt.size + rows:
             w0, lam_g0, lam_x0 = warm[:opt.size], warm[opt.size:opt.size + rows], warm[opt.size + rows:]
         else:
+            relaxations = self._relaxations(problem)
             loaded = self._with_load(problem, load)
-            if start is None:
+            if relaxations:  # the start on the loosest friction law (Coulomb's is nearly non-smooth)
+                assert loaded.friction is not None
+                loose = loaded.with_friction(replace(loaded.friction, regularisation=relaxations[0]))
+                start = self.forward.solve(loose, warm_start=start)
+            elif start is None:
                 start = self.forward.solve(loaded)
-                if not start.success:
-                    return self.failed_result(problem, start, clock, "the forward solve at the start failed: "
-                                        + start.message)
+            if not start.success:
+                return self.failed_result(problem, start, clock, "the forward solve at the start failed: "
+                                          + start.message)
             parts = [start.solution]
             if opt.promotes_rod_lengths:
                 parts.append((start.rod_lengths - problem.robot.reference_rod_lengths()) / LENGTH_SCALE)
             if opt.promotes_load:
-                parts.append([load / nlp.scales.force])
+                parts.append(np.array([load / nlp.scales.force]))
             w0 = np.concatenate(parts)
-            lam_g0, lam_x0 = np.zeros(opt.g.numel()), np.zeros(opt.size)
+            lam_g0, lam_x0 = np.zeros(rows), np.zeros(opt.size)
         w0 = np.clip(w0, lbx, ubx)
-        g0 = np.asarray(self._jacobian(w0, params)[0]).ravel()
+        first = self._relaxed(params, relaxations[0]) if relaxations else params
+        g0 = np.asarray(self._jacobian(w0, first)[0]).ravel()
         excess = np.maximum(lbg - g0, 0.0) + np.maximum(g0 - ubg, 0.0)
         excess[:nlp.variable_count] = 0.0
+        # with friction the law is tightened to its own relaxation, each solve starting where the
+        # last ended; if that fails from a start outside the limits, the limits are reached in
+        # steps first (a limit homotopy), each moving from the start's value to its own
+        tightening = [(f"friction relaxation {level:g} m", self._relaxed(params, level), lbg, ubg)
+                      for level in relaxations]
+        attempts = [tightening]
+        if np.any(excess > 0) and np.all(np.isfinite(excess)) and self.options.homotopy_steps > 1:
+            attempts.append([(f"limit homotopy step {fraction:.2f}", first,
+                              np.where(g0 < lbg, g0 + fraction * (lbg - g0), lbg),
+                              np.where(g0 > ubg, g0 + fraction * (ubg - g0), ubg))
+                             for fraction in np.linspace(0.0, 1.0, self.options.homotopy_steps + 1)[1:-1]]
+                            + tightening)
         iterations, notes = 0, []
-        if np.any(excess > 0) and np.all(np.isfinite(excess)):
-            # a start outside the limits: tighten them from the start's values in steps, each
-            # solve starting where the last ended on a feasible point (a limit homotopy)
-            for fraction in np.linspace(0.0, 1.0, self.options.homotopy_steps + 1)[1:-1]:
-                relaxed_lbg = np.where(g0 < lbg, g0 + fraction * (lbg - g0), lbg)
-                relaxed_ubg = np.where(g0 > ubg, g0 + fraction * (ubg - g0), ubg)
-                w, lam_g, lam_x, stats = self._run(w0, params, lbx, ubx, relaxed_lbg, relaxed_ubg, lam_g0, lam_x0)
+        for number, stages in enumerate(attempts):
+            w_k, lam_g_k, lam_x_k = w0, lam_g0, lam_x0
+            failed = False
+            for name, stage_params, stage_lbg, stage_ubg in stages:
+                w, lam_g, lam_x, stats = self._run(w_k, stage_params, lbx, ubx, stage_lbg, stage_ubg, lam_g_k,
+                                                   lam_x_k)
                 iterations += int(stats["iter_count"])
                 if stats["return_status"] != "Solve_Succeeded":
-                    notes.append(f"limit homotopy step {fraction:.2f} failed ({stats['return_status']})")
+                    notes.append(f"{name} failed ({stats['return_status']})")
+                    failed = True
                     break
-                w0, lam_g0, lam_x0 = w, lam_g, lam_x
-            notes.append(f"limits tightened from the start's values in {self.options.homotopy_steps} steps")
-        w, lam_g, lam_x, stats = self._run(w0, params, lbx, ubx, lbg, ubg, lam_g0, lam_x0)
-        stats["iter_count"] = iterations + int(stats["iter_count"])
+                w_k, lam_g_k, lam_x_k = w, lam_g, lam_x
+            if not failed:
+                w, lam_g, lam_x, stats = self._run(w_k, params, lbx, ubx, lbg, ubg, lam_g_k, lam_x_k)
+                iterations += int(stats["iter_count"])
+                if stats["return_status"] == "Solve_Succeeded":
+                    if stages:
+                        notes.append(f"{len(stages)} homotopy stages before the final solve")
+                    break
+                notes.append(f"{'direct solve' if number == 0 else 'final solve'} failed ({stats['return_status']})")
+        stats["iter_count"] = iterations
         return self._result(problem, params, w, lam_g, lam_x, (lbx, ubx, lbg, ubg), stats, clock, label,
                             "; ".join(notes))
+
+    def violated(self, problem: Problem, limits: Limits, start: StaticsResult) -> list[LimitRow]:
+        """The limit rows a solved equilibrium `start` of `problem` (load scale 0) violates."""
+        params = self.parameters(problem, Objective(), reference_tip=limits.reference_tip)
+        _, _, lbg, ubg = self._bounds(problem, limits)
+        parts = [start.solution]
+        if self.opt.promotes_rod_lengths:
+            parts.append((start.rod_lengths - problem.robot.reference_rod_lengths()) / LENGTH_SCALE)
+        if self.opt.promotes_load:
+            parts.append(np.zeros(1))
+        g = np.asarray(self._jacobian(np.concatenate(parts), params)[0]).ravel()
+        tolerance = self.options.limit_tolerance
+        return [row for row in self.opt.rows if row.kind != "stroke"
+                and (g[row.row] > ubg[row.row] + tolerance or g[row.row] < lbg[row.row] - tolerance)]
+
+    def _relaxations(self, problem: Problem) -> list[float]:
+        """Looser friction relaxations [m] to solve first, loosest first (none without friction)."""
+        if not self.nlp.friction or problem.friction is None or problem.friction.coefficient == 0:
+            return []
+        target = problem.friction.regularisation
+        return [level for level in FRICTION_RELAXATIONS if level > 10 * target]
+
+    def _relaxed(self, params: np.ndarray, relaxation: float) -> np.ndarray:
+        """`params` with the friction law's relaxation length set to `relaxation` [m]."""
+        offset = 0
+        for name in self.opt.statics_names:
+            block = self.nlp.parameters.blocks[name]
+            if name == "relaxation":
+                out = np.array(params, dtype=float)
+                out[offset:offset + block.size] = relaxation
+                return out
+            offset += block.size
+        return params
 
     def _run(self, w0: np.ndarray, params: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray,
              ubg: np.ndarray, lam_g0: np.ndarray, lam_x0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
@@ -418,7 +478,8 @@ class StaticsOptimiser:
         opt = self.opt
         arcs = np.asarray(opt.node_arc_lengths(w, params)).ravel()
         stresses = np.asarray(opt.node_stresses(w, params)).ravel()
-        out = []
+        out: list[ActiveLimit] = []
+        nodes: dict[int, int] = {}  # stress node -> its entry in out: one per node, the costliest row
         for row in opt.rows:
             on_x = row.kind == "stroke"
             value, lower, upper, lam = ((w[row.row], lbx[row.row], ubx[row.row], lam_x[row.row]) if on_x
@@ -427,7 +488,12 @@ class StaticsOptimiser:
                 if not np.isfinite(bound) or abs(value - bound) > ACTIVE_WITHIN:
                     continue
                 if row.kind == "stress":
-                    out.append(self._stress_limit(row, lam, stresses, arcs[row.node], params))
+                    limit = self._stress_limit(row, lam, stresses, arcs[row.node], params)
+                    if row.node not in nodes:
+                        nodes[row.node] = len(out)
+                        out.append(limit)
+                    elif abs(limit.multiplier) > abs(out[nodes[row.node]].multiplier):
+                        out[nodes[row.node]] = limit
                 else:
                     out.append(self._limit(row, side, value, bound, lam))
         return tuple(out)
