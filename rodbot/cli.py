@@ -30,6 +30,12 @@ def _positive_option(value: float | None, option: str) -> None:
         raise ProblemError(option, f"must be a finite number > 0, got {value!r}")
 
 
+def _non_negative_option(value: float | None, option: str) -> None:
+    """Reject a numeric option that is not a finite number >= 0."""
+    if value is not None and not (math.isfinite(value) and value >= 0):
+        raise ProblemError(option, f"must be a finite number >= 0, got {value!r}")
+
+
 # NLPs from this many variables take tens of seconds to build: the build shows its progress
 SHOW_BUILD_FROM = 10_000
 
@@ -131,7 +137,7 @@ def _inverse(args: argparse.Namespace) -> int:
     position = _target(args.target, problem)
     orientation = None if args.orientation is None else _vector(args.orientation, "--orientation")
     _positive_option(args.stroke, "--stroke")
-    _positive_option(args.force_limit, "--force-limit")
+    _non_negative_option(args.force_limit, "--force-limit")  # 0: every rod slack at its base
     from rodbot.description.files import check_output
 
     check_output(args.json, "--json")

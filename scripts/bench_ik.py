@@ -1,55 +1,130 @@
-"""Benchmark of inverse kinematics on the paper's robot against warm forward solves.
+"""Benchmark of inverse kinematics on the paper's robot: in the NLP and in the reduced space.
 
-Cold IK to a reachable target, then warm IK along a short straight-line tip
-trajectory (each point warm-started from the previous), and, as the baseline in
-the same process, warm forward solves along the rod lengths IK found. Medians.
+Both methods, in the same process, on the same targets:
 
-    python scripts/bench_ik.py [--disks 8] [--points 10]
+- reachable targets: tips of forward solves at random configurations
+  (beta in [0, pi/4], phi in [0, 2 pi) per module), each IK started cold
+  from the file's actuation;
+- unreachable targets: points 1.2 robot lengths from the base, in random
+  directions above the base plane;
+- a trajectory: targets along a straight line, each IK warm-started from the
+  previous one, against warm forward solves along the rod lengths found (the
+  baseline).
+
+Limits: the default strokes (r pi/2 per module crossed); with ``--force-limit``
+also every rod's base force. A limit counts as violated beyond 1e-6 of its
+scale. Prints medians and worst times, success shares and ratios.
+
+    python scripts/bench_ik.py [--disks 8] [--reachable 50] [--unreachable 10] [--points 10]
 """
 
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 
 import numpy as np
 
-from rodbot import load_problem
-from rodbot.tasks.inverse import IKTarget, InverseSolver
+from rodbot import configuration_to_rod_lengths, load_problem
+from rodbot.results.inverse import IKResult
+from rodbot.tasks.inverse import ActuationBounds, IKTarget, InverseSolver
 
 PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "paper_robot.toml"
+METHODS = ("nlp", "reduced_space")
+
+
+def violation(result: IKResult, bounds: ActuationBounds) -> float:
+    """Largest violation of a stroke [m, relative to 1 mm] or force limit [relative to the limit]."""
+    worst = max(float(np.max(bounds.length_lower - result.rod_lengths, initial=0.0)),
+                float(np.max(result.rod_lengths - bounds.length_upper, initial=0.0))) / 1e-3
+    if bounds.force_upper is not None and result.statics.success:
+        forces = np.array([rod.base_axial_force for rod in result.statics.actuation_rods])
+        worst = max(worst, float(np.max((np.abs(forces) - bounds.force_upper) / bounds.force_upper, initial=0.0)))
+    return worst
+
+
+def row(name: str, results: list[IKResult], bounds: ActuationBounds, baseline: float) -> str:
+    times = np.array([r.solve_time for r in results])
+    reached = sum(r.reached for r in results)
+    converged = sum(r.success for r in results)
+    violated = sum(violation(r, bounds) > 1e-6 for r in results)
+    return (f"| {name} | {len(results)} | {reached} | {converged} | {violated} | {1e3 * np.median(times):.0f} | "
+            f"{1e3 * times.max():.0f} | {np.median(times) / baseline:.1f} |")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--disks", type=int, default=8)
+    parser.add_argument("--reachable", type=int, default=50)
+    parser.add_argument("--unreachable", type=int, default=10)
     parser.add_argument("--points", type=int, default=10)
+    parser.add_argument("--force-limit", type=float, default=None)
+    parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args()
     # frictionless: with friction the statics depend on the path, and IK targets are poses, not paths
     problem = load_problem(PROBLEM, [f"modules[0].disks={args.disks}", f"modules[1].disks={args.disks}",
                                      "friction.enabled=false"])
-    solver = InverseSolver(problem)
-    start = solver.forward.solve(problem)
+    start = time.perf_counter()
+    solver = InverseSolver(problem, method="nlp")
+    print(f"{args.disks} disks per module; build {time.perf_counter() - start:.1f} s (forward and optimisation NLPs)")
+    bounds = solver.default_bounds()
+    if args.force_limit is not None:
+        bounds = ActuationBounds(bounds.length_lower, bounds.length_upper, np.full(problem.robot.rod_count,
+                                 -args.force_limit), np.full(problem.robot.rod_count, args.force_limit))
+    rng = np.random.default_rng(args.seed)
+    cold_forward = []
+    targets = []
+    for _ in range(args.reachable):
+        configuration = np.column_stack([rng.uniform(0, np.pi / 4, 2), rng.uniform(0, 2 * np.pi, 2)])
+        solver.forward.discard_factorisation()
+        pose = solver.forward.solve(problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot,
+                                                                                          configuration)))
+        cold_forward.append(pose.solve_time)
+        if pose.success:
+            targets.append(pose.tip_position)
+    directions = rng.normal(size=(args.unreachable, 3))
+    directions[:, 2] = np.abs(directions[:, 2])
+    far = [1.2 * problem.robot.length * d / np.linalg.norm(d) for d in directions]
+    cold = float(np.median(cold_forward))
+    print(f"cold forward solve (baseline): median {1e3 * cold:.0f} ms over {len(cold_forward)} configurations")
+    print()
+    print("| targets, method | count | reached | converged | limits violated | median [ms] | worst [ms] | "
+          "median / cold forward |")
+    print("|---|---|---|---|---|---|---|---|")
+    for kind, points in (("reachable", targets), ("unreachable", far)):
+        for method in METHODS:
+            results = [solver.solve(IKTarget(t), bounds, method=method) for t in points]
+            print(row(f"{kind}, {method}", results, bounds, cold), flush=True)
+
+    # ---- a trajectory, warm ----
     known = solver.forward.solve(problem.with_rod_lengths(problem.rod_lengths + 1e-3 * np.array([1, -1, 0, 1, 0, -1])))
-    cold = solver.solve(IKTarget(known.tip_position))
-    print(f"{args.disks} disks per module; build {solver.build_time:.2f} s; cold IK {1e3 * cold.solve_time:.0f} ms, "
-          f"{cold.iterations} iterations, reached {cold.reached}")
-    previous, ik_times, forward_times, reached = cold, [], [], []
-    for k in range(1, args.points + 1):
-        target = known.tip_position + np.array([1e-3 * k, 0.5e-3 * k, 0.0])
-        previous = solver.solve(IKTarget(target), warm_start=previous)
-        ik_times.append(previous.solve_time)
-        reached.append(previous.reached)
-    result = start
-    for k in range(1, args.points + 1):
-        step = problem.with_rod_lengths(problem.rod_lengths + 1e-4 * k * np.array([1, -1, 0, 1, 0, -1]))
-        result = solver.forward.solve(step, warm_start=result)
-        forward_times.append(result.solve_time)
-    ik, forward = np.median(ik_times), np.median(forward_times)
-    print(f"warm IK along {args.points} targets 1.1 mm apart: median {1e3 * ik:.1f} ms, reached {sum(reached)}/"
-          f"{len(reached)}")
-    print(f"warm forward solves along 0.1 mm rod-length steps (baseline): median {1e3 * forward:.1f} ms")
-    print(f"ratio IK / forward: {ik / forward:.1f} (target <= 3)")
+    print()
+    print("| trajectory, method | points | reached | median [ms] | median / warm forward |")
+    print("|---|---|---|---|---|")
+    forward_times: list[float] = []
+    lines = []
+    for method in METHODS:
+        previous = solver.solve(IKTarget(known.tip_position), bounds, method=method)
+        times, reached, lengths = [], [], []
+        for k in range(1, args.points + 1):
+            target = known.tip_position + np.array([1e-3 * k, 0.5e-3 * k, 0.0])
+            previous = solver.solve(IKTarget(target), bounds, warm_start=previous, method=method)
+            times.append(previous.solve_time)
+            reached.append(previous.reached)
+            lengths.append(previous.rod_lengths)
+        if not forward_times:  # the baseline: warm forward solves along the rod lengths IK found
+            result = solver.forward.solve(problem.with_rod_lengths(lengths[0]))
+            for step in lengths[1:]:
+                result = solver.forward.solve(problem.with_rod_lengths(step), warm_start=result)
+                forward_times.append(result.solve_time)
+        lines.append((method, times, reached))
+    forward = float(np.median(forward_times))
+    for method, times, reached in lines:
+        print(f"| {method} | {len(times)} | {sum(reached)} | {1e3 * np.median(times):.1f} | "
+              f"{np.median(times) / forward:.1f} |")
+    print(f"\nwarm forward solve (baseline): median {1e3 * forward:.1f} ms; targets: reachable 100 % reached, "
+          f"trajectory <= 3 x warm forward, unreachable <= 10 x cold forward")
 
 
 if __name__ == "__main__":

@@ -127,7 +127,6 @@ CASES: list[tuple[str, Callable[[Path], list[str]], str]] = [
     ("ik-target-nan", ik("--target=nan,0,0.2"), "--target"),
     ("ik-target-1e300", ik("--target=1e300,0,0"), "--target"),
     ("ik-target-far", ik("--target=30,0,0"), "--target"),
-    ("ik-force-limit-zero", ik("--target=0,0,0.2", "--force-limit=0"), "--force-limit"),
     ("ik-force-limit-negative", ik("--target=0,0,0.2", "--force-limit=-1"), "--force-limit"),
     ("ik-stroke-zero", ik("--target=0,0,0.2", "--stroke=0"), "--stroke"),
     ("ik-stroke-nan", ik("--target=0,0,0.2", "--stroke=nan"), "--stroke"),

@@ -14,7 +14,9 @@ from scipy.optimize import nnls
 
 from rodbot import (ActuationRods, Discretization, Material, Module, Problem, Robot, RodSection,
                     load_problem)
+from rodbot.cli import main
 from rodbot.results.inverse import IKResult
+from rodbot.results.optimisation import CapacityResult
 from rodbot.tasks.capacity import CapacityCriteria, CapacitySolver
 from rodbot.tasks.inverse import ActuationBounds, IKTarget, InverseSolver
 from tests.factories import PAPER_CONFIGURATIONS, PROBLEMS, configured, paper_problem
@@ -189,3 +191,38 @@ def test_capacity_under_a_deflection_limit_is_the_load_of_that_deflection() -> N
     assert result.capacity == pytest.approx(load, rel=1e-6)
     assert result.capacity_mass == pytest.approx(load / 9.80665, rel=1e-6)
     assert result.deflection == pytest.approx(deflection, rel=1e-6)
+
+
+# ---------------------------------------------------------------------------- command line
+def test_capacity_command_writes_the_capacity_and_its_criterion(tmp_path) -> None:
+    out = tmp_path / "capacity.json"
+    # the file's 1 N tip load stays; the added load is along +x, the stress criterion at 2 GPa
+    code = main(["capacity", str(PROBLEMS / "cantilever.toml"), "--set", "materials.steel.allowable_stress=2e9",
+                 "--direction", "1,0,0", "--criteria", "stress", "--json", str(out)])
+    assert code == 0
+    result = CapacityResult.read_json(out)
+    assert result.success and result.criterion == "stress" and result.rod == "backbone"
+    # at the capacity the clamp's stress is the allowable: M = (1 N + capacity) * z_tip at the clamp
+    diameter = 2e-3
+    second_moment = np.pi * diameter**4 / 64
+    moment = (1.0 + result.capacity) * result.statics.tip_position[2]
+    assert moment * (diameter / 2) / second_moment == pytest.approx(2e9, rel=1e-6)
+    assert main(["capacity", str(PROBLEMS / "cantilever.toml"), "--criteria", "deflection"]) == 2
+
+
+@pytest.mark.slow  # the paper's robot with friction: builds the optimisation NLP, then several solves
+@pytest.mark.parametrize("options", [["--stroke", "0.005", "--force-limit", "30"], ["--force-limit", "0"]])
+def test_quoted_ik_cases_end_unreached_with_every_limit_holding(tmp_path, options) -> None:
+    out = tmp_path / "ik.json"
+    code = main(["ik", str(PROBLEMS / "paper_robot.toml"), "--target=0.5,0,0.1", *options, "--no-stability",
+                 "--json", str(out)])
+    result = IKResult.read_json(out)
+    assert code == 0 and result.success and not result.reached, result.message
+    limit = float(options[options.index("--force-limit") + 1])
+    forces = np.array([rod.base_axial_force for rod in result.statics.actuation_rods])
+    scale = max(limit, 1.0)  # newtons: a zero limit is measured in newtons
+    assert np.all(np.abs(forces) <= limit + 1e-6 * scale)
+    if "--stroke" in options:
+        reference = load_problem(PROBLEMS / "paper_robot.toml").robot.reference_rod_lengths()
+        assert np.all(np.abs(result.rod_lengths - reference) <= 0.005 + 1e-9)
+    assert result.statics.max_residual < 1e-7

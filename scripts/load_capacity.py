@@ -1,0 +1,97 @@
+"""Load capacity of the paper's in-plane shapes S1, S2, C1 and C2 (Table 3) as maps over beta_1, beta_2.
+
+phi = 0; beta_1 and beta_2 over [0, pi/4] on a grid; for every shape and
+configuration the largest hanging tip mass (along gravity, +x) before the
+first criterion fails: the tip deflection from the unloaded pose above
+``--deflection`` (the measure of the paper's Fig. 6), the NiTi strain above
+``--strain`` (every rod), or loss of stability. Prints one table per shape
+(capacity in grams, and the limiting criterion), the medians per shape, the
+time per configuration, and writes a figure of the maps.
+
+    python scripts/load_capacity.py [--disks 4] [--grid 5] [--deflection 0.01] [--strain 0.02]
+                                    [--figure docs/figures/capacity_maps.png]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rodbot import load_problem
+from rodbot.studies import IN_PLANE_SHAPES, configured
+from rodbot.tasks.capacity import CapacityCriteria, CapacitySolver
+from rodbot.tasks.optimise import OptimiserOptions
+
+PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "paper_robot.toml"
+LETTER = {"deflection": "d", "stress": "s", "force": "f", "stability": "b", "none": "-"}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--disks", type=int, default=4)
+    parser.add_argument("--grid", type=int, default=5)
+    parser.add_argument("--deflection", type=float, default=0.01, help="deflection limit [m]")
+    parser.add_argument("--strain", type=float, default=0.02, help="allowable strain of the NiTi rods [-]")
+    parser.add_argument("--no-stability", action="store_true")
+    parser.add_argument("--figure", default=None)
+    args = parser.parse_args()
+    problem = load_problem(PROBLEM, [f"modules[0].disks={args.disks}", f"modules[1].disks={args.disks}",
+                                     "friction.enabled=false", f"materials.niti.allowable_strain={args.strain!r}"])
+    betas = np.linspace(0.0, np.pi / 4, args.grid)
+    start = time.perf_counter()
+    solver = CapacitySolver(configured(problem, (0.0, 0.0, 0.0, 0.0)),
+                            options=OptimiserOptions(check_stability=False))
+    print(f"{args.disks} disks per module; build {time.perf_counter() - start:.1f} s; criteria: deflection "
+          f"<= {1e3 * args.deflection:g} mm, strain <= {args.strain:g}, stability {not args.no_stability}")
+    criteria = CapacityCriteria(deflection=args.deflection, stress=True, stability=not args.no_stability)
+    maps: dict[str, np.ndarray] = {}
+    times = []
+    for name, (offset_1, offset_2) in IN_PLANE_SHAPES.items():
+        capacity = np.full((betas.size, betas.size), np.nan)
+        limits = np.full((betas.size, betas.size), "?", dtype=object)
+        for i, beta_1 in enumerate(betas):
+            for j, beta_2 in enumerate(betas):
+                result = solver.solve(criteria, configured(problem, (beta_1, offset_1, beta_2, offset_2)))
+                times.append(result.optimisation.solve_time)
+                if result.success:
+                    capacity[i, j] = 1e3 * result.capacity_mass
+                    limits[i, j] = LETTER[result.criterion]
+        maps[name] = capacity
+        print(f"\n{name}: hanging tip mass capacity [g] (criterion: d deflection, s strain, b stability); "
+              f"rows beta_1, columns beta_2 = {np.round(np.degrees(betas), 1)} deg")
+        for i in range(betas.size):
+            print("  " + "  ".join(f"{capacity[i, j]:8.1f} {limits[i, j]}" for j in range(betas.size)))
+    print("\n| shape | median capacity [g] | smallest [g] | largest [g] |")
+    print("|---|---|---|---|")
+    for name, capacity in maps.items():
+        print(f"| {name} | {np.nanmedian(capacity):.1f} | {np.nanmin(capacity):.1f} | {np.nanmax(capacity):.1f} |")
+    c_shapes = np.concatenate([maps["C1"].ravel(), maps["C2"].ravel()])
+    s_shapes = np.concatenate([maps["S1"].ravel(), maps["S2"].ravel()])
+    share = float(np.mean(np.nanmedian(c_shapes) > s_shapes))
+    print(f"\nmedian time per configuration: {1e3 * np.median(times):.0f} ms (worst {1e3 * max(times):.0f} ms)")
+    print(f"median capacity C1, C2: {np.nanmedian(c_shapes):.1f} g; S1, S2: {np.nanmedian(s_shapes):.1f} g; "
+          f"S configurations below the C median: {100 * share:.0f} %")
+    if args.figure:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        figure, axes = plt.subplots(1, 4, figsize=(14, 3.4), constrained_layout=True)
+        top = max(np.nanmax(m) for m in maps.values())
+        for axis, (name, capacity) in zip(axes, maps.items()):
+            image = axis.imshow(capacity, origin="lower", vmin=0, vmax=top, cmap="viridis",
+                                extent=[0, 45, 0, 45], aspect="equal")
+            axis.set_title(name)
+            axis.set_xlabel("beta_2 [deg]")
+            axis.set_ylabel("beta_1 [deg]")
+        figure.colorbar(image, ax=axes, label="hanging tip mass capacity [g]")
+        figure.savefig(args.figure, dpi=120)
+        print(f"figure written to {args.figure}")
+
+
+if __name__ == "__main__":
+    main()
