@@ -19,10 +19,11 @@ What makes Ipopt converge here (measured on the paper's robot, docs/optimisation
 - a start on the equilibrium manifold and within the limits: a start outside
   a limit reaches it by a limit homotopy (each limit moved from the start's
   value to its own in steps), so that every solve starts feasible;
-- with such starts, a small initial barrier parameter (``mu_init = 1e-6``,
-  ``warm_start_init_point``): with Ipopt's default 0.1 the first iterations
-  re-centre the iterate away from the feasible start, and a force-limited IK
-  on one module wandered for 200 iterations instead of converging in 33.
+- with such starts, a smaller initial barrier parameter (``mu_init = 1e-3``):
+  with Ipopt's default 0.1 a force-limited IK on one module wandered for 200
+  iterations instead of converging in 17; with 1e-6 the barrier no longer
+  lends curvature to the redundant directions of the rod lengths, and the
+  first step of a redundant IK on the paper's robot went 1e3 (scaled) along them.
 """
 
 from __future__ import annotations
@@ -169,9 +170,10 @@ def optimiser_ipopt_options(options: OptimiserOptions) -> dict:
     """CasADi/Ipopt options of the optimisation solver (exact Hessian; see the module docstring)."""
     ipopt = {"tol": options.tolerance, "constr_viol_tol": options.tolerance, "max_iter": options.max_iterations,
              "print_level": 0, "sb": "yes", "bound_relax_factor": 0.0,
-             # every solve starts on the equilibrium manifold and within its (homotopy) limits:
-             # a small barrier parameter keeps Ipopt near that point instead of re-centring
-             "mu_init": 1e-6, "warm_start_init_point": "yes",
+             # every solve starts on the equilibrium manifold: a smaller initial barrier parameter
+             # than Ipopt's 0.1 keeps it near that point, a much smaller one leaves the redundant
+             # directions of the rod lengths without curvature (docs/optimisation.md)
+             "mu_init": 1e-3,
              "mumps_pivot_order": 0, "mumps_permuting_scaling": 0, "mumps_scaling": 0}
     ipopt.update(options.ipopt or {})
     return {"ipopt": ipopt, "print_time": False, "error_on_fail": False}
