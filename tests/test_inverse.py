@@ -46,7 +46,9 @@ def test_round_trip_to_a_full_pose(module_ik: InverseSolver) -> None:
 
 def test_unreachable_target_gives_the_closest_pose_without_exception(module_ik: InverseSolver) -> None:
     target = np.array([0.3, 0.0, 0.05])  # far outside what 240 mm bent by at most pi/2 can reach
-    result = module_ik.solve(IKTarget(target))
+    # the reduced space's closest pose (the NLP's, which may prestress the module closer, is
+    # checked in test_optimisation.py)
+    result = module_ik.solve(IKTarget(target), method="reduced_space")
     assert not result.reached
     assert result.success, result.message
     assert result.position_error == pytest.approx(np.linalg.norm(result.statics.tip_position - target))

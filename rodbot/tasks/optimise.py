@@ -319,12 +319,7 @@ class StaticsOptimiser:
             if not start.success:
                 return self.failed_result(problem, start, clock, "the forward solve at the start failed: "
                                           + start.message)
-            parts = [start.solution]
-            if opt.promotes_rod_lengths:
-                parts.append((start.rod_lengths - problem.robot.reference_rod_lengths()) / LENGTH_SCALE)
-            if opt.promotes_load:
-                parts.append(np.array([load / nlp.scales.force]))
-            w0 = np.concatenate(parts)
+            w0 = self.start_vector(start, problem, load)
             lam_g0, lam_x0 = np.zeros(rows), np.zeros(opt.size)
         w0 = np.clip(w0, lbx, ubx)
         first = self._relaxed(params, relaxations[0]) if relaxations else params
@@ -368,16 +363,20 @@ class StaticsOptimiser:
         return self._result(problem, params, w, lam_g, lam_x, (lbx, ubx, lbg, ubg), stats, clock, label,
                             "; ".join(notes))
 
-    def violated(self, problem: Problem, limits: Limits, start: StaticsResult) -> list[LimitRow]:
-        """The limit rows a solved equilibrium `start` of `problem` (load scale 0) violates."""
-        params = self.parameters(problem, Objective(), reference_tip=limits.reference_tip)
-        _, _, lbg, ubg = self._bounds(problem, limits)
+    def start_vector(self, start: StaticsResult, problem: Problem, load: float) -> np.ndarray:
+        """The optimisation's unknowns at a solved equilibrium `start` of `problem` with load scale `load` [N]."""
         parts = [start.solution]
         if self.opt.promotes_rod_lengths:
             parts.append((start.rod_lengths - problem.robot.reference_rod_lengths()) / LENGTH_SCALE)
         if self.opt.promotes_load:
-            parts.append(np.zeros(1))
-        g = np.asarray(self._jacobian(np.concatenate(parts), params)[0]).ravel()
+            parts.append(np.array([load / self.nlp.scales.force]))
+        return np.concatenate(parts)
+
+    def violated(self, problem: Problem, limits: Limits, start: StaticsResult) -> list[LimitRow]:
+        """The limit rows a solved equilibrium `start` of `problem` (load scale 0) violates."""
+        params = self.parameters(problem, Objective(), reference_tip=limits.reference_tip)
+        _, _, lbg, ubg = self._bounds(problem, limits)
+        g = np.asarray(self._jacobian(self.start_vector(start, problem, 0.0), params)[0]).ravel()
         tolerance = self.options.limit_tolerance
         return [row for row in self.opt.rows if row.kind != "stroke"
                 and (g[row.row] > ubg[row.row] + tolerance or g[row.row] < lbg[row.row] - tolerance)]
