@@ -55,7 +55,7 @@ def main() -> None:
         for i, beta_1 in enumerate(betas):
             for j, beta_2 in enumerate(betas):
                 result = solver.solve(criteria, configured(problem, (beta_1, offset_1, beta_2, offset_2)))
-                times.append(result.optimisation.solve_time)
+                times.append(result.solve_time)
                 if result.success:
                     capacity[i, j] = 1e3 * result.capacity_mass
                     limits[i, j] = LETTER[result.criterion]

@@ -166,6 +166,8 @@ class CapacityResult(JsonResult):
         ... and along the rod [m] (NaN where it does not apply).
     deflection : float
         Tip deflection from the unloaded pose at the capacity [m].
+    solve_time : float
+        Wall time of the whole search, unloaded solve, load homotopy and stability checks included [s].
     optimisation : OptimisationResult
         The optimisation at the capacity, with the equilibrium and its stability.
     """
@@ -180,6 +182,7 @@ class CapacityResult(JsonResult):
     rod: str
     arc_length: float
     deflection: float
+    solve_time: float
     optimisation: OptimisationResult
 
     @property
@@ -194,7 +197,7 @@ class CapacityResult(JsonResult):
         mass = f" = {1e3 * self.capacity_mass:.1f} g hanging" if np.isfinite(self.capacity_mass) else ""
         lines = [f"capacity: {self.capacity:.6g} N along [{', '.join(f'{v:+.3f}' for v in self.direction)}] on disk "
                  f"{self.disk}{mass}; limited by {self.criterion}{where}",
-                 f"tip deflection at the capacity: {1e3 * self.deflection:.3f} mm",
+                 f"tip deflection at the capacity: {1e3 * self.deflection:.3f} mm; search {self.solve_time:.2f} s",
                  self.optimisation.summary()]
         if not self.success:
             lines.append(f"NOT converged: {self.message}")

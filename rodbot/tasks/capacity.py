@@ -206,4 +206,4 @@ class CapacitySolver:
                       if outcome.statics.success else float("nan"))
         return CapacityResult(bool(outcome.success), message, float(capacity),
                               capacity / gravity if gravity > 0 else float("nan"), self.disk, self.direction.copy(),
-                              criterion, rod, float(arc), deflection, outcome)
+                              criterion, rod, float(arc), deflection, time.perf_counter() - clock, outcome)
