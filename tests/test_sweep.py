@@ -1,0 +1,148 @@
+"""Sweeps: grid specs, rows against direct solves, resuming a killed sweep, backends, failed cases."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rodbot import ForwardSolver, ProblemError, SolverOptions, load_problem
+from rodbot.results.sweep import SweepResult
+from rodbot.tasks.methods import Collocation
+from rodbot.tasks.sweep import GridAxis, Sweep, SweepOptions, SweepProgress, run_sweep
+from rodbot.tasks.sweep_store import read_sweep
+from tests.factories import PROBLEMS
+
+SMALL = ("modules[0].disks=4", "discretization.elements_per_length=4")  # 785 variables, built in about 1 s
+MODULE = PROBLEMS / "single_module.toml"
+BEND = ["actuation.configuration[0][0]=0.2:0.6:3", "actuation.configuration[0][1]=0,pi/2"]
+SERIAL = SweepOptions(workers=1, chunk_size=2)
+
+
+def small_sweep(specs: list[str] = BEND) -> Sweep:
+    return Sweep.grid(MODULE, specs, SMALL)
+
+
+def assert_same_rows(a: SweepResult, b: SweepResult, atol: float = 0.0) -> None:
+    """Case by case: the same inputs, statuses, poses and forces."""
+    assert [(r.case, r.stage, r.inputs, r.status) for r in a.rows] == [(r.case, r.stage, r.inputs, r.status)
+                                                                        for r in b.rows]
+    for x, y in zip(a.rows, b.rows):
+        np.testing.assert_allclose(x.tip_position, y.tip_position, atol=atol, rtol=0)
+        np.testing.assert_allclose(x.tip_rotation, y.tip_rotation, atol=atol, rtol=0)
+        np.testing.assert_allclose(x.base_forces, y.base_forces, atol=1e3 * atol, rtol=0)
+
+
+def test_grid_specs() -> None:
+    assert GridAxis.parse("loads[0].mass=0:0.2:3").values == ("0.0", "0.1", "0.2")
+    assert GridAxis.parse("a.b=0:pi:2").values == ("0.0", repr(np.pi))
+    assert GridAxis.parse("a.b=1,2.5,pi/2").values == ("1.0", "2.5", repr(np.pi / 2))
+    assert GridAxis.parse("a.n=3,4").values == ("3", "4")
+    assert GridAxis.parse("a.c=[[0.1, 0]],[[0.2, 1]]").values == ("[[0.1, 0]]", "[[0.2, 1]]")
+    assert len(small_sweep().cases) == 6
+    for bad in ("loads[0].mass", "=1,2", "a=0:1", "a=0:1:x", "a=0:1:0", "a=0:sin(1):3", "a=1,,2", "status=1,2"):
+        with pytest.raises(ProblemError):
+            GridAxis.parse(bad)
+
+
+def test_a_bad_case_is_refused_before_any_build() -> None:
+    with pytest.raises(ProblemError, match="case 1"):
+        Sweep.grid(MODULE, ["modules[0].disks=4,0"], SMALL).problems()
+    with pytest.raises(ProblemError, match="no_such_field"):
+        run_sweep(Sweep.grid(MODULE, ["no_such_field=1,2"], SMALL), options=SERIAL)
+
+
+def test_rows_are_the_direct_solves_of_their_cases() -> None:
+    # two models (3 and 4 disks) and two bends: each row against its own solver, built for the case alone
+    sweep = Sweep.grid(MODULE, ["modules[0].disks=3,4", "actuation.configuration[0][0]=0.3,0.5"],
+                       ("discretization.elements_per_length=4",))
+    result = run_sweep(sweep, options=SERIAL)
+    assert result.complete and len(result.rows) == 4 and not result.failures
+    for row in result.rows:
+        problem = load_problem(MODULE, sweep.assignments(row.case))
+        direct = ForwardSolver(problem, SolverOptions(verify=False)).solve()
+        np.testing.assert_allclose(row.tip_position, direct.tip_position, atol=1e-9)
+        np.testing.assert_allclose(row.base_forces, [r.base_axial_force for r in direct.actuation_rods], atol=1e-6)
+
+
+def test_a_killed_sweep_resumes_without_solving_a_case_twice(tmp_path: Path) -> None:
+    sweep = small_sweep()
+    whole = run_sweep(sweep, tmp_path / "whole.parquet", SERIAL)
+    out = tmp_path / "killed.parquet"
+    first: list[int] = []
+
+    def kill_after_two_chunks(progress: SweepProgress) -> None:
+        first.extend(progress.cases)
+        if len(first) >= 4:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(sweep, out, SERIAL, progress=kill_after_two_chunks)
+    assert not out.exists()
+    saved = read_sweep(out)  # the parts written before the kill
+    assert not saved.complete and sorted(r.case for r in saved.rows) == sorted(first) == [0, 1, 2, 3]
+    second: list[SweepProgress] = []
+    resumed = run_sweep(sweep, out, SERIAL, progress=second.append)
+    again = [case for p in second for case in p.cases]
+    assert second[0].resumed == 4 and sorted(again) == [4, 5]  # only the missing cases were solved
+    assert out.is_file() and not (tmp_path / "killed.parquet.parts").exists()
+    assert_same_rows(resumed, whole)
+    assert_same_rows(read_sweep(out), whole)
+    # a finished table is read, not solved again
+    third: list[SweepProgress] = []
+    run_sweep(sweep, out, SERIAL, progress=third.append)
+    assert [p.cases for p in third] == [()] and third[0].resumed == 6
+
+
+def test_an_output_of_another_sweep_is_refused(tmp_path: Path) -> None:
+    out = tmp_path / "s.parquet"
+    run_sweep(small_sweep(["actuation.configuration[0][0]=0.2,0.3"]), out, SERIAL)
+    with pytest.raises(ProblemError, match="another sweep"):
+        run_sweep(small_sweep(["actuation.configuration[0][0]=0.2,0.4"]), out, SERIAL)
+
+
+def test_a_failed_case_is_a_row_with_its_status(tmp_path: Path) -> None:
+    # one Ipopt iteration, no continuation: the bent cases cannot converge, the straight one can
+    stubborn = Collocation(SolverOptions(max_iterations=1, continuation=False, verify=False))
+    sweep = small_sweep(["actuation.configuration[0][0]=0,0.6"])
+    result = run_sweep(sweep, tmp_path / "f.parquet", SweepOptions(workers=1, method=stubborn))
+    table = read_sweep(tmp_path / "f.parquet")
+    assert [r.case for r in table.rows] == [0, 1]
+    failed = table.rows[1]
+    assert not failed.success and failed.status == "iteration_limit" and "Maximum_Iterations" in failed.message
+    assert table.rows[0].success and [r.status for r in result.rows] == [r.status for r in table.rows]
+    assert len(result.failures) == 1
+
+
+def test_stages_hang_a_load_from_each_case() -> None:
+    sweep = Sweep.grid(MODULE, ["actuation.configuration[0][0]=0.3,0.5"],
+                       (*SMALL, 'loads=[{disk="tip", force=[0.0, 0.0, 0.0]}]'),
+                       stages=((), ("loads[0].force=[0.2, 0.0, 0.0]",)))
+    result = run_sweep(sweep, options=SERIAL)
+    assert [(r.case, r.stage) for r in result.rows] == [(0, 0), (0, 1), (1, 0), (1, 1)]
+    loaded = load_problem(MODULE, sweep.assignments(1, 1))
+    direct = ForwardSolver(loaded, SolverOptions(verify=False)).solve()  # frictionless: no history
+    np.testing.assert_allclose(result.rows[3].tip_position, direct.tip_position, atol=1e-9)
+    assert result.rows[3].tip_position[0] > result.rows[2].tip_position[0]  # pushed along +x
+
+
+def test_json_and_csv_of_a_sweep_read_back(tmp_path: Path) -> None:
+    result = run_sweep(small_sweep(["actuation.configuration[0][0]=0.2,0.3"]), options=SERIAL)
+    result.write_json(tmp_path / "s.json")
+    assert_same_rows(SweepResult.read_json(tmp_path / "s.json"), result)
+    result.write_csv(tmp_path / "s.csv")
+    header, *lines = (tmp_path / "s.csv").read_text().splitlines()
+    assert header.split(",")[:3] == ["case", "stage", "actuation.configuration[0][0]"] and len(lines) == 2
+
+
+def test_local_processes_and_a_dask_cluster_agree_case_by_case(tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    sweep = small_sweep()
+    local = run_sweep(sweep, tmp_path / "local.parquet", SweepOptions(workers=2, chunk_size=2))
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        dask = run_sweep(sweep, tmp_path / "dask.parquet", SweepOptions(cluster=cluster, chunk_size=2))
+    assert local.complete and dask.complete and not local.failures
+    assert_same_rows(local, dask)
+    assert_same_rows(read_sweep(tmp_path / "dask.parquet"), local)
