@@ -1,4 +1,4 @@
-"""The ``rodbot`` command line: ``rodbot solve``, ``rodbot ik`` and ``rodbot path`` on a problem file.
+"""The ``rodbot`` command line: ``solve``, ``ik``, ``path``, ``sweep``, ``study``, ``check`` and ``problems``.
 
 Exit codes: 0 converged, 1 not converged (the summary says why), 2 invalid
 input (``rodbot: invalid problem: <field>: <reason>`` on stderr), 130
@@ -21,6 +21,8 @@ if TYPE_CHECKING:
     from rodbot.description.problem import Problem
     from rodbot.formulation.statics_nlp import BuildProgress
     from rodbot.results.serialisation import JsonResult
+    from rodbot.results.sweep import SweepResult
+    from rodbot.tasks.sweep import Sweep, SweepOptions
 
 
 # ---------------------------------------------------------------------------- argument checks
@@ -106,7 +108,7 @@ def _solve(args: argparse.Namespace) -> int:
         from rodbot.plotting import plot_result
 
         radius = max(m.disk_radius for m in problem.robot.modules)
-        plot_result(result, args.plot, disk_radius=radius)
+        plot_result(result, args.plot, disk_radius=radius, problem=problem)
         print(f"figure written to {args.plot}")
     return 0 if result.success else 1
 
@@ -180,9 +182,12 @@ def _path(args: argparse.Namespace) -> int:
     from rodbot.tasks.forward import ForwardSolver, SolverOptions
     from rodbot.tasks.path import solve_path, waypoint_problems
 
-    solver = ForwardSolver(problem, SolverOptions(verify=False), progress)
+    from rodbot.progress import ProgressBar
+
+    solver = ForwardSolver(problem, SolverOptions(verify=False, print_level=5 if args.verbose else 0), progress)
     steps = [problem] + waypoint_problems(problem, waypoints.length_changes, args.substeps, waypoints.tip_forces)
-    result = solve_path(solver, steps)
+    with ProgressBar(len(steps), "path", unit="step", quiet=args.quiet) as bar:
+        result = solve_path(solver, steps, progress=lambda done, total: bar.advance(done, 0))
     friction = "off" if problem.friction is None else f"coefficient {problem.friction.coefficient:g}"
     print(f"problem: {problem.name}, path of {len(steps)} steps (friction {friction})")
     print(result.table())
@@ -191,14 +196,198 @@ def _path(args: argparse.Namespace) -> int:
     if args.plot and result.steps:
         from rodbot.plotting import plot_path
 
-        plot_path(result, args.plot)
+        import numpy as np
+
+        # against the rod that moves most (the actuation); against the step if only loads change
+        lengths = np.array([step.rod_lengths for step in result.steps]).reshape(len(result.steps), -1)
+        ranges = np.ptp(lengths, axis=0) if lengths.size else np.zeros(1)
+        moved = int(np.argmax(ranges))
+        actuated = bool(ranges[moved] > 0)
+        label = "frictionless" if problem.friction is None else f"friction coefficient {problem.friction.coefficient:g}"
+        plot_path({label: result}, args.plot,
+                  abscissa=1e3 * (lengths[:, moved] - lengths[0, moved]) if actuated else None,
+                  xlabel=f"{names[moved]} length change from the start [mm]" if actuated else "step",
+                  title=f"{problem.name}: tip along the path of {len(result.steps)} steps")
         print(f"figure written to {args.plot}")
     return 0 if result.success else 1
 
 
+def _sweep_options(args: argparse.Namespace) -> "SweepOptions":
+    """The sweep options of --workers, --scheduler, --chunk-size and --json-dir."""
+    from rodbot.tasks.sweep import CHUNK_SIZE, SweepOptions
+
+    if args.workers is not None and args.workers < 1:
+        raise ProblemError("--workers", f"must be at least 1, got {args.workers}")
+    chunk_size = getattr(args, "chunk_size", None) or CHUNK_SIZE
+    if chunk_size < 1:
+        raise ProblemError("--chunk-size", f"must be at least 1, got {chunk_size}")
+    cluster = None
+    if args.scheduler:
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            raise ProblemError("--scheduler", "needs Dask: pip install 'rodbot[cluster]'") from None
+        cluster = args.scheduler
+    json_dir = getattr(args, "json_dir", None)
+    return SweepOptions(workers=args.workers, cluster=cluster, chunk_size=chunk_size, json_dir=json_dir)
+
+
+def _run_sweep(sweep: "Sweep", out: str, options: "SweepOptions", args: argparse.Namespace,
+               label: str) -> "SweepResult":
+    """Run `sweep` into `out` with a progress bar; on Ctrl-C say how to resume."""
+    from rodbot.progress import ProgressBar
+    from rodbot.tasks.sweep import default_workers, group_by_model, run_sweep
+
+    problems = sweep.problems()
+    models = group_by_model(problems)
+    for cases in models:
+        _check_size(problems[cases[0]][0], args.allow_large)
+    where = f"Dask at {args.scheduler}" if options.cluster else \
+        f"{options.workers or default_workers()} local process(es)"
+    print(f"{label}: {len(sweep.cases)} cases x {len(sweep.stages)} stage(s) over {', '.join(sweep.keys)}; "
+          f"{len(models)} model(s); {where}; table {out}", flush=True)
+    try:
+        with ProgressBar(len(sweep.cases), label, quiet=args.quiet, verbose=args.verbose) as bar:
+            return run_sweep(sweep, out, options, progress=bar.sweep)
+    except KeyboardInterrupt:
+        print(f"rodbot: interrupted; the finished cases are kept in {out}.parts: run the same command again "
+              f"to resume", file=sys.stderr)
+        raise
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from rodbot.description.files import check_output
+    from rodbot.tasks.sweep import Sweep
+
+    if bool(args.grid) == bool(args.cases):
+        raise ProblemError("--grid", "give --grid KEY=VALUES (one or more, multiplied) or --cases CASES.csv")
+    sweep = (Sweep.grid(args.problem, args.grid, args.set or []) if args.grid
+             else Sweep.from_csv(args.problem, args.cases, args.set or []))
+    out = args.out or f"{Path(args.problem).stem}_sweep.parquet"
+    check_output(out, "--out")
+    check_output(args.json, "--json")
+    check_output(args.csv, "--csv")
+    options = _sweep_options(args)
+    result = _run_sweep(sweep, out, options, args, "sweep")
+    print(result.summary())
+    for row in result.failures[:20]:
+        print(f"failed: case {row.case} stage {row.stage} [{', '.join(row.inputs)}]: {row.status.value}: "
+              f"{row.message[:200]}")
+    print(f"table written to {out}")
+    _write(result, args)
+    return 0 if not result.failures else 1
+
+
+def _study(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import numpy as np
+
+    from rodbot import plotting
+    from rodbot.results.result import StaticsResult
+    from rodbot.studies import PAPER_CONFIGURATIONS, PAPER_PROBLEM, in_plane_deflection, report, study
+
+    chosen = study(args.name, args.problem or PAPER_PROBLEM, args.grid, args.frictionless)
+    folder = Path(args.out)
+    if not folder.is_dir():
+        from rodbot.description.files import check_output
+
+        check_output(folder / "x", "--out")  # its parent must be writable
+        folder.mkdir()
+    suffix = "_frictionless" if args.frictionless else ""
+    stem = folder / f"{chosen.name}{suffix}"
+    options = _sweep_options(args)
+    if chosen.name == "configurations":  # the figure draws every backbone: keep the full results
+        from dataclasses import replace
+
+        options = replace(options, json_dir=str(folder / f"{chosen.name}{suffix}_json"))
+    result = _run_sweep(chosen.sweep, f"{stem}.parquet", options, args, f"study {chosen.name}")
+    print(report(chosen, result))
+    result.write_csv(f"{stem}.csv")
+    friction = "frictionless" if args.frictionless else "the file's friction"
+    figure = f"{stem}.png"
+    if chosen.name == "workspace":
+        tips = np.column_stack([r.tip_position for r in result.rows if r.success] or [np.zeros((3, 0))])
+        plotting.plot_workspace(tips, figure, f"Workspace: {tips.shape[1]} tip positions, no gravity or load "
+                                f"({friction})")
+    elif chosen.name == "shapes":
+        plotting.plot_deflection_maps(in_plane_deflection(result, chosen.grid), np.pi / 4, figure,
+                                      f"Tip deflection under 100 g, in-plane shapes ({friction})")
+    else:
+        series: dict[str, list[tuple[str, StaticsResult]]] = {name: [] for name in PAPER_CONFIGURATIONS}
+        for label, row in zip(chosen.labels, result.stage(1)):
+            if row.json_path and Path(row.json_path).is_file():
+                name, mass = label.split(" ", 1)
+                series[name].append((mass, StaticsResult.read_json(row.json_path)))
+        plotting.plot_backbones(series, figure, f"Conf1-Conf6 under the paper's loads ({friction})")
+    print(f"table written to {stem}.parquet and {stem}.csv; figure written to {figure}")
+    return 0 if not result.failures else 1
+
+
+def _check(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from rodbot.description.problem_file import load_problem
+    from rodbot.formulation.size import LARGE_NLP, checked_variable_count
+
+    problem = load_problem(args.problem, args.set or [])
+    robot = problem.robot
+    print(f"problem: {problem.name} ({args.problem}): valid")
+    print(f"robot: {len(robot.modules)} module(s), {robot.disk_count - 1} disks, {robot.rod_count} actuation "
+          f"rods, length {1e3 * robot.length:.1f} mm, backbone {'yes' if robot.backbone else 'no'}")
+    for w, module in enumerate(robot.modules):
+        rods = module.rods
+        line = (f"  module {w + 1}: length {1e3 * module.length:.1f} mm, {module.disks} disks of radius "
+                f"{1e3 * module.disk_radius:.1f} mm, {rods.count} rods")
+        if rods.count and args.verbose:
+            radius = np.hypot(*rods.holes_base)
+            line += f" at pitch radius {1e3 * radius.mean():.2f} mm, base twist {rods.base_twist}"
+        print(line)
+    friction = "off" if problem.friction is None else f"coefficient {problem.friction.coefficient:g}"
+    loads = ", ".join(f"disk {load.disk}: {np.round(load.force, 4)} N" for load in problem.loads) or "none"
+    print(f"gravity: {problem.gravity} m/s^2; loads: {loads}; friction: {friction}")
+    d = problem.discretization
+    count = checked_variable_count(problem, allow_large=True)
+    print(f"model: {problem.strain_model}, degree {d.degree}, {d.elements_per_length} elements per length; "
+          f"NLP: {count} variables and equations" + (f" (above the limit of {LARGE_NLP}: solving needs "
+                                                      f"--allow-large)" if count > LARGE_NLP else ""))
+    if args.verbose:
+        print("rod lengths [mm]: " + "  ".join(f"{n}={1e3 * v:.4f}"
+                                               for n, v in zip(robot.rod_names(), problem.rod_lengths)))
+    return 0
+
+
+def _problems(args: argparse.Namespace) -> int:
+    from rodbot.description.problem_file import load_problem
+    from rodbot.studies import PAPER_PROBLEM
+
+    folder = PAPER_PROBLEM.parent
+    files = sorted(folder.glob("*.toml")) if folder.is_dir() else []
+    if not files:
+        print(f"no bundled problems found (looked in {folder})")
+        return 1
+    print(f"bundled problems in {folder}:")
+    for path in files:
+        problem = load_problem(path)
+        description = ""
+        for line in path.read_text().splitlines():
+            if line.startswith("description"):
+                description = line.partition("=")[2].strip().strip('"')
+        print(f"  {path.name:22} {problem.robot.disk_count - 1:3d} disks, {problem.robot.rod_count:2d} rods  "
+              f"{description}")
+        if args.verbose:
+            print(f"  {'':22} rodbot solve {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``rodbot`` command."""
+    from rodbot import __version__
+
     parser = argparse.ArgumentParser(prog="rodbot", description="Statics of rod-driven continuum robots")
+    parser.add_argument("--version", action="version", version=f"rodbot {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
     solve = commands.add_parser("solve", help="forward statics of a problem file")
     solve.add_argument("problem", help="TOML problem file (docs/problem-format.md)")
@@ -238,8 +427,59 @@ def build_parser() -> argparse.ArgumentParser:
     path.add_argument("--plot", metavar="OUT.png", help="write a figure of the tip along the path")
     path.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a problem field")
     path.add_argument("--allow-large", action="store_true", help="build NLPs above the size limit")
+    path.add_argument("--quiet", action="store_true", help="no progress bar")
+    path.add_argument("--verbose", action="store_true", help="show Ipopt's iteration log")
     path.set_defaults(run=_path)
+    _add_sweep_commands(commands)
+    for command in commands.choices.values():  # every command can say more
+        if not any("--verbose" in action.option_strings for action in command._actions):
+            command.add_argument("--verbose", action="store_true", help="say more about what is done")
     return parser
+
+
+def _add_sweep_commands(commands: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
+    """The commands of many solves (sweep, study) and of the problem files (check, problems)."""
+    from rodbot.studies import STUDIES
+
+    def running(command: argparse.ArgumentParser) -> None:
+        command.add_argument("--workers", type=int, metavar="N", help="local processes (default: every core)")
+        command.add_argument("--scheduler", metavar="ADDRESS",
+                             help="a Dask scheduler (tcp://host:8786) instead of local processes")
+        command.add_argument("--quiet", action="store_true", help="no progress bar")
+        command.add_argument("--verbose", action="store_true", help="one line per finished case")
+        command.add_argument("--allow-large", action="store_true", help="build NLPs above the size limit")
+
+    sweep = commands.add_parser("sweep", help="solve a grid or a list of cases over problem fields, on all cores")
+    sweep.add_argument("problem", help="TOML problem file")
+    sweep.add_argument("--grid", action="append", metavar="KEY=VALUES",
+                       help="a swept field: KEY=START:STOP:COUNT or KEY=V1,V2,... (TOML values; pi allowed in "
+                            "numbers); several --grid make every combination, the last varying fastest")
+    sweep.add_argument("--cases", metavar="CASES.csv", help="a list of cases: a header of fields, a row per case")
+    sweep.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a field in every case")
+    sweep.add_argument("--out", metavar="OUT.parquet",
+                       help="the table (default PROBLEM_sweep.parquet); rows are kept as they finish, and the "
+                            "same command resumes a killed sweep")
+    sweep.add_argument("--json", metavar="OUT.json", help="write the table as JSON (a SweepResult)")
+    sweep.add_argument("--csv", metavar="OUT.csv", help="write the table as CSV")
+    sweep.add_argument("--json-dir", metavar="DIR", help="write every case's full result as JSON in DIR")
+    sweep.add_argument("--chunk-size", type=int, metavar="N",
+                       help="neighbouring cases solved in a row on one worker, warm-started (default 8)")
+    running(sweep)
+    sweep.set_defaults(run=_sweep)
+    study = commands.add_parser("study", help="the paper's studies through the sweep engine: tables and figures")
+    study.add_argument("name", choices=STUDIES)
+    study.add_argument("--problem", default=None, help="a two-module problem file (default: the paper's robot)")
+    study.add_argument("--grid", type=int, metavar="N", help="grid points per angle (workspace 4, shapes 5)")
+    study.add_argument("--frictionless", action="store_true", help="turn the file's friction off")
+    study.add_argument("--out", default="studies", metavar="DIR", help="folder of the tables and figures")
+    running(study)
+    study.set_defaults(run=_study)
+    check = commands.add_parser("check", help="validate a problem file without solving; print a summary")
+    check.add_argument("problem", help="TOML problem file")
+    check.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a problem field")
+    check.set_defaults(run=_check)
+    problems = commands.add_parser("problems", help="list the bundled problem files")
+    problems.set_defaults(run=_problems)
 
 
 def main(argv: list[str] | None = None) -> int:

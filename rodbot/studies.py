@@ -1,25 +1,31 @@
-"""The paper's studies on its two-module robot: workspace, in-plane shapes, configurations under loads.
+"""The paper's studies on its two-module robot, as sweeps: workspace, in-plane shapes, configurations under loads.
 
-Each study sweeps actuation or loads on one built solver, warm-starting every
-solve from the previous one. Configurations are quadruples
-``[beta_1, phi_1, beta_2, phi_2]`` (the paper's printed order, MODEL_NOTES.md).
+Each study is a :class:`~rodbot.tasks.sweep.Sweep` of the paper's problem file
+(``rodbot study NAME`` runs it on all cores, resumably). Configurations are
+quadruples ``[beta_1, phi_1, beta_2, phi_2]`` (the paper's printed order,
+docs/model-notes.md).
 
 With friction the order of events matters, and the studies follow the
-experiments': a configuration is reached from the straight robot unloaded,
-then the weight is hung on it (a second step of a quasi-static path whose
-slip reference is the unloaded state).
+experiments': a configuration is reached from the straight robot unloaded
+(stage 0 of a case), then the weight is hung on it (stage 1, a quasi-static
+step whose slip reference is the unloaded state).
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Literal, get_args
 
 import numpy as np
 
+from rodbot.description.errors import ProblemError
 from rodbot.description.problem import STANDARD_GRAVITY, DiskLoad, Problem
 from rodbot.model.constant_curvature import configuration_to_rod_lengths
-from rodbot.results.result import StaticsResult
-from rodbot.tasks.forward import ForwardSolver
+from rodbot.results.sweep import SweepResult
+from rodbot.tasks.sweep import Sweep
+
+PAPER_PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "paper_robot.toml"
 
 PAPER_CONFIGURATIONS = {
     "Conf1": (np.pi / 6, np.pi, np.pi / 6, np.pi),
@@ -36,6 +42,15 @@ PAPER_LOADS = {"Conf1": (0.0, 0.1, 0.2), "Conf2": (0.0, 0.1, 0.2), "Conf3": (0.0
 # Table 3: bending-plane angles of the two modules relative to the plane angle phi
 IN_PLANE_SHAPES = {"S1": (0.0, np.pi), "S2": (np.pi, 0.0), "C1": (0.0, 0.0), "C2": (np.pi, np.pi)}
 
+StudyName = Literal["workspace", "shapes", "configurations", "capacity"]
+STUDIES: tuple[StudyName, ...] = get_args(StudyName)
+# grid points per angle of each study by default (the grids of docs/studies.md)
+DEFAULT_GRID = {"workspace": 4, "shapes": 5}
+# the tip weight of the in-plane shapes study [kg]
+SHAPES_TIP_MASS = 0.1
+# the studies' tip weight hangs along +x, with the paper's gravity
+_TIP_WEIGHT = 'loads=[{disk="tip", mass=0.0, direction=[1.0, 0.0, 0.0]}]'
+
 
 def configured(problem: Problem, quadruple: tuple[float, ...], tip_mass: float = 0.0,
                load_direction: tuple[float, float, float] = (1.0, 0.0, 0.0)) -> Problem:
@@ -46,66 +61,121 @@ def configured(problem: Problem, quadruple: tuple[float, ...], tip_mass: float =
     return replace(problem, rod_lengths=configuration_to_rod_lengths(problem.robot, configuration), loads=(load,))
 
 
-def _solve(solver: ForwardSolver, problem: Problem, previous: StaticsResult | None,
-           history: StaticsResult | None = None) -> StaticsResult:
-    """Solve warm from `previous` if it converged, cold if that fails; friction slips from `history`."""
-    warm = previous if previous is not None and previous.success else None
-    result = solver.solve(problem, warm_start=warm, history=history)
-    return result if result.success or warm is None else solver.solve(problem, history=history)
+def configuration_text(quadruple: tuple[float, ...]) -> str:
+    """``actuation.configuration`` of a quadruple, as TOML text at full precision."""
+    b1, p1, b2, p2 = (repr(float(v)) for v in quadruple)
+    return f"[[{b1}, {p1}], [{b2}, {p2}]]"
 
 
-def _hang(solver: ForwardSolver, unloaded: StaticsResult, problem: Problem) -> StaticsResult:
-    """The configured robot `unloaded` with the load of `problem` hung on it."""
-    if not unloaded.success:
-        return unloaded
-    return _solve(solver, problem, unloaded, history=unloaded)
+@dataclass(frozen=True)
+class Study:
+    """A study: its sweep and how to read its rows.
 
-
-def in_plane_deflection(solver: ForwardSolver, betas: np.ndarray, tip_mass: float = 0.1,
-                        plane: float = 0.0) -> dict[str, np.ndarray]:
-    """Tip deflection along x under a tip weight, per in-plane shape (the paper's Fig. 6).
-
-    Returns, for S1, S2, C1 and C2, the x displacement of the tip [m] caused by
-    `tip_mass` along +x, over the grid ``beta_1, beta_2 in betas`` (shape
-    (len(betas), len(betas)); NaN where a solve failed).
+    Attributes
+    ----------
+    name : str
+    sweep : Sweep
+    grid : int
+        Grid points per angle (0 for a study without a grid).
+    labels : tuple of str
+        What each case is (``"C1 beta_1=0.39 beta_2=0"``, ``"Conf5 -150 g"``).
     """
-    out = {}
-    for name, (offset_1, offset_2) in IN_PLANE_SHAPES.items():
-        deflection = np.full((betas.size, betas.size), np.nan)
-        previous = None
-        for i, beta_1 in enumerate(betas):
-            for j, beta_2 in enumerate(betas):
-                quadruple = (beta_1, plane + offset_1, beta_2, plane + offset_2)
-                unloaded = _solve(solver, configured(solver.problem, quadruple), previous)
-                loaded = _hang(solver, unloaded, configured(solver.problem, quadruple, tip_mass))
-                if unloaded.success and loaded.success:
-                    deflection[i, j] = loaded.tip_position[0] - unloaded.tip_position[0]
-                previous = unloaded
-        out[name] = deflection
-    return out
+
+    name: StudyName
+    sweep: Sweep
+    grid: int
+    labels: tuple[str, ...]
 
 
-def workspace(solver: ForwardSolver, betas: np.ndarray, phis: np.ndarray) -> np.ndarray:
-    """Tip positions over configurations (the paper's Fig. 4), shape (3, n) [m]; failed solves left out."""
-    tips = []
-    previous = None
-    for beta_1 in betas:
-        for phi_1 in phis:
-            for beta_2 in betas:
-                for phi_2 in phis:
-                    result = _solve(solver, configured(solver.problem, (beta_1, phi_1, beta_2, phi_2)), previous)
-                    if result.success:
-                        tips.append(result.tip_position)
-                        previous = result
-    return np.array(tips).T
+def study(name: str, problem: str | Path = PAPER_PROBLEM, grid: int | None = None,
+          frictionless: bool = False) -> Study:
+    """The study `name` of `problem` (the paper's robot file by default).
+
+    Parameters
+    ----------
+    name : {"workspace", "shapes", "configurations", "capacity"}
+    problem : str or Path
+        A two-module problem file.
+    grid : int, optional
+        Grid points per angle (workspace: beta over [0, pi/2] and twice as many
+        phi over the circle; shapes: beta_1 and beta_2 over [0, pi/4]).
+    frictionless : bool
+        Turn the file's friction off.
+
+    Raises
+    ------
+    ProblemError
+        For an unknown study, a grid below 2, or ``capacity`` (not available yet).
+    """
+    if name not in STUDIES:
+        raise ProblemError("study", f"must be one of {', '.join(STUDIES)}, got {name!r}")
+    if name == "capacity":
+        raise ProblemError("study", "capacity is not available yet: it needs the load-capacity optimisation "
+                           "(rodbot capacity), which this version does not have")
+    points = DEFAULT_GRID.get(name, 0) if grid is None else grid
+    if name in DEFAULT_GRID and not 2 <= points <= 100:
+        raise ProblemError("--grid", f"must be from 2 to 100 points per angle, got {points}")
+    friction = ("friction.enabled=false",) if frictionless else ()
+    if name == "workspace":
+        betas, phis = np.linspace(0.0, np.pi / 2, points), np.linspace(0.0, 2 * np.pi, 2 * points, endpoint=False)
+        quadruples = [(b1, p1, b2, p2) for b1 in betas for p1 in phis for b2 in betas for p2 in phis]
+        sweep = Sweep(Path(problem), ("actuation.configuration",),
+                      tuple((configuration_text(q),) for q in quadruples),
+                      ("gravity.vector=[0.0, 0.0, 0.0]", "loads=[]", *friction))
+        labels = tuple(f"beta_1={q[0]:.3f} phi_1={q[1]:.3f} beta_2={q[2]:.3f} phi_2={q[3]:.3f}" for q in quadruples)
+        return Study(name, sweep, points, labels)
+    stages = (("loads[0].mass=0.0",), ())
+    if name == "shapes":
+        betas = np.linspace(0.0, np.pi / 4, points)
+        quadruples, labels_list = [], []
+        for shape, (offset_1, offset_2) in IN_PLANE_SHAPES.items():
+            for b1 in betas:
+                for b2 in betas:
+                    quadruples.append((b1, offset_1, b2, offset_2))
+                    labels_list.append(f"{shape} beta_1={b1:.4f} beta_2={b2:.4f}")
+        cases = tuple((configuration_text(q), repr(SHAPES_TIP_MASS)) for q in quadruples)
+        return Study(name, Sweep(Path(problem), ("actuation.configuration", "loads[0].mass"), cases,
+                                 (_TIP_WEIGHT, *friction), stages), points, tuple(labels_list))
+    pairs = [(conf, mass) for conf, masses in PAPER_LOADS.items() for mass in masses]
+    cases = tuple((configuration_text(PAPER_CONFIGURATIONS[conf]), repr(mass)) for conf, mass in pairs)
+    return Study(name, Sweep(Path(problem), ("actuation.configuration", "loads[0].mass"), cases,
+                             (_TIP_WEIGHT, *friction), stages), 0,
+                 tuple(f"{conf} {1e3 * mass:+.0f} g" for conf, mass in pairs))
 
 
-def configurations_under_loads(solver: ForwardSolver) -> dict[str, list[tuple[float, StaticsResult]]]:
-    """Conf1-Conf6 under the paper's tip loads (Figs. 7-9): (tip mass [kg], result) per configuration."""
-    out = {}
-    for name, quadruple in PAPER_CONFIGURATIONS.items():
-        unloaded = _solve(solver, configured(solver.problem, quadruple), None)
-        results = [(mass, _hang(solver, unloaded, configured(solver.problem, quadruple, mass)) if mass else unloaded)
-                   for mass in PAPER_LOADS[name]]
-        out[name] = results
-    return out
+def in_plane_deflection(result: SweepResult, grid: int) -> dict[str, np.ndarray]:
+    """Tip deflection along x under the tip weight, per in-plane shape (the paper's Fig. 6).
+
+    Returns, for S1, S2, C1 and C2, the x displacement of the tip [m] that
+    the weight causes, shape (grid, grid) (rows beta_1, columns beta_2; NaN
+    where either solve failed).
+    """
+    unloaded, loaded = result.stage(0), result.stage(1)
+    deflection = np.array([b.tip_position[0] - a.tip_position[0] if a.success and b.success else np.nan
+                           for a, b in zip(unloaded, loaded)])
+    return {shape: block.reshape(grid, grid)
+            for shape, block in zip(IN_PLANE_SHAPES, deflection.reshape(len(IN_PLANE_SHAPES), -1))}
+
+
+def report(chosen: Study, result: SweepResult) -> str:
+    """The study's numbers, as printed by ``rodbot study`` and recorded in docs/studies.md."""
+    lines = [f"{chosen.name}: {result.summary()}"]
+    if chosen.name == "workspace":
+        tips = np.column_stack([r.tip_position for r in result.rows if r.success] or [np.zeros((3, 0))])
+        lines.append(f"{tips.shape[1]} tip positions of {result.case_count} configurations; z from "
+                     f"{1e3 * tips[2].min(initial=np.inf):.1f} to {1e3 * tips[2].max(initial=-np.inf):.1f} mm, "
+                     f"largest distance from the axis {1e3 * np.hypot(tips[0], tips[1]).max(initial=0.0):.1f} mm")
+    elif chosen.name == "shapes":
+        betas = np.degrees(np.linspace(0.0, np.pi / 4, chosen.grid))
+        lines.append(f"tip deflection along x [mm] under {1e3 * SHAPES_TIP_MASS:.0f} g, rows beta_1, columns "
+                     f"beta_2 = {np.round(betas, 1)} deg")
+        for shape, deflection in in_plane_deflection(result, chosen.grid).items():
+            lines.append(f"{shape}: mean {1e3 * np.nanmean(deflection):.2f} mm\n{np.round(1e3 * deflection, 2)}")
+    else:
+        for label, row in zip(chosen.labels, result.stage(1)):
+            lines.append(f"{label:>12}: tip [mm] {np.round(1e3 * row.tip_position, 2)}"
+                         + ("" if row.success else f" (FAILED: {row.status.value})"))
+    for row in result.failures[:10]:
+        lines.append(f"failed: case {row.case} stage {row.stage} ({chosen.labels[row.case]}): {row.status.value}: "
+                     f"{row.message[:200]}")
+    return "\n".join(lines)

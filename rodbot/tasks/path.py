@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -81,7 +81,7 @@ def waypoint_problems(problem: Problem, length_changes: np.ndarray, substeps: in
 
 
 def solve_path(solver: ForwardSolver, problems: Sequence[Problem], start: StaticsResult | None = None,
-               max_splits: int = 5) -> PathResult:
+               max_splits: int = 5, progress: Callable[[int, int], None] | None = None) -> PathResult:
     """Solve a quasi-static path, each step from the previous one.
 
     Parameters
@@ -96,6 +96,8 @@ def solve_path(solver: ForwardSolver, problems: Sequence[Problem], start: Static
         which is then its slip reference.
     max_splits : int
         How many times a step may be halved before the path gives up.
+    progress : callable, optional
+        ``progress(done, total)`` after every converged step.
 
     Returns
     -------
@@ -127,6 +129,8 @@ def solve_path(solver: ForwardSolver, problems: Sequence[Problem], start: Static
                                   time.perf_counter() - began)
         steps.append(result)
         state, previous_problem = result, problem
+        if progress is not None:
+            progress(len(steps), len(problems))
     message = f"{len(steps)} steps converged" + (f" ({'; '.join(notes)})" if notes else "")
     return PathResult(tuple(steps), True, message, refinements, time.perf_counter() - began)
 

@@ -161,12 +161,12 @@ class GridAxis:
         texts = _split_top_level(values)
         if any(not t for t in texts):
             raise ProblemError(where, "has an empty value")
-        values = [_value_text(text, where) for text in texts]
-        numbers = [parse_override(f"v={v}")[1] for v in values]
+        listed = [_value_text(text, where) for text in texts]
+        numbers = [parse_override(f"v={v}")[1] for v in listed]
         if all(isinstance(n, (int, float)) and not isinstance(n, bool) for n in numbers) \
                 and any(isinstance(n, float) for n in numbers):
-            values = [repr(float(n)) for n in numbers]  # one kind of number per axis: a numeric column
-        return cls(key, tuple(values))
+            listed = [repr(float(n)) for n in numbers]  # one kind of number per axis: a numeric column
+        return cls(key, tuple(listed))
 
 
 def grid_cases(axes: Sequence[GridAxis]) -> tuple[tuple[str, ...], ...]:
@@ -471,6 +471,8 @@ class SweepProgress:
         The cases this chunk finished.
     resumed : int
         Cases found finished when the sweep started.
+    rows : tuple of SweepRow
+        The rows of this chunk.
     """
 
     done: int
@@ -478,6 +480,7 @@ class SweepProgress:
     failed: int
     cases: tuple[int, ...] = ()
     resumed: int = 0
+    rows: tuple[SweepRow, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -583,7 +586,7 @@ def run_sweep(sweep: Sweep, out: str | Path | None = None, options: SweepOptions
                 failed.update(row.case for row in part if not row.success)
                 done += len(chunks[index].cases)
                 if progress is not None:
-                    progress(SweepProgress(done, len(sweep.cases), len(failed), chunks[index].cases))
+                    progress(SweepProgress(done, len(sweep.cases), len(failed), chunks[index].cases, rows=tuple(part)))
     result = result_of(rows)
     if store is not None:
         store.finish(result)
