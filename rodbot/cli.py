@@ -289,14 +289,14 @@ def _study(args: argparse.Namespace) -> int:
     from rodbot.results.result import StaticsResult
     from rodbot.studies import PAPER_CONFIGURATIONS, PAPER_PROBLEM, in_plane_deflection, report, study
 
-    chosen = study(args.name, args.problem or PAPER_PROBLEM, args.grid, args.frictionless)
+    chosen = study(args.name, args.problem or PAPER_PROBLEM, args.grid, args.friction)
     folder = Path(args.out)
     if not folder.is_dir():
         from rodbot.description.files import check_output
 
-        check_output(folder / "x", "--out")  # its parent must be writable
+        check_output(folder, "--out")  # a folder that can be made
         folder.mkdir()
-    suffix = "_frictionless" if args.frictionless else ""
+    suffix = "_friction" if chosen.friction else "_frictionless"
     stem = folder / f"{chosen.name}{suffix}"
     options = _sweep_options(args)
     if chosen.name == "configurations":  # the figure draws every backbone: keep the full results
@@ -306,7 +306,7 @@ def _study(args: argparse.Namespace) -> int:
     result = _run_sweep(chosen.sweep, f"{stem}.parquet", options, args, f"study {chosen.name}")
     print(report(chosen, result))
     result.write_csv(f"{stem}.csv")
-    friction = "frictionless" if args.frictionless else "the file's friction"
+    friction = "the file's friction" if chosen.friction else "frictionless"
     figure = f"{stem}.png"
     if chosen.name == "workspace":
         tips = np.column_stack([r.tip_position for r in result.rows if r.success] or [np.zeros((3, 0))])
@@ -470,7 +470,11 @@ def _add_sweep_commands(commands: "argparse._SubParsersAction[argparse.ArgumentP
     study.add_argument("name", choices=STUDIES)
     study.add_argument("--problem", default=None, help="a two-module problem file (default: the paper's robot)")
     study.add_argument("--grid", type=int, metavar="N", help="grid points per angle (workspace 4, shapes 5)")
-    study.add_argument("--frictionless", action="store_true", help="turn the file's friction off")
+    chosen = study.add_mutually_exclusive_group()
+    chosen.add_argument("--frictionless", dest="friction", action="store_false", default=None,
+                        help="turn the file's friction off (the workspace's default)")
+    chosen.add_argument("--friction", dest="friction", action="store_true", default=None,
+                        help="keep the file's friction (the default but for the workspace)")
     study.add_argument("--out", default="studies", metavar="DIR", help="folder of the tables and figures")
     running(study)
     study.set_defaults(run=_study)

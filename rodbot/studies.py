@@ -79,16 +79,19 @@ class Study:
         Grid points per angle (0 for a study without a grid).
     labels : tuple of str
         What each case is (``"C1 beta_1=0.39 beta_2=0"``, ``"Conf5 -150 g"``).
+    friction : bool
+        Whether the file's friction is on.
     """
 
     name: StudyName
     sweep: Sweep
     grid: int
     labels: tuple[str, ...]
+    friction: bool
 
 
 def study(name: str, problem: str | Path = PAPER_PROBLEM, grid: int | None = None,
-          frictionless: bool = False) -> Study:
+          friction: bool | None = None) -> Study:
     """The study `name` of `problem` (the paper's robot file by default).
 
     Parameters
@@ -99,8 +102,12 @@ def study(name: str, problem: str | Path = PAPER_PROBLEM, grid: int | None = Non
     grid : int, optional
         Grid points per angle (workspace: beta over [0, pi/2] and twice as many
         phi over the circle; shapes: beta_1 and beta_2 over [0, pi/4]).
-    frictionless : bool
-        Turn the file's friction off.
+    friction : bool, optional
+        Keep the file's friction (True) or turn it off (False). By default the
+        workspace is frictionless (the reach of the robot's shapes, as the
+        paper's Fig. 4; with the file's friction on the contact reaction the
+        rods may jam at the grid's extreme bends, docs/friction.md) and the
+        other studies keep it.
 
     Raises
     ------
@@ -115,15 +122,17 @@ def study(name: str, problem: str | Path = PAPER_PROBLEM, grid: int | None = Non
     points = DEFAULT_GRID.get(name, 0) if grid is None else grid
     if name in DEFAULT_GRID and not 2 <= points <= 100:
         raise ProblemError("--grid", f"must be from 2 to 100 points per angle, got {points}")
-    friction = ("friction.enabled=false",) if frictionless else ()
+    if friction is None:
+        friction = name != "workspace"
+    frictionless = () if friction else ("friction.enabled=false",)
     if name == "workspace":
         betas, phis = np.linspace(0.0, np.pi / 2, points), np.linspace(0.0, 2 * np.pi, 2 * points, endpoint=False)
         quadruples = [(b1, p1, b2, p2) for b1 in betas for p1 in phis for b2 in betas for p2 in phis]
         sweep = Sweep(Path(problem), ("actuation.configuration",),
                       tuple((configuration_text(q),) for q in quadruples),
-                      ("gravity.vector=[0.0, 0.0, 0.0]", "loads=[]", *friction))
+                      ("gravity.vector=[0.0, 0.0, 0.0]", "loads=[]", *frictionless))
         labels = tuple(f"beta_1={q[0]:.3f} phi_1={q[1]:.3f} beta_2={q[2]:.3f} phi_2={q[3]:.3f}" for q in quadruples)
-        return Study(name, sweep, points, labels)
+        return Study(name, sweep, points, labels, friction)
     stages = (("loads[0].mass=0.0",), ())
     if name == "shapes":
         betas = np.linspace(0.0, np.pi / 4, points)
@@ -135,12 +144,12 @@ def study(name: str, problem: str | Path = PAPER_PROBLEM, grid: int | None = Non
                     labels_list.append(f"{shape} beta_1={b1:.4f} beta_2={b2:.4f}")
         cases = tuple((configuration_text(q), repr(SHAPES_TIP_MASS)) for q in quadruples)
         return Study(name, Sweep(Path(problem), ("actuation.configuration", "loads[0].mass"), cases,
-                                 (_TIP_WEIGHT, *friction), stages), points, tuple(labels_list))
+                                 (_TIP_WEIGHT, *frictionless), stages), points, tuple(labels_list), friction)
     pairs = [(conf, mass) for conf, masses in PAPER_LOADS.items() for mass in masses]
     cases = tuple((configuration_text(PAPER_CONFIGURATIONS[conf]), repr(mass)) for conf, mass in pairs)
     return Study(name, Sweep(Path(problem), ("actuation.configuration", "loads[0].mass"), cases,
-                             (_TIP_WEIGHT, *friction), stages), 0,
-                 tuple(f"{conf} {1e3 * mass:+.0f} g" for conf, mass in pairs))
+                             (_TIP_WEIGHT, *frictionless), stages), 0,
+                 tuple(f"{conf} {1e3 * mass:+.0f} g" for conf, mass in pairs), friction)
 
 
 def in_plane_deflection(result: SweepResult, grid: int) -> dict[str, np.ndarray]:
