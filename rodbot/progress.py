@@ -35,6 +35,7 @@ class ProgressBar:
         from tqdm import tqdm
 
         self.verbose = verbose and not quiet
+        self.label = label
         self.bar = tqdm(total=total, desc=label, unit=unit, file=sys.stderr, dynamic_ncols=True,
                         disable=quiet or not sys.stderr.isatty())
 
@@ -55,7 +56,7 @@ class ProgressBar:
         if progress.resumed and not progress.cases:
             # cases finished in an earlier run do not count into the rate
             self.bar.initial = self.bar.n = progress.resumed
-            self.bar.set_description(f"{self.bar.desc} (resumed at {progress.resumed})".strip())
+            self.bar.set_description(f"{self.label} (resumed at {progress.resumed})".strip())
         for row in progress.rows if self.verbose else ():
             tip = 1e3 * row.tip_position
             self.bar.write(f"case {row.case} stage {row.stage} [{', '.join(row.inputs)}]: {row.status.value}, tip "

@@ -414,11 +414,19 @@ def _in_process(chunks: list[_Chunk]) -> Generator[ChunkRows, None, None]:
         yield _solve_chunk(chunk)
 
 
-def _ignore_interrupts() -> None:
-    """Worker processes leave Ctrl-C to the sweep, which stops them."""
+def _start_worker() -> None:
+    """A worker process leaves Ctrl-C to the sweep, which stops it, and ends when the sweep is killed."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)  # the sweep is gone: nobody takes this worker's rows
+
+    threading.Thread(target=watch, daemon=True).start()
 
 
 def _local_processes(chunks: list[_Chunk], workers: int) -> Generator[ChunkRows, None, None]:
@@ -426,7 +434,7 @@ def _local_processes(chunks: list[_Chunk], workers: int) -> Generator[ChunkRows,
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     context = multiprocessing.get_context("spawn")  # no CasADi state inherited from this process
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_ignore_interrupts)
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_start_worker)
     try:
         futures = [pool.submit(_solve_chunk, chunk) for chunk in chunks]
         for future in as_completed(futures):
