@@ -433,7 +433,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_sweep_commands(commands)
     for command in commands.choices.values():  # every command can say more
         if not any("--verbose" in action.option_strings for action in command._actions):
-            command.add_argument("--verbose", action="store_true", help="say more about what is done")
+            command.add_argument("--verbose", action="store_true", help="say more (at least the wall time, on stderr)")
     return parser
 
 
@@ -488,9 +488,15 @@ def _add_sweep_commands(commands: "argparse._SubParsersAction[argparse.ArgumentP
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the process exit code (1 if a solve did not converge, 2 for bad input)."""
+    import time
+
     args = build_parser().parse_args(argv)
+    start = time.perf_counter()
     try:
-        return int(args.run(args))
+        code = int(args.run(args))
+        if args.verbose:
+            print(f"rodbot {args.command}: exit code {code} after {time.perf_counter() - start:.1f} s", file=sys.stderr)
+        return code
     except ProblemError as error:
         print(f"rodbot: invalid problem: {error}", file=sys.stderr)
         return 2
