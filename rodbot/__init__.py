@@ -26,12 +26,13 @@ from rodbot.results.path import PathResult  # noqa: E402
 from rodbot.results.result import RodResult, SolveStatus, StaticsResult  # noqa: E402
 from rodbot.results.sensitivity import TipSensitivity  # noqa: E402
 from rodbot.results.stability import StabilityReport  # noqa: E402
+from rodbot.results.sweep import SweepResult, SweepRow  # noqa: E402
 from rodbot.tasks.forward import ForwardSolver, SolverOptions  # noqa: E402
 from rodbot.tasks.path import solve_path, waypoint_problems  # noqa: E402
 from rodbot.tasks.stability import stability  # noqa: E402
 
 __all__ = ["ActuationRods", "DiskLoad", "Discretization", "ForwardSolver", "Friction", "IKResult", "Material",
            "Module", "PathResult", "Problem", "ProblemError", "Robot", "RodResult", "RodSection", "SolveStatus",
-           "SolverOptions", "StabilityReport", "StaticsResult", "TipSensitivity", "configuration_to_rod_lengths", "load_problem", "problem_from_dict",
+           "SolverOptions", "StabilityReport", "StaticsResult", "SweepResult", "SweepRow", "TipSensitivity", "configuration_to_rod_lengths", "load_problem", "problem_from_dict",
            "solve_path", "stability", "waypoint_problems"]
 __version__ = "0.1.0"

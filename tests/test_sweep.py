@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -146,3 +147,41 @@ def test_local_processes_and_a_dask_cluster_agree_case_by_case(tmp_path: Path) -
     assert local.complete and dask.complete and not local.failures
     assert_same_rows(local, dask)
     assert_same_rows(read_sweep(tmp_path / "dask.parquet"), local)
+
+
+def test_a_list_of_cases_is_the_grid_it_lists(tmp_path: Path) -> None:
+    cases = tmp_path / "cases.csv"
+    cases.write_text("actuation.configuration[0][0],actuation.configuration[0][1]\n0.2,0\n0.4,1.5707963267948966\n")
+    listed = run_sweep(Sweep.from_csv(MODULE, cases, SMALL), options=SERIAL)
+    grid = run_sweep(small_sweep(["actuation.configuration[0][0]=0.2:0.4:2", "actuation.configuration[0][1]=0,pi/2"]),
+                     options=SERIAL)
+    assert [r.inputs for r in listed.rows] == [("0.2", "0"), ("0.4", "1.5707963267948966")]
+    for row, case in zip(listed.rows, (0, 3)):
+        np.testing.assert_allclose(row.tip_position, grid.rows[case].tip_position, atol=1e-9)
+    cases.write_text("actuation.configuration[0][0]\n0.2,0.3\n")
+    with pytest.raises(ProblemError, match="row 2"):
+        Sweep.from_csv(MODULE, cases, SMALL)
+
+
+def test_the_table_keeps_every_input_as_written(tmp_path: Path) -> None:
+    hypothesis = pytest.importorskip("hypothesis")
+    from hypothesis import strategies as st
+
+    from rodbot.results.result import SolveStatus
+    from rodbot.results.sweep import SweepRow
+    from rodbot.tasks.sweep_store import SweepStore
+
+    numbers = st.one_of(st.integers(-10**6, 10**6).map(str), st.floats(allow_nan=False, allow_infinity=False).map(repr),
+                        st.sampled_from(["0", "1.0", "1e3", "0.10", "[1, 2]", "true", '"text"']))
+
+    @hypothesis.settings(max_examples=40, deadline=None)
+    @hypothesis.given(st.lists(numbers, min_size=1, max_size=6))
+    def round_trip(texts: list[str]) -> None:
+        rows = tuple(SweepRow.failed(k, 0, (t,), SolveStatus.FAILED, "m", 1) for k, t in enumerate(texts))
+        result = SweepResult("p", ("k",), ("rod_1_1",), len(rows), 1, rows, 0.0)
+        path = Path(tempfile.mkdtemp(dir=tmp_path)) / "t.parquet"
+        SweepStore(path, "f", result).finish(result)
+        assert [r.inputs[0] for r in read_sweep(path).rows] == texts
+        assert [r.inputs[0] for r in SweepResult.from_dict(result.to_dict()).rows] == texts
+
+    round_trip()
