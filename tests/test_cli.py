@@ -17,6 +17,14 @@ MODULE = str(PROBLEMS / "single_module.toml")
 SMALL = ["--set", "modules[0].disks=4", "--set", "discretization.elements_per_length=4"]
 
 
+def small_paper_robot(folder: Path) -> Path:
+    """The paper's robot file with 4 disks per module and 4 elements per length (a study in seconds)."""
+    problem = folder / "robot.toml"
+    problem.write_text((PROBLEMS / "paper_robot.toml").read_text().replace("disks = 8", "disks = 4")
+                       .replace("elements_per_length = 16", "elements_per_length = 4"))
+    return problem
+
+
 def small_problem(*overrides: str):
     return load_problem(MODULE, ["modules[0].disks=4", "discretization.elements_per_length=4", *overrides])
 
@@ -116,9 +124,7 @@ def test_every_command_takes_verbose() -> None:
 
 @pytest.mark.slow
 def test_study_workspace_writes_its_table_and_figure(tmp_path: Path, capsys) -> None:
-    problem = tmp_path / "robot.toml"
-    problem.write_text((PROBLEMS / "paper_robot.toml").read_text().replace("disks = 8", "disks = 4")
-                       .replace("elements_per_length = 16", "elements_per_length = 4"))
+    problem = small_paper_robot(tmp_path)
     code = main(["study", "workspace", "--problem", str(problem), "--grid", "2", "--frictionless",
                  "--workers", "1", "--quiet", "--out", str(tmp_path / "out")])
     printed = capsys.readouterr().out
@@ -138,9 +144,7 @@ def test_study_workspace_writes_its_table_and_figure(tmp_path: Path, capsys) -> 
 def test_study_configurations_hangs_each_weight_on_its_configuration(tmp_path: Path, capsys) -> None:
     from rodbot.studies import PAPER_CONFIGURATIONS, configured
 
-    problem = tmp_path / "robot.toml"
-    problem.write_text((PROBLEMS / "paper_robot.toml").read_text().replace("disks = 8", "disks = 4")
-                       .replace("elements_per_length = 16", "elements_per_length = 4"))
+    problem = small_paper_robot(tmp_path)
     code = main(["study", "configurations", "--problem", str(problem), "--frictionless", "--workers", "1",
                  "--quiet", "--out", str(tmp_path / "out")])
     printed = capsys.readouterr().out
