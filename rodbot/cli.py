@@ -269,6 +269,7 @@ def _sweep(args: argparse.Namespace) -> int:
     check_output(out, "--out")
     check_output(args.json, "--json")
     check_output(args.csv, "--csv")
+    check_output(args.plot, "--plot", figure=True)
     options = _sweep_options(args)
     result = _run_sweep(sweep, out, options, args, "sweep")
     print(result.summary())
@@ -277,6 +278,11 @@ def _sweep(args: argparse.Namespace) -> int:
               f"{row.message[:200]}")
     print(f"table written to {out}")
     _write(result, args)
+    if args.plot:
+        from rodbot.plotting import plot_sweep
+
+        plot_sweep(result, args.plot)
+        print(f"figure written to {args.plot}")
     return 0 if not result.failures else 1
 
 
@@ -462,6 +468,8 @@ def _add_sweep_commands(commands: "argparse._SubParsersAction[argparse.ArgumentP
     sweep.add_argument("--json", metavar="OUT.json", help="write the table as JSON (a SweepResult)")
     sweep.add_argument("--csv", metavar="OUT.csv", help="write the table as CSV")
     sweep.add_argument("--json-dir", metavar="DIR", help="write every case's full result as JSON in DIR")
+    sweep.add_argument("--plot", metavar="OUT.png",
+                       help="write a figure of the tip against the last --grid key, a line per other value")
     sweep.add_argument("--chunk-size", type=int, metavar="N",
                        help="neighbouring cases solved in a row on one worker, warm-started (default 8)")
     running(sweep)

@@ -16,6 +16,7 @@ from rodbot.results.result import StaticsResult  # noqa: E402
 if TYPE_CHECKING:
     from rodbot.description.problem import Problem
     from rodbot.results.path import PathResult
+    from rodbot.results.sweep import SweepResult
 
 
 def _disk_outline(result: StaticsResult, disk: int, radius: float, points: int = 40) -> np.ndarray:
@@ -208,6 +209,51 @@ def plot_path(paths: "PathResult | dict[str, PathResult]", path: str | Path, abs
         axes[0].legend()
     if title:
         figure.suptitle(title)
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
+def plot_sweep(result: "SweepResult", path: str | Path, stage: int = 0) -> None:
+    """Write the tip (x and z) of a sweep's cases against its last key, one line per value of the other keys.
+
+    A last key with values that are not numbers is plotted against the case number. Failed cases
+    are left out of the lines and counted in the title.
+
+    Parameters
+    ----------
+    result : SweepResult
+    path : str or Path
+        Output image file.
+    stage : int
+        Which stage of every case to draw.
+    """
+    rows = result.stage(stage)
+    try:
+        abscissa = np.array([float(r.inputs[-1]) for r in rows]) if result.keys else None
+    except ValueError:
+        abscissa = None
+    xlabel = result.keys[-1] if abscissa is not None else "case"
+    if abscissa is None:
+        abscissa = np.array([float(r.case) for r in rows])
+    lines: dict[str, list[int]] = {}
+    for n, row in enumerate(rows):
+        label = ", ".join(f"{k}={v}" for k, v in zip(result.keys[:-1], row.inputs[:-1]))
+        lines.setdefault(label, []).append(n)
+    figure, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for label, members in lines.items():
+        ok = [n for n in members if rows[n].success]
+        tips = 1e3 * np.array([rows[n].tip_position for n in ok]).reshape(-1, 3)
+        for axis, column, name in ((axes[0], 0, "x"), (axes[1], 2, "z")):
+            axis.plot(abscissa[ok], tips[:, column], marker=".", label=label or None)
+            axis.set_xlabel(xlabel)
+            axis.set_ylabel(f"tip {name} [mm]")
+            axis.grid(True, alpha=0.3)
+    if any(lines):
+        axes[0].legend(fontsize=7)
+    failed = sum(not r.success for r in rows)
+    figure.suptitle(f"{result.problem}: tip over {len(rows)} cases" + (f" ({failed} failed, not drawn)" if failed
+                                                                        else ""))
     figure.tight_layout()
     figure.savefig(path, dpi=120)
     plt.close(figure)

@@ -70,7 +70,8 @@ def test_sweep_json_csv_and_parquet_agree_and_match_a_direct_solve(tmp_path: Pat
     out, out_json, out_csv = tmp_path / "s.parquet", tmp_path / "s.json", tmp_path / "s.csv"
     code = main(["sweep", MODULE, *SMALL, "--grid", "actuation.configuration[0][0]=0.2,0.4",
                  "--grid", "actuation.configuration[0][1]=0:pi:2", "--workers", "1", "--quiet",
-                 "--out", str(out), "--json", str(out_json), "--csv", str(out_csv), "--json-dir", str(tmp_path)])
+                 "--out", str(out), "--json", str(out_json), "--csv", str(out_csv), "--json-dir", str(tmp_path),
+                 "--plot", str(tmp_path / "s.png")])
     assert code == 0, capsys.readouterr().err
     from_json, from_parquet = SweepResult.read_json(out_json), read_sweep(out)
     assert len(from_json.rows) == len(from_parquet.rows) == 4
@@ -85,6 +86,7 @@ def test_sweep_json_csv_and_parquet_agree_and_match_a_direct_solve(tmp_path: Pat
     direct = ForwardSolver(small_problem(f"actuation.configuration=[[0.4, {np.pi!r}]]")).solve()
     np.testing.assert_allclose(full.tip_position, direct.tip_position, atol=1e-9)
     np.testing.assert_array_equal(full.tip_position, last.tip_position)
+    assert (tmp_path / "s.png").stat().st_size > 10_000
 
 
 @pytest.mark.parametrize("arguments, field", [
