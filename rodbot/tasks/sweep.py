@@ -7,9 +7,11 @@ model, discretisation, friction on/off: :meth:`Problem.same_model`) share a
 solver; cases that change it get their own. The cases of a model are cut, in
 order, into chunks of neighbouring cases; a chunk is solved on one worker with
 the model's solver (built once per worker and kept), each case warm-started
-from the previous one. Chunks do not depend on the number of workers or the
-backend, and each starts cold with a fresh factorisation, so a sweep gives the
-same rows on one core, on all of them, or on a Dask cluster.
+from the previous one where that is the better start (:func:`neighbour_start`:
+the same actuation, other loads), else cold. Chunks do not depend on the
+number of workers or the backend, and each starts cold with a fresh
+factorisation, so a sweep gives the same rows on one core, on all of them, or
+on a Dask cluster.
 
 A case may have stages: stage k > 0 sets further fields (a weight hung on the
 configured robot) and is solved from stage k - 1 as a quasi-static step, which
@@ -594,7 +596,8 @@ def run_sweep(sweep: Sweep, out: str | Path | None = None, options: SweepOptions
                 failed.update(row.case for row in part if not row.success)
                 done += len(chunks[index].cases)
                 if progress is not None:
-                    progress(SweepProgress(done, len(sweep.cases), len(failed), chunks[index].cases, rows=tuple(part)))
+                    progress(SweepProgress(done, len(sweep.cases), len(failed), chunks[index].cases,
+                                           rows=tuple(part)))
     result = result_of(rows)
     if store is not None:
         store.finish(result)
