@@ -140,14 +140,16 @@ def plot_workspace(tips: np.ndarray, path: str | Path, title: str) -> None:
 def plot_deflection_maps(deflections: dict[str, np.ndarray], beta_max: float, path: str | Path,
                          title: str) -> None:
     """Write one image per shape of tip deflections [m] over (beta_1 rows, beta_2 columns) in [0, `beta_max`] rad."""
-    figure, axes = plt.subplots(1, len(deflections), figsize=(15, 3.8), sharey=True, squeeze=False)
-    finite = [np.abs(d[np.isfinite(d)]).max(initial=0.0) for d in deflections.values()]
-    limit = 1e3 * max(finite, default=1.0)
-    extent = [0.0, float(np.degrees(beta_max)), 0.0, float(np.degrees(beta_max))]
+    figure, axes = plt.subplots(1, len(deflections), figsize=(15, 3.8), sharey=True, squeeze=False,
+                                layout="constrained")
+    values = np.concatenate([d[np.isfinite(d)] for d in deflections.values()] or [np.zeros(1)])
+    high, low = 1e3 * values.max(initial=0.0), 1e3 * min(values.min(initial=0.0), 0.0)  # one scale for all
+    points = next(iter(deflections.values())).shape[0] if deflections else 2
+    half = float(np.degrees(beta_max)) / max(points - 1, 1) / 2  # pixels centred on the grid's angles
+    extent = [-half, float(np.degrees(beta_max)) + half, -half, float(np.degrees(beta_max)) + half]
     image = None
     for ax, (name, deflection) in zip(axes[0], deflections.items()):
-        image = ax.imshow(1e3 * deflection, origin="lower", vmin=-limit if np.nanmin(deflection) < 0 else 0,
-                          vmax=limit, cmap="viridis", extent=extent)
+        image = ax.imshow(1e3 * deflection, origin="lower", vmin=low, vmax=high, cmap="viridis", extent=extent)
         ax.set_title(f"{name}: mean {1e3 * np.nanmean(deflection):.1f} mm")
         ax.set_xlabel("beta_2 [deg]")
     axes[0][0].set_ylabel("beta_1 [deg]")
