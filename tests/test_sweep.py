@@ -101,6 +101,9 @@ def test_an_output_of_another_sweep_is_refused(tmp_path: Path) -> None:
     run_sweep(small_sweep(["actuation.configuration[0][0]=0.2,0.3"]), out, SERIAL)
     with pytest.raises(ProblemError, match="another sweep"):
         run_sweep(small_sweep(["actuation.configuration[0][0]=0.2,0.4"]), out, SERIAL)
+    (tmp_path / "junk.parquet").write_text("not a table")
+    with pytest.raises(ProblemError, match="not a readable Parquet file"):
+        run_sweep(small_sweep(["actuation.configuration[0][0]=0.2,0.3"]), tmp_path / "junk.parquet", SERIAL)
 
 
 def test_a_failed_case_is_a_row_with_its_status(tmp_path: Path) -> None:

@@ -42,9 +42,13 @@ def _write(path: Path, result: SweepResult, fingerprint: str) -> None:
 
 def _read(path: Path) -> tuple[dict[str, Any], dict[str, list[Any]]]:
     """The description and the columns of a sweep table."""
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
-    table = pq.read_table(path)
+    try:
+        table = pq.read_table(path)
+    except (pa.ArrowException, OSError) as error:
+        raise ProblemError(str(path), f"is not a readable Parquet file ({error})") from None
     metadata = (table.schema.metadata or {}).get(_METADATA)
     if metadata is None:
         raise ProblemError(str(path), "is not a rodbot sweep table (no sweep description in its metadata)")
