@@ -2,7 +2,7 @@
 
 Each study sweeps actuation or loads on one built solver, warm-starting every
 solve from the previous one. Configurations are quadruples
-``[beta_1, phi_1, beta_2, phi_2]`` (the paper's printed order, MODEL_NOTES.md).
+``[beta_1, phi_1, beta_2, phi_2]`` (the paper's printed order, docs/model-notes.md).
 
 With friction the order of events matters, and the studies follow the
 experiments': a configuration is reached from the straight robot unloaded,

@@ -6,7 +6,7 @@ after a 10 g load change (medians of repeats), Ipopt iterations, and where the
 time of a solve goes (CasADi function evaluations vs. Ipopt + MUMPS linear
 algebra). The baseline, run in the same process, is the same NLP with Ipopt's
 default settings (exact Hessian, automatic MUMPS ordering and scaling). Then the
-side-by-side table of issue 3: the shooting solver (the paper's method,
+side-by-side table: the shooting solver (the paper's method,
 rodbot.tasks.shooting) on the same problems, cold and warm, against collocation.
 
     python scripts/bench_forward.py [--repeats 7] [--shooting-repeats 3] [--disks 4 8 16] [--no-baseline]
@@ -81,7 +81,7 @@ def measure_shooting(disks: int, repeats: int) -> dict:
 
 
 def _side_by_side(collocation: dict, shooting: dict) -> None:
-    """Print the comparison table of issue 3 (medians; ratio = shooting / collocation)."""
+    """Print the comparison table (medians; ratio = shooting / collocation)."""
     header = (f"{'disks/mod':>9} {'col unknowns':>12} {'shoot unknowns':>14} {'col cold ms':>11} "
               f"{'shoot cold ms':>13} {'ratio':>7} {'col warm ms':>11} {'shoot warm ms':>13} {'ratio':>7} "
               f"{'tip diff m':>10} {'ok':>3}")

@@ -98,7 +98,7 @@ def _compliances(section: RodSection, strain_model: StrainModel, kind: RodKind) 
     compliance_se = 1.0 / section.shear_stiffness
     if strain_model == "kirchhoff":
         # Unshearable everywhere; the backbone keeps its axial compliance because a
-        # fully inextensible robot has an undetermined rod prestress (MODEL_NOTES.md).
+        # fully inextensible robot has an undetermined rod prestress (docs/model-notes.md).
         compliance_se = np.array([0.0, 0.0, compliance_se[2] if kind == "backbone" else 0.0])
     return compliance_bt, compliance_se
 
