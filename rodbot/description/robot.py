@@ -17,6 +17,8 @@ from rodbot.description.errors import ProblemError
 from rodbot.description.ranges import RANGES, check_range
 
 TwistCondition = Literal["free", "clamped"]
+# a rod is the backbone, or an actuation rod that slides through the disks it crosses
+RodKind = Literal["backbone", "actuation"]
 
 
 def _number(value: float, field_name: str) -> float:

@@ -7,14 +7,11 @@ walks these lists; it never asks what kind of robot it is building.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 
 from rodbot.description.problem import Discretization, StrainModel
-from rodbot.description.robot import Robot, RodSection
-
-RodKind = Literal["backbone", "actuation"]
+from rodbot.description.robot import Robot, RodKind, RodSection
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,7 @@ from typing import ClassVar, Literal, get_args
 
 import numpy as np
 
+from rodbot.description.robot import RodKind
 from rodbot.results.serialisation import JsonResult, write_csv
 
 RESULT_FORMAT_VERSION = 3
@@ -56,7 +57,6 @@ class SolveStatus(str, Enum):
 # How a rod is held where it crosses a disk (RodResult.contact)
 ContactState = Literal["start", "fixed", "clamped", "free", "stick", "slip_distal", "slip_proximal"]
 CONTACT_STATES: tuple[ContactState, ...] = get_args(ContactState)
-RodKind = Literal["backbone", "actuation"]
 MethodName = Literal["collocation", "shooting"]
 
 
