@@ -56,11 +56,13 @@ def measure(disks: int, repeats: int, tuned: bool, friction: bool = False) -> di
         warm_fresh.append(solver.solve(heavier, warm_start=result).solve_time)  # factorises once
         warmed = solver.solve(heavier, warm_start=result)  # reuses the stored factorisation
         warm_stored.append(warmed.solve_time)
-    jacobian_nonzeros = int(solver._solver.get_function("nlp_jac_g").sparsity_out(1).nnz())
+    jacobian_nonzeros = int(solver.constraint_jacobian().sparsity_out(1).nnz())
+    # which solver finished the warm solve: chord Newton alone, or Ipopt after it
+    finished_by = "Ipopt" if "Ipopt" in warmed.message else "chord Newton"
     return {"disks": disks, "variables": solver.nlp.variable_count, "jac_nnz": jacobian_nonzeros,
             "build": solver.build_time, "cold": np.median(cold), "cold_it": result.iterations,
             "cold_eval": np.median(cold_eval), "warm_fresh": np.median(warm_fresh),
-            "warm": np.median(warm_stored), "warm_it": warmed.iterations, "warm_status": warmed.status,
+            "warm": np.median(warm_stored), "warm_it": warmed.iterations, "warm_status": finished_by,
             "success": result.success and warmed.success, "tip": result.tip_position}
 
 
