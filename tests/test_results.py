@@ -54,15 +54,22 @@ def test_warm_start_reaches_the_same_equilibrium() -> None:
 
 def test_warm_start_falls_back_to_ipopt_when_newton_cannot_converge() -> None:
     solver = paper_solver(4)
-    start = solver.solve(configured(solver.problem, PAPER_CONFIGURATIONS["Conf4"], tip_mass=0.0))
-    # a different configuration far away: a full Newton step from there overshoots
-    far = configured(solver.problem, [1.2, np.pi, 1.3, 0.0], tip_mass=0.4)
-    result = solver.solve(far, warm_start=start)
-    reference = solver.solve(far)
-    assert result.success and reference.success
-    np.testing.assert_allclose(result.tip_position, reference.tip_position, atol=1e-8)
-    if result.status != "Newton_Converged":
-        assert "Ipopt" in result.message
+    # warm start from the mirror image: both modules bent as far, each the other way. Chord Newton
+    # cannot get through the straight state in between (its exact steps stop descending after a few
+    # iterations), Ipopt from the same warm start can; measured band of such bends 0.15-0.35 rad
+    # (larger ones need continuation, smaller ones Newton solves)
+    start = solver.solve(configured(solver.problem, [0.25, 0.0, 0.25, np.pi], tip_mass=0.1))
+    mirrored = configured(solver.problem, [0.25, np.pi, 0.25, 0.0], tip_mass=0.1)
+    result = solver.solve(mirrored, warm_start=start)
+    reference = solver.solve(mirrored)
+    assert start.success and reference.success
+    assert result.success, result.message
+    assert "chord Newton" in result.message and "did not converge" in result.message, result.message
+    assert "Ipopt from the warm start: Ipopt: Solve_Succeeded" in result.message, result.message
+    assert result.status == "Solve_Succeeded" and result.continuation_steps == 0, result.message
+    assert "continuation" not in result.message
+    np.testing.assert_allclose(result.disk_positions, reference.disk_positions, atol=1e-9, rtol=0)
+    assert result.max_residual <= solver.options.tolerance
 
 
 def test_json_round_trip_keeps_every_field(tmp_path) -> None:
