@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rodbot.description.problem import Discretization, StrainModel
-from rodbot.description.robot import Robot, RodKind, RodSection
+from rodbot.description.robot import Robot, RodKind, RodSection, TwistCondition
 
 
 @dataclass(frozen=True)
@@ -49,7 +49,7 @@ class RodPath:
     section: RodSection
     disks: tuple[int, ...]
     holes: np.ndarray
-    start_twist: str
+    start_twist: TwistCondition
     reference_lengths: np.ndarray
     elements: tuple[int, ...]
     actuation_index: int | None

@@ -1,20 +1,24 @@
 """Natural-parameter continuation: the one ramp both solvers follow when a direct solve fails.
 
-A family of problems ``params(t)``, t from 0 (a state that is solved) to 1 (the
-target), is followed in steps: each step starts from the last solution; a
-step that converges makes the next one 1.5 times longer, one that fails is
-halved. The ramp gives up after a number of failed steps.
+A family of problems indexed by t, from 0 (a state that is solved) to 1 (the
+target), is followed in steps: each step starts from a predictor (by default
+the last solution) and is corrected by the caller's solver; a step that
+converges makes the next one longer, one that fails is halved. The ramp gives
+up after a number of failed steps (in total, or in a row) or at a deadline.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-# (state, parameters) -> (solution, multipliers, converged, iterations)
-StepSolver = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, bool, int]]
+# (t, guess) -> (solution, multipliers, converged, iterations)
+StepSolver = Callable[[float, np.ndarray], tuple[np.ndarray, np.ndarray, bool, int]]
+# (t from, t to, solution at t from, the solution before it as (t, x) or None) -> (guess at t to, iterations)
+Predictor = Callable[[float, float, np.ndarray, "tuple[float, np.ndarray] | None"], tuple[np.ndarray, int]]
 
 
 @dataclass(frozen=True)
@@ -30,7 +34,7 @@ class RampResult:
     steps : int
         Steps tried, failed ones included.
     iterations : int
-        Solver iterations over all steps.
+        Solver (and predictor) iterations over all steps.
     """
 
     x: np.ndarray
@@ -40,39 +44,52 @@ class RampResult:
     iterations: int
 
 
-def ramp(parameters: Callable[[float], np.ndarray], start: np.ndarray, solve_step: StepSolver, initial_steps: int,
-         max_halvings: int = 6, start_lam: np.ndarray | None = None, growth: float = 1.5) -> RampResult:
-    """Follow ``parameters(t)`` from t = 0 (solved by `start`) to t = 1.
+def ramp(solve_at: StepSolver, start: np.ndarray, initial_steps: int, max_failures: int = 6,
+         consecutive_failures: bool = False, growth: float = 1.5, start_lam: np.ndarray | None = None,
+         predictor: Predictor | None = None, max_time: float | None = None) -> RampResult:
+    """Follow a family of problems from t = 0 (solved by `start`) to t = 1.
 
     Parameters
     ----------
-    parameters : callable
-        t -> the parameter vector of the problem at t.
+    solve_at : callable
+        (t, guess) -> (solution, multipliers, converged, iterations): the caller's corrector.
     start : numpy.ndarray
         The state at t = 0 (a solution, or a guess that the first step corrects).
-    solve_step : callable
-        (state, parameters) -> (solution, multipliers, converged, iterations).
     initial_steps : int
         The first step is 1 / initial_steps long.
-    max_halvings : int
-        Failed steps allowed (in total) before giving up.
-    start_lam : numpy.ndarray, optional
-        Multipliers at `start` (zeros by default).
+    max_failures : int
+        Failed (halved) steps allowed before giving up.
+    consecutive_failures : bool
+        Count only failures in a row (a converged step resets the count).
     growth : float
         Factor on the step after a converged one.
+    start_lam : numpy.ndarray, optional
+        Multipliers at `start` (zeros by default).
+    predictor : callable, optional
+        The guess of each step (default: the last solution).
+    max_time : float, optional
+        Wall-clock limit [s]; the ramp stops (short of 1) once it is exceeded.
     """
     x = np.asarray(start, dtype=float)
     lam = np.zeros_like(x) if start_lam is None else np.asarray(start_lam, dtype=float)
-    reached, step, steps, iterations, halvings = 0.0, 1.0 / initial_steps, 0, 0, 0
-    while reached < 1.0 and halvings <= max_halvings:
+    reached, step, steps, iterations, failures = 0.0, 1.0 / initial_steps, 0, 0, 0
+    previous: tuple[float, np.ndarray] | None = None
+    began = time.perf_counter()
+    while reached < 1.0 and failures <= max_failures:
+        if max_time is not None and time.perf_counter() - began > max_time:
+            break
         target = min(1.0, reached + step)
-        solution, multipliers, converged, its = solve_step(x, parameters(target))
-        iterations += its
+        guess, cost = (x, 0) if predictor is None else predictor(reached, target, x, previous)
+        solution, multipliers, converged, its = solve_at(target, guess)
+        iterations += cost + its
         steps += 1
         if converged:
+            previous = (reached, x)
             x, lam, reached = solution, multipliers, target
             step *= growth
+            if consecutive_failures:
+                failures = 0
         else:
-            halvings += 1
+            failures += 1
             step /= 2.0
     return RampResult(x, lam, reached, steps, iterations)

@@ -252,9 +252,9 @@ class ForwardSolver:
 
     def _continue(self, problem: Problem, references: np.ndarray, direct: "_Attempt") -> tuple["_Attempt", int]:
         """After a failed direct solve: continuation from the straight state, then in the friction coefficient."""
-        ramped = ramp(lambda fraction: parameter_values(self.nlp, problem.ramped(fraction), references),
+        ramped = ramp(lambda t, x: self._step_from(x, parameter_values(self.nlp, problem.ramped(t), references)),
                       constant_curvature_guess(self.nlp, problem.robot.reference_rod_lengths()),
-                      self._step_from, self.options.continuation_steps)
+                      self.options.continuation_steps)
         iterations, steps = direct.iterations + ramped.iterations, ramped.steps
         if ramped.reached == 1.0:
             message = (f"direct solve failed ({direct.message}); converged by continuation from the straight "
@@ -277,10 +277,11 @@ class ForwardSolver:
         if not first.success:
             return replace(direct, iterations=iterations, message=message + "; the frictionless problem failed "
                            "too"), steps + 1
-        stages = ramp(lambda fraction: parameter_values(
-                          self.nlp, problem.with_friction(replace(friction, coefficient=fraction * coefficient)),
-                          references),
-                      first.x, self._step_from, 4, start_lam=first.lam)
+        def stage(t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool, int]:
+            staged = problem.with_friction(replace(friction, coefficient=t * coefficient))
+            return self._step_from(x, parameter_values(self.nlp, staged, references))
+
+        stages = ramp(stage, first.x, 4, start_lam=first.lam)
         iterations += stages.iterations
         steps += 1 + stages.steps
         if stages.reached == 1.0:

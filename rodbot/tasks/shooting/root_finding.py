@@ -13,7 +13,6 @@ there from the constant-curvature guess in 100-200 evaluations.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from typing import NamedTuple, Protocol
 
@@ -21,6 +20,7 @@ import numpy as np
 from scipy.optimize import root
 
 from rodbot.results.result import SolveStatus
+from rodbot.tasks.continuation import ramp
 from rodbot.tasks.shooting.options import RootMethod, ShootingOptions
 from rodbot.tasks.shooting.residual import IntegrationFailure
 
@@ -183,12 +183,12 @@ def continuation(residual_at: Callable[[float, float], Residual], start: np.ndar
                  options: ShootingOptions) -> ContinuationResult:
     """Ramp actuation and loads from the straight robot (fraction 0) to the problem (fraction 1).
 
-    Each step starts from a predictor (the tangent -J^-1 dr/dlambda, by a
-    finite difference in lambda, for the first step; the secant through the
-    last two solutions after that) and is corrected to
-    ``continuation_tolerance`` at ``continuation_rtol`` (the final step to
-    ``tolerance`` at ``rtol``); the step grows by 1.3 after a success and is
-    halved after a failure (at most ``max_halvings`` times in a row).
+    The ramp of :func:`rodbot.tasks.continuation.ramp`, with a predictor: the
+    tangent -J^-1 dr/dlambda (by a finite difference in lambda) for the first
+    step, the secant through the last two solutions after that. Each step is
+    corrected to ``continuation_tolerance`` at ``continuation_rtol`` (the
+    final step to ``tolerance`` at ``rtol``); the step grows by 1.3 after a
+    success and is halved after a failure (at most ``max_halvings`` times in a row).
 
     Parameters
     ----------
@@ -204,41 +204,28 @@ def continuation(residual_at: Callable[[float, float], Residual], start: np.ndar
     -------
     ContinuationResult
     """
-    fraction, z = 0.0, start
-    step, steps, evaluations, halvings = 1.0 / options.continuation_steps, 0, 0, 0
-    previous: tuple[float, np.ndarray] | None = None
-    started = time.perf_counter()
-    while fraction < 1.0:
-        if options.max_time is not None and time.perf_counter() - started > options.max_time:
-            return ContinuationResult(z, False, steps, evaluations)
-        target = min(1.0, fraction + step)
+    def predict(fraction: float, target: float, z: np.ndarray,
+                previous: tuple[float, np.ndarray] | None) -> tuple[np.ndarray, int]:
         if previous is not None:
-            guess = z + (target - fraction) / (fraction - previous[0]) * (z - previous[1])
-        else:
-            try:
-                value, jacobian = _with_jacobian(residual_at(fraction, options.rtol), z)
-                h = 1e-6
-                shifted = residual_at(fraction + h, options.rtol)(z, False)[0]
-                guess = z + (target - fraction) * -np.linalg.solve(jacobian, (shifted - value) / h)
-                evaluations += 1
-            except (IntegrationFailure, np.linalg.LinAlgError):
-                guess = z
+            return z + (target - fraction) / (fraction - previous[0]) * (z - previous[1]), 0
+        try:
+            value, jacobian = _with_jacobian(residual_at(fraction, options.rtol), z)
+            h = 1e-6
+            shifted = residual_at(fraction + h, options.rtol)(z, False)[0]
+            return z + (target - fraction) * -np.linalg.solve(jacobian, (shifted - value) / h), 1
+        except (IntegrationFailure, np.linalg.LinAlgError):
+            return z, 0
+
+    def correct(target: float, guess: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool, int]:
         final = target >= 1.0
         corrected = find_root(residual_at(target, options.rtol if final else options.continuation_rtol), guess,
                               options.root_method, options.tolerance if final else options.continuation_tolerance,
                               options.continuation_iterations)
-        evaluations += corrected.jacobian_evaluations
-        steps += 1
         if options.verbose:
-            print(f"continuation {fraction:.3f} -> {target:.3f}: {'ok' if corrected.success else 'failed'}, "
+            print(f"continuation -> {target:.3f}: {'ok' if corrected.success else 'failed'}, "
                   f"{corrected.jacobian_evaluations} evaluations")
-        if corrected.success:
-            previous = (fraction, z)
-            z, fraction = corrected.z, target
-            step, halvings = step * 1.3, 0
-        else:
-            halvings += 1
-            step /= 2.0
-            if halvings > options.max_halvings:
-                return ContinuationResult(z, False, steps, evaluations)
-    return ContinuationResult(z, True, steps, evaluations)
+        return corrected.z, np.zeros(0), corrected.success, corrected.jacobian_evaluations
+
+    ramped = ramp(correct, start, options.continuation_steps, max_failures=options.max_halvings,
+                  consecutive_failures=True, growth=1.3, predictor=predict, max_time=options.max_time)
+    return ContinuationResult(ramped.x, ramped.reached >= 1.0, ramped.steps, ramped.iterations)
