@@ -27,8 +27,12 @@ def _pose_at(ik: InverseSolver, change: np.ndarray):
     return result
 
 
-def test_round_trip_to_a_tip_position(robot_ik: InverseSolver) -> None:
-    pose = _pose_at(robot_ik, np.array([1.5, -0.7, 0.4, -1.0, 0.8, 0.3]) * 1e-3)
+# The full rod-length change moves the tip by 72 mm and takes 16 Gauss-Newton iterations, 10 of whose
+# trial steps fail their forward solve after 100 Ipopt iterations each (about 50 s); a quarter of it
+# (40 mm, 5 iterations, about 1 s) checks the same round trip on the redundant robot by default.
+@pytest.mark.parametrize("scale", [0.25, pytest.param(1.0, marks=pytest.mark.slow)])
+def test_round_trip_to_a_tip_position(robot_ik: InverseSolver, scale: float) -> None:
+    pose = _pose_at(robot_ik, scale * np.array([1.5, -0.7, 0.4, -1.0, 0.8, 0.3]) * 1e-3)
     result = robot_ik.solve(IKTarget(pose.tip_position))
     assert result.reached and result.success, result.message
     assert np.linalg.norm(result.statics.tip_position - pose.tip_position) < 1e-6
@@ -44,13 +48,21 @@ def test_round_trip_to_a_full_pose(module_ik: InverseSolver) -> None:
     assert result.orientation_error < 1e-5
 
 
-def test_unreachable_target_gives_the_closest_pose_without_exception(module_ik: InverseSolver) -> None:
-    target = np.array([0.3, 0.0, 0.05])  # far outside what 240 mm bent by at most pi/2 can reach
-    result = module_ik.solve(IKTarget(target))
+# "far": outside what 240 mm bent by at most pi/2 can reach, 47 iterations, most trial steps failing
+# their forward solve after 100 Ipopt iterations (about 50 s); "stroke": a pose 3 mm of rod length
+# away, outside a 0.5 mm stroke, 14 iterations (about 1 s), the same claims by default.
+@pytest.mark.parametrize("case", ["stroke", pytest.param("far", marks=pytest.mark.slow)])
+def test_unreachable_target_gives_the_closest_pose_without_exception(module_ik: InverseSolver, case: str) -> None:
+    if case == "far":
+        target, bounds, distance = np.array([0.3, 0.0, 0.05]), None, 0.1
+    else:
+        target = _pose_at(module_ik, np.array([2.0, -1.5, 0.5]) * 1e-3).tip_position
+        bounds, distance = ActuationBounds.stroke(module_ik.problem, 5e-4), 0.05
+    result = module_ik.solve(IKTarget(target), bounds=bounds)
     assert not result.reached
     assert result.success, result.message
     assert result.position_error == pytest.approx(np.linalg.norm(result.statics.tip_position - target))
-    assert result.position_error > 0.1
+    assert result.position_error > distance
     assert result.active_bounds  # pushed against its stroke limits
 
 
