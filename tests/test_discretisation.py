@@ -35,6 +35,7 @@ def test_tip_error_falls_at_order_2d(degree: int, reference_tip: np.ndarray) -> 
     assert np.all(orders < 2 * degree + 1.5), (errors, orders)
 
 
+@pytest.mark.slow  # the degree-6, 32-element reference of the 16-disk robot: about 15 s
 def test_default_discretisation_is_converged_on_the_paper_robot() -> None:
     problem = configured(paper_problem(8), PAPER_CONFIGURATIONS["Conf2"], tip_mass=0.1)
     default = ForwardSolver(problem).solve()

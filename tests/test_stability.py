@@ -66,7 +66,10 @@ def test_buckled_column_is_stable_and_is_the_elastica(column) -> None:
     assert neutral.unstable_modes == 0 and not neutral.stable
 
 
-@pytest.mark.parametrize("name", sorted(PAPER_CONFIGURATIONS))
+# two configurations by default (the paper file's Conf1, and Conf2 bending its modules opposite ways),
+# all six under slow
+@pytest.mark.parametrize("name", [name if name in ("Conf1", "Conf2") else pytest.param(name, marks=pytest.mark.slow)
+                                  for name in sorted(PAPER_CONFIGURATIONS)])
 def test_paper_configurations_are_stable(name) -> None:
     solver = paper_solver(4)
     problem = configured(solver.problem, PAPER_CONFIGURATIONS[name], tip_mass=0.1)
