@@ -10,7 +10,7 @@ import numpy as np
 
 from rodbot.description.errors import ProblemError
 from rodbot.description.ranges import RANGES, check_range, check_vector
-from rodbot.description.robot import Robot
+from rodbot.description.robot import Robot, TendonControl, TendonModel
 
 StrainModel = Literal["cosserat", "kirchhoff"]
 RopeDisks = Literal["intermediate", "all"]
@@ -170,6 +170,15 @@ class Problem:
         Rod-disk friction; None is frictionless. A solver built for a
         problem with friction solves any coefficient (zero included) without
         a rebuild; one built without friction has no friction unknowns.
+    tendon_model : {"per_disk", "continuous"}
+        How tendon tensions load the backbone (docs/tendons.md).
+    tendon_control : {"tension", "displacement"}
+        Whether `tendon_actuation` gives tensions or retractions.
+    tendon_actuation : numpy.ndarray
+        Per tendon, in ``Robot.tendon_names()`` order, shape (robot.tendon_count,):
+        the tension demand [N] (a negative demand leaves the tendon slack), or
+        how far its proximal end is pulled in [m] (negative: paid out).
+        Default: zeros.
     """
 
     robot: Robot
@@ -180,8 +189,12 @@ class Problem:
     discretization: Discretization = field(default_factory=Discretization)
     name: str = "problem"
     friction: Friction | None = None
+    tendon_model: TendonModel = "per_disk"
+    tendon_control: TendonControl = "tension"
+    tendon_actuation: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self) -> None:
+        self._check_tendon_actuation()
         lengths = np.asarray(self.rod_lengths, dtype=float).reshape(-1)
         if lengths.shape != (self.robot.rod_count,):
             raise ProblemError("actuation", f"needs {self.robot.rod_count} rod lengths, got {lengths.size}")
@@ -201,6 +214,26 @@ class Problem:
         if self.friction is not None and not isinstance(self.friction, Friction):
             raise ProblemError("friction", f"must be a Friction or None, got {type(self.friction).__name__}")
 
+    def _check_tendon_actuation(self) -> None:
+        if self.tendon_model not in ("per_disk", "continuous"):
+            raise ProblemError("model.tendons", f"must be 'per_disk' or 'continuous', got {self.tendon_model!r}")
+        if self.tendon_control not in ("tension", "displacement"):
+            raise ProblemError("actuation", f"tendon control must be 'tension' or 'displacement', "
+                               f"got {self.tendon_control!r}")
+        key = "tendon_tensions" if self.tendon_control == "tension" else "tendon_retractions"
+        count = self.robot.tendon_count
+        values = np.asarray(self.tendon_actuation, dtype=float).reshape(-1)
+        if values.size == 0:
+            values = np.zeros(count)
+        if values.shape != (count,):
+            raise ProblemError(f"actuation.{key}", f"needs {count} values (one per tendon), got {values.size}")
+        if not np.all(np.isfinite(values)):
+            raise ProblemError(f"actuation.{key}", "must contain finite numbers only")
+        quantity = "tension" if self.tendon_control == "tension" else "retraction"
+        for k, value in enumerate(values):
+            check_range(quantity, float(value), f"actuation.{key}[{k}]")
+        object.__setattr__(self, "tendon_actuation", values)
+
     def disk_wrenches(self) -> np.ndarray:
         """External force and moment on every disk, shape (6, disk_count) [N, N m]."""
         wrenches = np.zeros((6, self.robot.disk_count))
@@ -217,6 +250,10 @@ class Problem:
         """The same problem with other disk loads."""
         return replace(self, loads=tuple(loads))
 
+    def with_tendon_actuation(self, values: np.ndarray) -> "Problem":
+        """The same problem with other tendon tensions [N] or retractions [m] (as its control says)."""
+        return replace(self, tendon_actuation=np.asarray(values, dtype=float))
+
     def with_friction(self, friction: Friction | None) -> "Problem":
         """The same problem with other friction (None: frictionless)."""
         return replace(self, friction=friction)
@@ -224,17 +261,18 @@ class Problem:
     def ramped(self, fraction: float) -> "Problem":
         """The problem a `fraction` (0..1) of the way from the straight, unloaded robot.
 
-        Rod lengths move linearly from the straight lengths, and gravity and
-        every load are scaled by `fraction`: the path that continuation
+        Rod lengths move linearly from the straight lengths, and gravity,
+        every load and the tendon actuation are scaled by `fraction`: the path that continuation
         follows when a direct solve fails.
         """
         reference = self.robot.reference_rod_lengths()
         loads = tuple(replace(load, force=fraction * load.force, moment=fraction * load.moment) for load in self.loads)
         return replace(self, rod_lengths=reference + fraction * (self.rod_lengths - reference),
-                       gravity=fraction * self.gravity, loads=loads)
+                       gravity=fraction * self.gravity, loads=loads,
+                       tendon_actuation=fraction * self.tendon_actuation)
 
     def same_model(self, other: "Problem", discretization: bool = True) -> bool:
-        """Whether `other` has this problem's robot, strain model, discretisation and friction on/off.
+        """Whether `other` has this problem's robot, strain model, discretisation, friction on/off and tendon model.
 
         Those define the equations a solver is built for; actuation, loads,
         gravity and friction values may differ between solves of one solver.
@@ -243,7 +281,8 @@ class Problem:
         same_robot = other.robot is self.robot or repr(other.robot) == repr(self.robot)
         return (same_robot and other.strain_model == self.strain_model
                 and (not discretization or other.discretization == self.discretization)
-                and (other.friction is None) == (self.friction is None))
+                and (other.friction is None) == (self.friction is None)
+                and other.tendon_model == self.tendon_model and other.tendon_control == self.tendon_control)
 
     def require_same_model(self, other: "Problem", discretization: bool = True) -> "Problem":
         """`other`, if a solver built for this problem can solve it; else a ProblemError saying why."""
@@ -252,8 +291,8 @@ class Problem:
                                else "with") + " friction; build a new solver for it (a coefficient of 0 "
                                "turns friction off without a rebuild)")
         if not self.same_model(other, discretization):
-            raise ProblemError("problem", "this solver was built for another robot, strain model or "
-                               "discretisation; build a new solver for it")
+            raise ProblemError("problem", "this solver was built for another robot, strain model, "
+                               "discretisation, tendon model or tendon control; build a new solver for it")
         return other
 
 

@@ -19,8 +19,9 @@ from rodbot.description.files import read_text_file
 from rodbot.description.ranges import RANGES, check_range, check_vector, safe_norm
 from rodbot.description.problem import (STANDARD_GRAVITY, DiskLoad, Discretization, Friction, Problem, RopeDisks,
                                         StrainModel)
-from rodbot.description.robot import (ActuationRods, Material, Module, Robot, RodSection, TwistCondition,
-                                      holes_on_circle, paper_hole_angles)
+from rodbot.description.robot import (ActuationRods, Material, Module, Robot, RodSection, TendonControl,
+                                      TendonModel, Tendons, TwistCondition, holes_on_circle, no_tendons,
+                                      paper_hole_angles)
 from rodbot.description.configuration import configuration_to_rod_lengths
 
 if sys.version_info >= (3, 11):
@@ -176,12 +177,11 @@ def _section(table: _Table, materials: dict[str, Material]) -> RodSection:
     return RodSection(table.positive("diameter"), materials[name])
 
 
-def _rods(table: _Table, w: int, module_count: int, materials: dict[str, Material]) -> ActuationRods:
-    if table.has("count") and table.integer("count", minimum=0) == 0:
-        table.finish()
-        return ActuationRods(None, np.zeros((2, 0)), np.zeros((2, 0)))
-    section = _section(table, materials)
-    twist = cast(TwistCondition, table.string("base_twist", "free", ("free", "clamped")))
+def _hole_layout(table: _Table, w: int, module_count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Base and end holes of module `w`: ``holes``, ``holes_base``/``holes_end`` or ``pitch_radius``/``angles``.
+
+    Returns two arrays of shape (2, count) [m].
+    """
     explicit = [k for k in ("holes", "holes_base", "holes_end") if table.has(k)]
     if explicit:
         if table.has("pitch_radius") or table.has("angles"):
@@ -208,8 +208,48 @@ def _rods(table: _Table, w: int, module_count: int, materials: dict[str, Materia
         else:
             angles = paper_hole_angles(w, module_count, count)
         base = end = holes_on_circle(radius, angles)
+    return base, end
+
+
+def _rods(table: _Table, w: int, module_count: int, materials: dict[str, Material]) -> ActuationRods:
+    if table.has("count") and table.integer("count", minimum=0) == 0:
+        table.finish()
+        return ActuationRods(None, np.zeros((2, 0)), np.zeros((2, 0)))
+    section = _section(table, materials)
+    twist = cast(TwistCondition, table.string("base_twist", "free", ("free", "clamped")))
+    base, end = _hole_layout(table, w, module_count)
     table.finish()
     return ActuationRods(section, base, end, twist)
+
+
+def _tendons(table: _Table, w: int, module_count: int, materials: dict[str, Material]) -> Tendons:
+    """A module's ``[modules.tendons]`` table: count, section, hole layout, helical turn and end disks."""
+    if table.has("count") and table.integer("count", minimum=0) == 0:
+        table.finish()
+        return no_tendons()
+    section = _section(table, materials)
+    base, end = _hole_layout(table, w, module_count)
+    turn = table.number("helix_turn", 0.0, quantity="angle")
+    ends = _end_disks(table, base.shape[1])
+    table.finish()
+    return Tendons(section, base, end, ends, turn)
+
+
+def _end_disks(table: _Table, count: int) -> tuple[int | None, ...]:
+    """``end_disk``: ``"module"`` (the default), one global disk index, or one per tendon (None: module end)."""
+    value = table.raw("end_disk", "module")
+    values = value if isinstance(value, list) else [value] * count
+    if len(values) != count:
+        raise ProblemError(table.where("end_disk"), f"needs one entry per tendon ({count}), got {len(values)}")
+    ends: list[int | None] = []
+    for item in values:
+        if item == "module":
+            ends.append(None)
+        elif isinstance(item, int) and not isinstance(item, bool):
+            ends.append(item)
+        else:
+            raise ProblemError(table.where("end_disk"), f"must be 'module' or a disk index, got {item!r}")
+    return tuple(ends)
 
 
 def _hole_key(rods: dict[str, Any]) -> str | None:
@@ -244,15 +284,18 @@ def _robot(root: _Table, materials: dict[str, Material]) -> Robot:
         raise ProblemError("modules", "define at least one module ([[modules]])")
     layouts: list[str | None] = []
     for w, table in enumerate(entries):
-        rods = _rods(table.table("rods"), w, len(entries), materials)
-        layouts.append(_hole_key(table.data["rods"]))
+        tendon_driven = table.has("tendons")
+        rods = _rods(table.table("rods", {"count": 0} if tendon_driven else ...), w, len(entries), materials)
+        layouts.append(_hole_key(table.data["rods"]) if table.has("rods") else None)
+        tendons = (_tendons(table.table("tendons"), w, len(entries), materials) if tendon_driven
+                   else no_tendons())
         has_backbone = table.boolean("backbone", backbone is not None)
         if has_backbone and backbone is None:
             raise ProblemError(table.where("backbone"), "is true but there is no [backbone] section")
         fields = (table.positive("length"), table.integer("disks"), table.non_negative("disk_mass", 0.0),
                   table.positive("disk_radius"))
         try:
-            module = Module(*fields, rods, has_backbone)
+            module = Module(*fields, rods, has_backbone, tendons)
         except ProblemError as error:
             raise _in_layout(error.within(table.path), layouts) from None
         table.finish()
@@ -320,6 +363,7 @@ def _actuation(root: _Table, robot: Robot) -> np.ndarray:
     if not root.has("actuation"):
         return robot.reference_rod_lengths()
     table = root.table("actuation")
+    table.used.update({"tendon_tensions", "tendon_retractions"})  # read by _tendon_actuation
     given = [k for k in ("rod_lengths", "length_changes", "configuration") if table.has(k)]
     if len(given) > 1:
         raise ProblemError(table.where(given[1]), f"give only one of rod_lengths, length_changes, configuration "
@@ -341,6 +385,21 @@ def _actuation(root: _Table, robot: Robot) -> np.ndarray:
         lengths = configuration_to_rod_lengths(robot, configuration)
     table.finish()
     return lengths
+
+
+def _tendon_actuation(root: _Table, robot: Robot) -> tuple[TendonControl, np.ndarray]:
+    """``actuation.tendon_tensions`` [N] or ``actuation.tendon_retractions`` [m] (default: zero tensions)."""
+    table = root.table("actuation", {})
+    given = [k for k in ("tendon_tensions", "tendon_retractions") if table.has(k)]
+    if len(given) > 1:
+        raise ProblemError(table.where(given[1]), "give tendon_tensions or tendon_retractions, not both")
+    count = robot.tendon_count
+    if given and count == 0:
+        raise ProblemError(table.where(given[0]), "the robot has no tendons")
+    if not given:
+        return "tension", np.zeros(count)
+    control: TendonControl = "tension" if given[0] == "tendon_tensions" else "displacement"
+    return control, table.array(given[0], (count,))
 
 
 def _friction(root: _Table, robot: Robot) -> Friction | None:
@@ -391,9 +450,11 @@ def problem_from_dict(data: dict[str, Any], source: str = "problem") -> Problem:
     gravity = _gravity(root)
     loads = _loads(root, robot, gravity)
     lengths = _actuation(root, robot)
+    control, tendon_values = _tendon_actuation(root, robot)
     friction = _friction(root, robot)
     model = root.table("model", {})
     strain = cast(StrainModel, model.string("strain", "cosserat", ("cosserat", "kirchhoff")))
+    tendon_model = cast(TendonModel, model.string("tendons", "per_disk", ("per_disk", "continuous")))
     model.finish()
     disc = root.table("discretization", {})
     settings = (disc.integer("degree", Discretization.degree),
@@ -409,7 +470,8 @@ def problem_from_dict(data: dict[str, Any], source: str = "problem") -> Problem:
     unknown = sorted(set(data) - _TOP_LEVEL)
     if unknown:
         raise ProblemError(unknown[0], f"unknown section (valid: {', '.join(sorted(_TOP_LEVEL))})")
-    return Problem(robot, lengths, gravity, loads, strain, discretization, str(data.get("name", source)), friction)
+    return Problem(robot, lengths, gravity, loads, strain, discretization, str(data.get("name", source)), friction,
+                   tendon_model, control, tendon_values)
 
 
 def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:

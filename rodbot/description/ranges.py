@@ -56,6 +56,9 @@ RANGES: dict[str, Range] = {
     "gravity": Range(0.0, 1e3, "m/s^2"),         # |g|
     "force": Range(0.0, 1e6, "N"),               # |force| of a load, weight included
     "moment": Range(0.0, 1e6, "N m"),            # |moment| of a load
+    # tendons
+    "tension": Range(-1e6, 1e6, "N"),            # a tendon's tension demand (negative: slack)
+    "retraction": Range(-1e3, 1e3, "m"),         # how far a tendon's proximal end is pulled in
     # friction
     "coefficient": Range(0.0, 1e2, "-"),
     "spring_tension": Range(0.0, 1e6, "N"),

@@ -19,6 +19,11 @@ from rodbot.description.ranges import RANGES, check_range
 TwistCondition = Literal["free", "clamped"]
 # a rod is the backbone, or an actuation rod that slides through the disks it crosses
 RodKind = Literal["backbone", "actuation"]
+# how a tendon's tension reaches the backbone: point forces on the disks it passes through
+# (straight tendon segments from hole to hole), or distributed along a path at its offset
+TendonModel = Literal["per_disk", "continuous"]
+# tendons actuated by given tensions, or by given retractions of their proximal ends
+TendonControl = Literal["tension", "displacement"]
 
 
 def _number(value: float, field_name: str) -> float:
@@ -220,6 +225,78 @@ class ActuationRods:
 
 
 @dataclass(frozen=True)
+class Tendons:
+    """The tendons of one module.
+
+    Each tendon starts at its hole in the robot base (disk 0), runs through
+    the holes of every disk up to its end disk and is fixed there. A tendon
+    only pulls: its tension is zero or positive.
+
+    Parameters
+    ----------
+    section : RodSection or None
+        Cross-section and material of every tendon of the module (its axial
+        stiffness E A enters displacement control; None only without tendons).
+    holes_base : numpy.ndarray
+        Hole positions in the base disk frame, shape (2, count) [m].
+    holes_end : numpy.ndarray
+        Hole positions in the tendon's end disk frame, shape (2, count) [m].
+        Holes of the disks in between are interpolated linearly in the disk
+        index and then turned about the disk normal by ``fraction * helix_turn``
+        (fraction 0 at the base, 1 at the tendon's end disk).
+    end_disks : tuple of int
+        Global index of the disk each tendon ends at, shape (count,); the
+        module fills in its end disk for None.
+    helix_turn : float
+        Angle by which the holes turn about the disk normal from the base to
+        the end disk [rad]; nonzero gives helical routing.
+    """
+
+    section: RodSection | None
+    holes_base: np.ndarray
+    holes_end: np.ndarray
+    end_disks: tuple[int | None, ...] = ()
+    helix_turn: float = 0.0
+
+    def __post_init__(self) -> None:
+        base = np.asarray(self.holes_base, dtype=float)
+        end = np.asarray(self.holes_end, dtype=float)
+        if base.ndim != 2 or base.shape[0] != 2 or base.shape != end.shape:
+            raise ProblemError("tendons.holes", f"base and end holes must both have shape (2, count), "
+                               f"got {base.shape} and {end.shape}")
+        if not (np.all(np.isfinite(base)) and np.all(np.isfinite(end))):
+            raise ProblemError("tendons.holes", "must contain finite numbers only")
+        _count(base.shape[1], "tendons.count", "count")
+        if self.section is None and base.shape[1] > 0:
+            raise ProblemError("tendons.section", "tendons need a cross-section (material and diameter)")
+        ends = tuple(self.end_disks) if self.end_disks else (None,) * base.shape[1]
+        if len(ends) != base.shape[1]:
+            raise ProblemError("tendons.end_disk", f"needs one end disk per tendon ({base.shape[1]}), got {len(ends)}")
+        object.__setattr__(self, "end_disks", ends)
+        object.__setattr__(self, "helix_turn", check_range("angle", _number(self.helix_turn, "tendons.helix_turn"),
+                                                           "tendons.helix_turn"))
+        object.__setattr__(self, "holes_base", base)
+        object.__setattr__(self, "holes_end", end)
+
+    @property
+    def count(self) -> int:
+        """Number of tendons of the module."""
+        return self.holes_base.shape[1]
+
+    def hole(self, tendon: int, fraction: float) -> np.ndarray:
+        """Hole of `tendon` at `fraction` in [0, 1] from the base to its end disk, shape (3,) [m]."""
+        xy = (1.0 - fraction) * self.holes_base[:, tendon] + fraction * self.holes_end[:, tendon]
+        angle = fraction * self.helix_turn
+        c, s = math.cos(angle), math.sin(angle)
+        return np.array([c * xy[0] - s * xy[1], s * xy[0] + c * xy[1], 0.0])
+
+
+def no_tendons() -> Tendons:
+    """The tendons of a module without any."""
+    return Tendons(None, np.zeros((2, 0)), np.zeros((2, 0)))
+
+
+@dataclass(frozen=True)
 class Module:
     """One module: a length of backbone with equally spaced disks and its rods.
 
@@ -239,6 +316,8 @@ class Module:
     has_backbone : bool
         Whether the central backbone runs through this module. Without it the
         disks are held by the rods alone (a parallel continuum robot).
+    tendons : Tendons
+        The module's tendons (a module is driven by rods or by tendons, not both).
     """
 
     length: float
@@ -247,6 +326,7 @@ class Module:
     disk_radius: float
     rods: ActuationRods
     has_backbone: bool = True
+    tendons: Tendons = field(default_factory=no_tendons)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "length", _positive(self.length, "length", "length"))
@@ -257,11 +337,19 @@ class Module:
             for j, radius in enumerate(np.hypot(holes[0], holes[1])):
                 assert self.rods.section is not None
                 _check_fit(radius, self.rods.section.diameter, self.disk_radius, f"rods.{name}[{j}]", "")
+        if self.tendons.count and self.rods.count:
+            raise ProblemError("tendons", "a module is driven by rods or by tendons, not both")
+        if self.tendons.count and not self.has_backbone:
+            raise ProblemError("tendons", "a tendon-driven module needs a backbone")
+        for name, holes in (("holes_base", self.tendons.holes_base), ("holes_end", self.tendons.holes_end)):
+            for j, radius in enumerate(np.hypot(holes[0], holes[1])):
+                assert self.tendons.section is not None
+                _check_fit(radius, self.tendons.section.diameter, self.disk_radius, f"tendons.{name}[{j}]", "")
 
 
 @dataclass(frozen=True)
 class Robot:
-    """A multi-module rod-driven continuum robot.
+    """A multi-module continuum robot driven by rods, tendons or both (in different modules).
 
     Parameters
     ----------
@@ -289,6 +377,7 @@ class Robot:
         object.__setattr__(self, "_disk_module", tuple(owner))
         self._check_held()
         self._check_diameters()
+        self._check_tendons()
         self._check_disk(0, 0)
         for v in range(len(self.modules)):
             for disk in sorted({self.end_disk(v - 1) + 1 if v > 0 else 1, self.end_disk(v)}):
@@ -314,6 +403,40 @@ class Robot:
             if module.rods.section is not None and module.rods.section.diameter > reach:
                 raise ProblemError(f"modules[{w}].rods.diameter", f"{module.rods.section.diameter:g} m is more than "
                                    f"the rods' length ({reach:g} m)")
+
+    def _check_tendons(self) -> None:
+        """Tendons end within their module, run along a backbone, fit every disk and miss the backbone."""
+        for w, module in enumerate(self.modules):
+            tendons = module.tendons
+            first = self.end_disk(w - 1) + 1 if w > 0 else 1
+            for j, end in enumerate(tendons.end_disks):
+                where = f"modules[{w}].tendons.end_disk" + (f"[{j}]" if tendons.count > 1 else "")
+                if end is not None and (isinstance(end, bool) or not isinstance(end, (int, np.integer))
+                                        or not first <= end <= self.end_disk(w)):
+                    raise ProblemError(where, f"must be a disk of module {w + 1} ({first}..{self.end_disk(w)}) "
+                                       f"or 'module', got {end!r}")
+            if tendons.count and not all(m.has_backbone for m in self.modules[:w + 1]):
+                raise ProblemError(f"modules[{w}].tendons", "tendons run from the base along the backbone: "
+                                   "every module up to this one needs a backbone")
+            if tendons.count == 0 or self.backbone is None:
+                continue
+            assert tendons.section is not None
+            clearance = (self.backbone.diameter + tendons.section.diameter) / 2.0
+            for j in range(tendons.count):
+                end = self.tendon_end_disk(w, j)
+                for v in range(w + 1):
+                    # holes are linear in the disk index up to the helical turn, which keeps their radius;
+                    # their radius is convex in the disk index, so the ends of each module are enough for
+                    # the fit, and the closest approach to the centre is checked at every crossed disk
+                    for disk in range(self.end_disk(v - 1) + 1 if v > 0 else 0, min(self.end_disk(v), end) + 1):
+                        hole = tendons.hole(j, disk / end)[:2]
+                        field_name = f"modules[{w}].tendons.holes[{j}]"
+                        _check_fit(float(np.hypot(*hole)), tendons.section.diameter, self.modules[v].disk_radius,
+                                   field_name, f" of disk {disk}")
+                        if float(np.hypot(*hole)) < clearance * (1.0 - 1e-9):
+                            raise ProblemError(field_name, f"tendon at radius {np.hypot(*hole):.6g} m overlaps the "
+                                               f"backbone at disk {disk}: its centre must be at least "
+                                               f"{clearance:.6g} m from the disk centre")
 
     def _check_disk(self, disk: int, v: int) -> None:
         """Rods crossing `disk` (of module `v`; the base counts as module 0) fit and do not overlap.
@@ -390,6 +513,20 @@ class Robot:
     def rod_modules(self) -> list[int]:
         """Module index of every actuation rod, in rod order."""
         return [w for w, m in enumerate(self.modules) for _ in range(m.rods.count)]
+
+    @property
+    def tendon_count(self) -> int:
+        """Number of tendons."""
+        return sum(m.tendons.count for m in self.modules)
+
+    def tendon_names(self) -> list[str]:
+        """Name of every tendon in tendon order: ``tendon_<module>_<j>``, both counted from 1."""
+        return [f"tendon_{w + 1}_{j + 1}" for w, m in enumerate(self.modules) for j in range(m.tendons.count)]
+
+    def tendon_end_disk(self, module: int, tendon: int) -> int:
+        """Global index of the disk where tendon `tendon` of `module` ends."""
+        end = self.modules[module].tendons.end_disks[tendon]
+        return self.end_disk(module) if end is None else int(end)
 
     def is_end_disk(self, disk: int) -> bool:
         """Whether `disk` is the end disk of a module (the base is not)."""

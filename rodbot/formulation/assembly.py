@@ -7,6 +7,8 @@ residuals that say how far to trust it, in physical units.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from rodbot.description.problem import Problem
@@ -64,8 +66,11 @@ def assemble_result(nlp: StaticsNLP, problem: Problem, x: np.ndarray, lam: np.nd
     if verify and np.all(np.isfinite(x)):
         deviation = reintegration_deviation(nlp, values, problem.discretization.samples_per_element)
     rods = _rod_results(nlp, values, problem, params)
-    return StaticsResult.of_shape(outcome, "collocation", build_time, disk_positions, disk_rotations, rods,
-                                  problem.rod_lengths, residuals(nlp, residual), x, lam, deviation)
+    result = StaticsResult.of_shape(outcome, "collocation", build_time, disk_positions, disk_rotations, rods,
+                                    problem.rod_lengths, residuals(nlp, residual), x, lam, deviation)
+    if not nlp.topology.tendons:
+        return result
+    return replace(result, tendon_tensions=values.tendons[0].copy(), tendon_path_lengths=values.tendons[1].copy())
 
 
 def _rod_results(nlp: StaticsNLP, values: NlpValues, problem: Problem, params: np.ndarray) -> tuple[RodResult, ...]:

@@ -31,12 +31,16 @@ class CollocationScheme:
         of the r-th Lagrange basis polynomial, shape (d, d + 1).
     end_weights : numpy.ndarray
         Values of the basis polynomials at tau = 1, shape (d + 1,).
+    weights : numpy.ndarray
+        Gauss-Legendre quadrature weights of tau_1..tau_d on [0, 1] (they sum
+        to 1; exact for polynomials of degree 2 d - 1), shape (d,).
     """
 
     degree: int
     nodes: np.ndarray
     derivative: np.ndarray
     end_weights: np.ndarray
+    weights: np.ndarray
 
     def basis(self, tau: np.ndarray) -> np.ndarray:
         """Lagrange basis polynomials at `tau` in [0, 1], shape (d + 1, len(tau))."""
@@ -52,7 +56,7 @@ class CollocationScheme:
 @lru_cache(maxsize=None)
 def gauss_legendre(degree: int) -> CollocationScheme:
     """The Gauss-Legendre collocation scheme with `degree` points."""
-    points, _ = np.polynomial.legendre.leggauss(degree)
+    points, weights = np.polynomial.legendre.leggauss(degree)
     nodes = np.concatenate([[0.0], (points + 1.0) / 2.0])
     derivative = np.zeros((degree, degree + 1))
     end_weights = np.zeros(degree + 1)
@@ -61,4 +65,4 @@ def gauss_legendre(degree: int) -> CollocationScheme:
         poly = np.poly1d(others, r=True) / np.prod(nodes[r] - others)
         end_weights[r] = poly(1.0)
         derivative[:, r] = poly.deriv()(nodes[1:])
-    return CollocationScheme(degree, nodes, derivative, end_weights)
+    return CollocationScheme(degree, nodes, derivative, end_weights, weights / 2.0)

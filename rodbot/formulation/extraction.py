@@ -46,6 +46,7 @@ class NlpValues:
     crossing_force: np.ndarray
     crossing_moment: np.ndarray
     friction: np.ndarray  # (4, friction crossings): friction force, normal force, slip, sign
+    tendons: np.ndarray  # (2, tendons): tension [N], path length [m]
 
 
 def evaluate(nlp: StaticsNLP, x: np.ndarray, p: np.ndarray, gravity: np.ndarray) -> NlpValues:
@@ -65,7 +66,7 @@ def evaluate(nlp: StaticsNLP, x: np.ndarray, p: np.ndarray, gravity: np.ndarray)
         segments.append(SegmentSolution(r, k, element_nodes, forces[:, slot], float(lengths[slot]),
                                         rod.section.mass_per_length * np.asarray(gravity, dtype=float)))
     return NlpValues(segments, np.asarray(out["crossing_force"]), np.asarray(out["crossing_moment"]),
-                     np.asarray(out["friction"]).reshape(4, -1))
+                     np.asarray(out["friction"]).reshape(4, -1), np.asarray(out["tendons"]).reshape(2, -1))
 
 
 def dense_segment(nlp: StaticsNLP, segment: SegmentSolution, samples_per_element: int,

@@ -63,7 +63,14 @@ def constant_curvature_guess(nlp: StaticsNLP, rod_lengths: np.ndarray) -> np.nda
             for e in range(elements):
                 for j, node in enumerate(nlp.scheme.nodes):
                     put(("node", r, k, e, j), rod_state(k, (e + node) / elements))
+                    put(("tendon_strain", r, k, e, j), _strains(shape, arc, rod.disks, k, (e + node) / elements))
     return x / nlp.x_scale
+
+
+def _strains(shape: ConstantCurvatureShape, arc: np.ndarray, disks: tuple[int, ...], k: int, tau: float) -> np.ndarray:
+    """Strains [u, v] of the constant-curvature shape at `tau` of segment `k` (a backbone's), shape (6,)."""
+    s = arc[disks[k]] + tau * (arc[disks[k + 1]] - arc[disks[k]])
+    return np.concatenate([shape.curvature(s), [0.0, 0.0, 1.0]])
 
 
 def friction_start(nlp: StaticsNLP, x: np.ndarray, p: np.ndarray) -> np.ndarray:

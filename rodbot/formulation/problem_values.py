@@ -72,6 +72,11 @@ def parameter_values(nlp: StaticsNLP, problem: Problem, references: np.ndarray |
                       contact_factors=np.full(len(crossings), float(friction.contact_friction)),
                       slip_references=slip_references(nlp, None) if references is None else references,
                       relaxation=friction.regularisation)
+    if nlp.topology.tendon_control == "tension":
+        # a tendon cannot push: a negative tension demand leaves it slack, at zero tension
+        values["tendon_tensions"] = np.maximum(problem.tendon_actuation, 0.0)
+    else:
+        values["tendon_retractions"] = problem.tendon_actuation
     return nlp.parameters.pack(values)
 
 

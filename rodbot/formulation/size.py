@@ -12,7 +12,10 @@ problems above :data:`LARGE_NLP` unless asked. The count mirrors
   states (``degree`` x 10) and, after the first element, a start state (10);
 - every intermediate crossing: a moment (3), and for a sliding rod its arc
   length at the disk (1), a twist angle (1) and, with friction, the friction
-  sign and two slips (3).
+  sign and two slips (3);
+- every tendon under displacement control: its tension (1); in the
+  continuous tendon model, every collocation point of a backbone segment that
+  carries tendons: the backbone's strains (6).
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ DISK_POSE = 7      # position and unit quaternion
 MOMENT = 3
 FORCE = 3
 FRICTION_UNKNOWNS = 3  # sign, slip ahead, slip back
+STRAINS = 6  # u and v of a backbone carrying tendons, per collocation point (continuous tendon model)
 
 
 def variable_count(topology: Topology, degree: int, friction: bool) -> int:
@@ -62,6 +66,11 @@ def variable_count(topology: Topology, degree: int, friction: bool) -> int:
         if rod.sliding:
             per_crossing += 2 + (FRICTION_UNKNOWNS if friction else 0)  # arc length, twist, friction
         count += per_crossing * crossings
+        if topology.tendon_model == "continuous" and rod.kind == "backbone":
+            count += sum(STRAINS * degree * rod.elements[k] for k in range(segments)
+                         if topology.tendons_over(rod.disks[k], rod.disks[k + 1]))
+    if topology.tendon_control == "displacement":
+        count += len(topology.tendons)
     return count
 
 
@@ -111,7 +120,8 @@ def checked_variable_count(problem: Problem, allow_large: bool = False, how_to_a
     minimum = minimum_variable_count(problem.robot, degree)
     if minimum > LARGE_NLP and not allow_large:
         raise ProblemError("discretization", f"the NLP would have at least {minimum} variables: {advice}")
-    topology = build_topology(problem.robot, problem.discretization, problem.strain_model)
+    topology = build_topology(problem.robot, problem.discretization, problem.strain_model, problem.tendon_model,
+                              problem.tendon_control)
     count = variable_count(topology, degree, problem.friction is not None)
     if announce is not None:
         announce(count)

@@ -28,8 +28,9 @@ from rodbot.formulation.collocation import CollocationScheme, gauss_legendre
 from rodbot.formulation.symbols import ParameterRegistry, VariableRegistry
 from rodbot.model.quaternion import (quaternion_axis, quaternion_conjugate, quaternion_product,
                                      quaternion_to_matrix, twist_quaternion)
-from rodbot.model.rod import MOMENT, POSITION, QUATERNION, STATE_SIZE, rod_rhs
+from rodbot.model.rod import MOMENT, POSITION, QUATERNION, STATE_SIZE, rod_rhs, strain_rhs
 from rodbot.model.scales import Scales
+from rodbot.model.tendon import chord_pull, composite_strain_residual, slack_tension
 from rodbot.model.topology import RodPath, Topology
 
 
@@ -54,6 +55,9 @@ class FrictionCrossing:
 
 # Slip unknowns are scaled by a millimetre, the size of the slips of a bending module.
 SLIP_SCALE = 1e-3  # m
+# Relaxation of a displacement-controlled tendon's slack law, in scaled forces squared:
+# tension (tension - stretch force) = TENDON_RELAXATION F^2.
+TENDON_RELAXATION = 1e-10
 
 
 def fischer_burmeister(a: ca.SX, b: ca.SX, relaxation: ca.SX) -> ca.SX:
@@ -66,7 +70,7 @@ BuildProgress = Callable[[str, float], None]
 
 EquationKind = Literal["unit_quaternion", "force_balance", "moment_balance", "start_torsion", "position",
                        "orientation", "axial_force", "axial_moment", "friction", "slip", "slip_ahead", "slip_back",
-                       "continuity", "collocation"]
+                       "continuity", "collocation", "tendon_strain", "tendon_slack"]
 
 
 @dataclass(frozen=True)
@@ -112,12 +116,17 @@ class StaticsNLP:
         ``("crossing_moment", rod, k)``, ``("twist", rod, k)``,
         ``("crossing_arc", rod, k)``, ``("node", rod, k, e, j)`` and, per
         friction crossing c, ``("friction_sign", c)``, ``("slip_ahead", c)``,
-        ``("slip_back", c)``.
+        ``("slip_back", c)``; per tendon i under displacement control
+        ``("tendon_tension", i)``; in the continuous tendon model, at every
+        collocation point of a backbone segment carrying tendons,
+        ``("tendon_strain", rod, k, e, j)`` (u, v).
     parameters : ParameterRegistry
         The parameter blocks (SI): ``rod_lengths``, ``gravity``,
         ``disk_wrenches`` (6, disks), ``disk_masses`` and, per friction
         crossing, ``friction_coefficients``, ``clamping_forces``,
-        ``contact_factors``, ``slip_references``, and ``relaxation`` (1).
+        ``contact_factors``, ``slip_references``, and ``relaxation`` (1);
+        per tendon ``tendon_tensions`` [N] (tension control) or
+        ``tendon_retractions`` [m] (displacement control).
     x : casadi.SX
         Scaled decision variables, shape (n_x, 1).
     p : casadi.SX
@@ -132,7 +141,8 @@ class StaticsNLP:
     outputs : casadi.Function
         (x, p) -> physical quantities used to assemble results
         (element nodes, segment forces and lengths, crossing reactions, and per
-        friction crossing [friction force, normal force, slip, sign]).
+        friction crossing [friction force, normal force, slip, sign], and per
+        tendon [tension, path length] as ``tendons``, shape (2, tendons)).
     base_axial_forces : list of casadi.SX
         Per rod, n(0) . tangent(0) [N] (tension positive), for force limits.
     """
@@ -161,6 +171,9 @@ class StaticsNLP:
         self.base_axial_forces: list[ca.SX] = []  # per rod: n(0) . tangent(0), tension positive
         self._segment_index: dict[tuple[int, int], int] = {}
         self._progress = progress
+        # per tendon: its tension [N] (a parameter, or an unknown under displacement control), path length [m]
+        self._tendon_tension: list[ca.SX] = []
+        self._tendon_length: list[ca.SX] = []
         self._build()
 
     # ------------------------------------------------------------------ parameters
@@ -177,6 +190,9 @@ class StaticsNLP:
         self.p_contact_factors = parameters.new("contact_factors", crossings)
         self.p_slip_references = parameters.new("slip_references", crossings)
         self.p_relaxation = parameters.new("relaxation", 1 if self.friction else 0)
+        tendons, control = len(self.topology.tendons), self.topology.tendon_control
+        self.p_tendon_tensions = parameters.new("tendon_tensions", tendons if control == "tension" else 0)
+        self.p_tendon_retractions = parameters.new("tendon_retractions", tendons if control == "displacement" else 0)
         self.p = parameters.vector
 
     # ------------------------------------------------------------------ helpers
@@ -206,11 +222,13 @@ class StaticsNLP:
         # what each rod applies to each disk: force and moment about the disk centre
         self._disk_force = [ca.SX.zeros(3) for _ in range(disks)]
         self._disk_moment = [ca.SX.zeros(3) for _ in range(disks)]
+        self._build_tendon_tensions()
 
         for r, rod in enumerate(self.topology.rods):
             if self._progress is not None:
                 self._progress("equations", r / len(self.topology.rods))
             self._build_rod(r, rod)
+        self._build_tendons()
 
         # ---- disk equilibria ----
         for d in range(1, disks):
@@ -237,9 +255,10 @@ class StaticsNLP:
             "outputs", [self.x, self.p],
             [ca.horzcat(*self._element_nodes), ca.horzcat(*self._segment_force),
              ca.vertcat(*self._segment_length), ca.horzcat(*self._crossing_force),
-             ca.horzcat(*self._crossing_moment), ca.horzcat(ca.SX(4, 0), *self._friction_outputs)],
+             ca.horzcat(*self._crossing_moment), ca.horzcat(ca.SX(4, 0), *self._friction_outputs),
+             ca.horzcat(ca.SX(2, 0), *(ca.vertcat(t, l) for t, l in zip(self._tendon_tension, self._tendon_length)))],
             ["x", "p"], ["nodes", "segment_force", "segment_length", "crossing_force", "crossing_moment",
-                         "friction"])
+                         "friction", "tendons"])
 
     def _held_state(self, r: int, rod: RodPath, k: int, twist_free: bool) -> ca.SX:
         """State of `rod` where disk ``rod.disks[k]`` holds it, with a new unknown moment.
@@ -325,6 +344,7 @@ class StaticsNLP:
                                   force_end, moment_end)
 
             # ---- collocation of each element of the segment ----
+            carried = self._carried_tendons(rod, k)
             elements = rod.elements[k]
             h = 1.0 / elements
             for e in range(elements):
@@ -341,7 +361,11 @@ class StaticsNLP:
                     tau = (e + scheme.nodes[j]) * h
                     force = force_start - weight_per_length * length * tau
                     slope = nodes @ ca.DM(scheme.derivative[j - 1])
-                    dx = rhs(nodes[:, j], force, length, compliance_bt, compliance_se)
+                    if carried:
+                        dx = self._tendon_loaded_rhs((r, k, e, j), rod, carried, nodes[:, j], force, length,
+                                                     tau, h * scheme.weights[j - 1])
+                    else:
+                        dx = rhs(nodes[:, j], force, length, compliance_bt, compliance_se)
                     self._equation("collocation", (r, k, e, j), f"{rod.name}.seg{k}.el{e}.collocation{j}",
                                    slope - h * dx, scales.state())
                 self.elements.append(ElementNodes(r, k, e, elements))
@@ -357,6 +381,80 @@ class StaticsNLP:
         self._match((r, last), f"{rod.name}.end", state, clamp)
         self._add_disk_action(r, rod.disks[last], state[POSITION], ca.SX.zeros(3), ca.SX.zeros(3),
                               force_end, moment_end)
+
+    # ------------------------------------------------------------------ tendons
+    def _build_tendon_tensions(self) -> None:
+        """Each tendon's tension: the given one, or an unknown that its length decides (displacement control)."""
+        for i, tendon in enumerate(self.topology.tendons):
+            if self.topology.tendon_control == "tension":
+                self._tendon_tension.append(self.p_tendon_tensions[i])
+            else:
+                self._tendon_tension.append(self.variables.new(("tendon_tension", i), f"{tendon.name}.tension",
+                                                               self.scales.force, 1))
+            self._tendon_length.append(ca.SX(0.0))
+
+    def _carried_tendons(self, rod: RodPath, k: int) -> list[tuple[int, np.ndarray, np.ndarray]]:
+        """Tendons loading segment `k` of `rod` along its length (continuous model, backbone only)."""
+        if self.topology.tendon_model != "continuous" or rod.kind != "backbone":
+            return []
+        return self.topology.tendons_over(rod.disks[k], rod.disks[k + 1])
+
+    def _tendon_loaded_rhs(self, key: tuple, rod: RodPath, carried: list[tuple[int, np.ndarray, np.ndarray]],
+                           state: ca.SX, force: ca.SX, length: ca.SX, tau: float, weight: float) -> ca.SX:
+        """d x / d tau of a backbone segment carrying tendons, at collocation point `key` = (rod, k, e, j).
+
+        The state holds the composite moment and `force` is the composite force
+        (:mod:`rodbot.model.tendon`); the strains are new unknowns with the
+        implicit constitutive law as equations. Each carried tendon's path
+        length gains this point's quadrature share (`weight` of the segment).
+        """
+        r, k, e, j = key
+        inverse_length = 1.0 / self.scales.length
+        strain = self.variables.new(("tendon_strain", *key), f"{rod.name}.seg{k}.el{e}.strain{j}",
+                                    np.r_[[inverse_length] * 3, [1.0] * 3], 6)
+        start = np.column_stack([hole for _, hole, _ in carried])
+        end = np.column_stack([hole for _, _, hole in carried])
+        offsets = ca.DM((1.0 - tau) * start + tau * end)
+        slopes = ca.DM(end - start) / length
+        tensions = ca.vertcat(*(self._tendon_tension[i] for i, _, _ in carried))
+        residual, stretch = composite_strain_residual(len(carried))(
+            state, force, strain, offsets, slopes, tensions, ca.DM(rod.compliance_bt), ca.DM(rod.compliance_se))
+        self._equation("tendon_strain", key, f"{rod.name}.seg{k}.el{e}.strain{j}", residual,
+                       np.r_[[inverse_length] * 3, [1.0] * 3])
+        for (i, _, _), share in zip(carried, ca.vertsplit(stretch)):
+            self._tendon_length[i] = self._tendon_length[i] + weight * length * share
+        return strain_rhs()(state, force, strain, length)
+
+    def _build_tendons(self) -> None:
+        """Per-disk tendon forces on the disks, and each displacement-controlled tendon's slack law.
+
+        In the per-disk model a tendon runs straight from hole to hole; each
+        disk it passes gets the pull of its segment toward the next disk and
+        of its segment toward the previous one, its end disk only the latter.
+        """
+        topology, pull = self.topology, chord_pull()
+        for i, tendon in enumerate(topology.tendons):
+            tension = self._tendon_tension[i]
+            if topology.tendon_model == "per_disk":
+                holes = []
+                for k, d in enumerate(tendon.disks):
+                    position, quaternion = self._disk_pose(d)
+                    holes.append(position + quaternion_to_matrix(quaternion) @ ca.DM(tendon.holes[:, k]))
+                for k in range(1, len(tendon.disks)):
+                    before, chord = pull(holes[k], holes[k - 1], tension)
+                    self._tendon_length[i] = self._tendon_length[i] + chord
+                    after = pull(holes[k], holes[k + 1], tension)[0] if k + 1 < len(tendon.disks) else 0.0
+                    d = tendon.disks[k]
+                    self._disk_force[d] = self._disk_force[d] + before + after
+                    self._disk_moment[d] = self._disk_moment[d] + ca.cross(holes[k] - self._disk_positions[d],
+                                                                           before + after)
+            if topology.tendon_control == "displacement":
+                free = tendon.reference_length - self.p_tendon_retractions[i]
+                stretch_force = tendon.axial_stiffness * (self._tendon_length[i] - free) / free
+                a, b = slack_tension(tension, stretch_force)
+                force = self.scales.force
+                self._equation("tendon_slack", (i,), f"{tendon.name}.slack",
+                               fischer_burmeister(a / force, b / force, ca.SX(TENDON_RELAXATION)), 1.0)
 
     def _friction_law(self, name: str, crossing: FrictionCrossing, normal: ca.SX, push: ca.SX,
                       beyond: ca.SX) -> None:
@@ -434,6 +532,10 @@ class StaticsNLP:
     def variable_count(self) -> int:
         """Number of decision variables (equal to the number of equations)."""
         return int(self.x.numel())
+
+    def carries_tendons(self, rod: int, segment: int) -> bool:
+        """Whether segment `segment` of `rod` carries tendons along its length (continuous tendon model)."""
+        return bool(self._carried_tendons(self.topology.rods[rod], segment))
 
     def segment_slot(self, rod: int, segment: int) -> int:
         """Column of (rod, segment) in the segment outputs."""

@@ -44,6 +44,8 @@ def reintegration_deviation(nlp: StaticsNLP, values: NlpValues, samples_per_elem
     worst = 0.0
     for segment in values.segments:
         rod = nlp.topology.rods[segment.rod]
+        if nlp.carries_tendons(segment.rod, segment.segment):
+            continue  # its strains follow from the implicit composite law, not from rod_rhs
         tau, states, _ = dense_segment(nlp, segment, samples_per_element, include_start=True)
         rhs.length[0] = segment.length
         rhs.compliance_bt[:] = rod.compliance_bt

@@ -44,13 +44,37 @@ def rod_rhs() -> ca.Function:
     length = ca.SX.sym("length")
     compliance_bt = ca.SX.sym("compliance_bt", 3)
     compliance_se = ca.SX.sym("compliance_se", 3)
-    q = x[QUATERNION]
-    rotation = quaternion_to_matrix(q)
+    rotation = quaternion_to_matrix(x[QUATERNION])
     u = compliance_bt * (rotation.T @ x[MOMENT])
     v = ca.vertcat(0, 0, 1) + compliance_se * (rotation.T @ n)
-    dp = rotation @ v
-    dq = 0.5 * quaternion_product(q, ca.vertcat(0, u))
-    dm = -ca.cross(dp, n)
-    dx = length * ca.vertcat(dp, dq, dm)
+    dx = _state_derivative(x, n, u, v, length)
     return ca.Function("rod_rhs", [x, n, length, compliance_bt, compliance_se], [dx],
                        ["x", "n", "length", "compliance_bt", "compliance_se"], ["dx"])
+
+
+def _state_derivative(x: ca.SX, n: ca.SX, u: ca.SX, v: ca.SX, length: ca.SX) -> ca.SX:
+    """d x / d tau from the body-frame strains u [1/m] and v [-] (shapes (3,)) at state `x` under force `n` [N]."""
+    q = x[QUATERNION]
+    dp = quaternion_to_matrix(q) @ v
+    dq = 0.5 * quaternion_product(q, ca.vertcat(0, u))
+    dm = -ca.cross(dp, n)
+    return length * ca.vertcat(dp, dq, dm)
+
+
+@lru_cache(maxsize=None)
+def strain_rhs() -> ca.Function:
+    """Derivative of the rod state by the normalised arc length, the strains given.
+
+    Inputs: ``x`` (10) state, ``n`` (3) internal force [N], ``strain`` (6) =
+    [u (3) 1/m, v (3)] in the body frame, ``length`` segment length [m].
+    Output: ``dx`` (10) = d x / d tau, with the kinematics and moment balance
+    of :func:`rod_rhs` (``p' = R v``, ``q' = q * (0, u) / 2``, ``m' = -p' x n``).
+    Used where the strains follow from an implicit constitutive law, such as a
+    backbone carrying tendons (:mod:`rodbot.model.tendon`).
+    """
+    x = ca.SX.sym("x", STATE_SIZE)
+    n = ca.SX.sym("n", 3)
+    strain = ca.SX.sym("strain", 6)
+    length = ca.SX.sym("length")
+    dx = _state_derivative(x, n, strain[:3], strain[3:], length)
+    return ca.Function("strain_rhs", [x, n, strain, length], [dx], ["x", "n", "strain", "length"], ["dx"])

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rodbot.description.problem import Discretization, StrainModel
-from rodbot.description.robot import Robot, RodKind, RodSection, TwistCondition
+from rodbot.description.robot import Robot, RodKind, RodSection, TendonControl, TendonModel, TwistCondition
 
 
 @dataclass(frozen=True)
@@ -68,6 +68,44 @@ class RodPath:
 
 
 @dataclass(frozen=True)
+class TendonPath:
+    """One tendon from its hole in the base to the disk it ends at.
+
+    Attributes
+    ----------
+    name : str
+        ``"tendon_<module>_<j>"``, both counted from 1.
+    section : RodSection
+        Cross-section and material (axial stiffness E A).
+    disks : tuple of int
+        Global indices of the disks it passes, the base (0) first, its end disk last.
+    holes : numpy.ndarray
+        Its hole in each of those disks' frames, shape (3, len(disks)) [m].
+    index : int
+        Position in ``Problem.tendon_actuation``.
+    reference_length : float
+        Length of its path in the straight, unloaded robot [m].
+    """
+
+    name: str
+    section: RodSection
+    disks: tuple[int, ...]
+    holes: np.ndarray
+    index: int
+    reference_length: float
+
+    @property
+    def end_disk(self) -> int:
+        """The disk it ends at."""
+        return self.disks[-1]
+
+    @property
+    def axial_stiffness(self) -> float:
+        """E A [N]."""
+        return float(self.section.shear_stiffness[2])
+
+
+@dataclass(frozen=True)
 class Topology:
     """All rods of a robot and the disks they cross.
 
@@ -79,11 +117,25 @@ class Topology:
         Backbone runs first, then the actuation rods in ``Problem.rod_lengths`` order.
     disk_count : int
         Number of disks, base included.
+    tendons : tuple of TendonPath
+        The tendons in ``Problem.tendon_actuation`` order.
+    tendon_model : {"per_disk", "continuous"}
+        How their tensions load the backbone.
+    tendon_control : {"tension", "displacement"}
+        Whether their tensions are given or follow from given retractions.
     """
 
     robot: Robot
     rods: tuple[RodPath, ...]
     disk_count: int
+    tendons: tuple[TendonPath, ...] = ()
+    tendon_model: TendonModel = "per_disk"
+    tendon_control: TendonControl = "tension"
+
+    def tendons_over(self, first: int, last: int) -> list[tuple[int, np.ndarray, np.ndarray]]:
+        """(tendon index, hole at `first`, hole at `last`) of every tendon running from disk `first` to `last`."""
+        return [(i, tendon.holes[:, first], tendon.holes[:, last]) for i, tendon in enumerate(self.tendons)
+                if last <= tendon.end_disk]
 
     def crossings_of_disk(self, disk: int) -> list[tuple[int, int]]:
         """(rod index, crossing index) of every rod crossing `disk`."""
@@ -100,8 +152,9 @@ def _compliances(section: RodSection, strain_model: StrainModel, kind: RodKind) 
     return compliance_bt, compliance_se
 
 
-def build_topology(robot: Robot, discretization: Discretization, strain_model: StrainModel) -> Topology:
-    """Derive the rod paths of `robot` and their discretisation."""
+def build_topology(robot: Robot, discretization: Discretization, strain_model: StrainModel,
+                   tendon_model: TendonModel = "per_disk", tendon_control: TendonControl = "tension") -> Topology:
+    """Derive the rod and tendon paths of `robot` and their discretisation."""
     arc = robot.disk_arc_lengths()
     length = robot.length
     rods: list[RodPath] = []
@@ -143,4 +196,22 @@ def build_topology(robot: Robot, discretization: Discretization, strain_model: S
             rods.append(RodPath(names[index], "actuation", module.rods.section, disks, holes,
                                 module.rods.base_twist, reference, segment_elements(reference), index, bt, se))
             index += 1
-    return Topology(robot, tuple(rods), robot.disk_count)
+    return Topology(robot, tuple(rods), robot.disk_count, _tendon_paths(robot), tendon_model, tendon_control)
+
+
+def _tendon_paths(robot: Robot) -> tuple[TendonPath, ...]:
+    """Every tendon: from its base hole through every disk up to its end disk."""
+    arc = robot.disk_arc_lengths()
+    names = iter(robot.tendon_names())
+    paths = []
+    for w, module in enumerate(robot.modules):
+        tendons = module.tendons
+        for j in range(tendons.count):
+            assert tendons.section is not None
+            end = robot.tendon_end_disk(w, j)
+            disks = tuple(range(end + 1))
+            holes = np.column_stack([tendons.hole(j, d / end) for d in disks])
+            chords = np.vstack([np.diff(holes, axis=1)[:2], np.diff(arc[list(disks)])])
+            paths.append(TendonPath(next(names), tendons.section, disks, holes, len(paths),
+                                    float(np.sum(np.linalg.norm(chords, axis=0)))))
+    return tuple(paths)

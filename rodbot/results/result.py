@@ -227,7 +227,13 @@ class StaticsResult(JsonResult):
     verification_deviation : float
         Largest distance between the collocated centrelines and every segment
         re-integrated with scipy from its solved start state [m]; NaN if the
-        check was not run.
+        check was not run. In the continuous tendon model the segments that carry
+        tendons are not re-integrated (their strains follow from an implicit law).
+    tendon_tensions : numpy.ndarray
+        Tension of every tendon, in ``Robot.tendon_names()`` order, shape (tendon_count,) [N]
+        (zero: slack).
+    tendon_path_lengths : numpy.ndarray
+        Length of every tendon's path from its base hole to its end disk, shape (tendon_count,) [m].
     solution : numpy.ndarray
         Scaled NLP solution, used to warm-start the next solve.
     multipliers : numpy.ndarray
@@ -255,6 +261,8 @@ class StaticsResult(JsonResult):
     force_residual: float
     moment_residual: float
     verification_deviation: float = float("nan")
+    tendon_tensions: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    tendon_path_lengths: np.ndarray = field(default_factory=lambda: np.zeros(0))
     solution: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
     multipliers: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
 

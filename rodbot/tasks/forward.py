@@ -172,7 +172,8 @@ class ForwardSolver:
         self.problem = problem
         self.options = options or SolverOptions()
         start = time.perf_counter()
-        self.topology = build_topology(problem.robot, problem.discretization, problem.strain_model)
+        self.topology = build_topology(problem.robot, problem.discretization, problem.strain_model,
+                                       problem.tendon_model, problem.tendon_control)
         self.nlp = StaticsNLP(self.topology, problem.discretization.degree, friction=problem.friction is not None,
                               progress=progress)
         if progress is not None:
