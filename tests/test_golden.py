@@ -39,8 +39,13 @@ def _note(name: str, golden: dict) -> str:
     return ""
 
 
+# tendon-driven robots came after the golden commit, so it has no results for them to pin;
+# tests/test_tendons.py checks them against closed forms and each other
+TENDON_PROBLEMS = ("tdcr_two_segment", "tendon_single_gravity")
+
+
 def test_every_bundled_problem_has_a_golden_file() -> None:
-    assert sorted(p.stem for p in PROBLEMS.glob("*.toml")) == sorted(PROBLEM_NAMES)
+    assert sorted(p.stem for p in PROBLEMS.glob("*.toml")) == sorted(PROBLEM_NAMES + TENDON_PROBLEMS)
     assert sorted(p.stem for p in GOLDEN.glob("*.json")) == sorted(PROBLEM_NAMES)
 
 

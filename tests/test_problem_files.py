@@ -25,7 +25,7 @@ def expected_rod_lengths(raw: dict) -> list[float]:
     modules = raw["modules"]
     lengths, index = [], 0
     for w, module in enumerate(modules):
-        rods = module["rods"]
+        rods = module.get("rods", {"count": 0})  # a tendon-driven module has none
         count = rods.get("count", len(rods.get("holes_base", [])) or 3)
         for j in range(count):
             straight = sum(m["length"] for m in modules[: w + 1])

@@ -410,7 +410,8 @@ class Robot:
             tendons = module.tendons
             first = self.end_disk(w - 1) + 1 if w > 0 else 1
             for j, end in enumerate(tendons.end_disks):
-                where = f"modules[{w}].tendons.end_disk" + (f"[{j}]" if tendons.count > 1 else "")
+                shared = len(set(tendons.end_disks)) == 1  # given once for the module's tendons
+                where = f"modules[{w}].tendons.end_disk" + ("" if shared else f"[{j}]")
                 if end is not None and (isinstance(end, bool) or not isinstance(end, (int, np.integer))
                                         or not first <= end <= self.end_disk(w)):
                     raise ProblemError(where, f"must be a disk of module {w + 1} ({first}..{self.end_disk(w)}) "
