@@ -198,16 +198,9 @@ class ActuationRods:
     base_twist: TwistCondition = "free"
 
     def __post_init__(self) -> None:
-        base = np.asarray(self.holes_base, dtype=float)
-        end = np.asarray(self.holes_end, dtype=float)
-        if base.ndim != 2 or base.shape[0] != 2 or base.shape != end.shape:
-            raise ProblemError("holes", f"base and end holes must both have shape (2, count), "
-                               f"got {base.shape} and {end.shape}")
+        base, end = _hole_arrays(self.holes_base, self.holes_end, "")
         if self.base_twist not in ("free", "clamped"):
             raise ProblemError("base_twist", f"must be 'free' or 'clamped', got {self.base_twist!r}")
-        if not (np.all(np.isfinite(base)) and np.all(np.isfinite(end))):
-            raise ProblemError("holes", "must contain finite numbers only")
-        _count(base.shape[1], "count", "count")
         if self.section is None and base.shape[1] > 0:
             raise ProblemError("section", "rods need a cross-section")
         object.__setattr__(self, "holes_base", base)
@@ -220,8 +213,27 @@ class ActuationRods:
 
     def hole(self, rod: int, fraction: float) -> np.ndarray:
         """Hole of `rod` at `fraction` in [0, 1] from base to end disk, shape (3,) [m]."""
-        xy = (1.0 - fraction) * self.holes_base[:, rod] + fraction * self.holes_end[:, rod]
-        return np.array([xy[0], xy[1], 0.0])
+        return _interpolated_hole(self.holes_base[:, rod], self.holes_end[:, rod], fraction, 0.0)
+
+
+def _hole_arrays(holes_base: np.ndarray, holes_end: np.ndarray, prefix: str) -> tuple[np.ndarray, np.ndarray]:
+    """Base and end holes as float arrays of one shape (2, count), finite, count in range; fields under `prefix`."""
+    base = np.asarray(holes_base, dtype=float)
+    end = np.asarray(holes_end, dtype=float)
+    if base.ndim != 2 or base.shape[0] != 2 or base.shape != end.shape:
+        raise ProblemError(f"{prefix}holes", f"base and end holes must both have shape (2, count), "
+                           f"got {base.shape} and {end.shape}")
+    if not (np.all(np.isfinite(base)) and np.all(np.isfinite(end))):
+        raise ProblemError(f"{prefix}holes", "must contain finite numbers only")
+    _count(base.shape[1], f"{prefix}count", "count")
+    return base, end
+
+
+def _interpolated_hole(base: np.ndarray, end: np.ndarray, fraction: float, turn: float) -> np.ndarray:
+    """The hole `fraction` of the way from `base` to `end` (2,), turned by ``fraction * turn`` [rad]; shape (3,)."""
+    xy = (1.0 - fraction) * base + fraction * end
+    c, s = math.cos(fraction * turn), math.sin(fraction * turn)
+    return np.array([c * xy[0] - s * xy[1], s * xy[0] + c * xy[1], 0.0])
 
 
 @dataclass(frozen=True)
@@ -259,14 +271,7 @@ class Tendons:
     helix_turn: float = 0.0
 
     def __post_init__(self) -> None:
-        base = np.asarray(self.holes_base, dtype=float)
-        end = np.asarray(self.holes_end, dtype=float)
-        if base.ndim != 2 or base.shape[0] != 2 or base.shape != end.shape:
-            raise ProblemError("tendons.holes", f"base and end holes must both have shape (2, count), "
-                               f"got {base.shape} and {end.shape}")
-        if not (np.all(np.isfinite(base)) and np.all(np.isfinite(end))):
-            raise ProblemError("tendons.holes", "must contain finite numbers only")
-        _count(base.shape[1], "tendons.count", "count")
+        base, end = _hole_arrays(self.holes_base, self.holes_end, "tendons.")
         if self.section is None and base.shape[1] > 0:
             raise ProblemError("tendons.section", "tendons need a cross-section (material and diameter)")
         ends = tuple(self.end_disks) if self.end_disks else (None,) * base.shape[1]
@@ -285,10 +290,7 @@ class Tendons:
 
     def hole(self, tendon: int, fraction: float) -> np.ndarray:
         """Hole of `tendon` at `fraction` in [0, 1] from the base to its end disk, shape (3,) [m]."""
-        xy = (1.0 - fraction) * self.holes_base[:, tendon] + fraction * self.holes_end[:, tendon]
-        angle = fraction * self.helix_turn
-        c, s = math.cos(angle), math.sin(angle)
-        return np.array([c * xy[0] - s * xy[1], s * xy[0] + c * xy[1], 0.0])
+        return _interpolated_hole(self.holes_base[:, tendon], self.holes_end[:, tendon], fraction, self.helix_turn)
 
 
 def no_tendons() -> Tendons:

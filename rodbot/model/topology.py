@@ -203,7 +203,7 @@ def _tendon_paths(robot: Robot) -> tuple[TendonPath, ...]:
     """Every tendon: from its base hole through every disk up to its end disk."""
     arc = robot.disk_arc_lengths()
     names = iter(robot.tendon_names())
-    paths = []
+    paths: list[TendonPath] = []
     for w, module in enumerate(robot.modules):
         tendons = module.tendons
         for j in range(tendons.count):
