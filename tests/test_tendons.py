@@ -214,3 +214,11 @@ def test_bad_tendon_inputs_name_their_field(override: str, field: str) -> None:
     with pytest.raises(ProblemError) as error:
         load_problem(PROBLEMS / "tdcr_two_segment.toml", [override])
     assert error.value.field == field, error.value
+
+
+def test_shooting_refuses_tendon_robots() -> None:
+    from rodbot.tasks.shooting import ShootingSolver
+
+    with pytest.raises(ProblemError) as error:
+        ShootingSolver(load_problem(PROBLEMS / "tdcr_two_segment.toml"))
+    assert error.value.field == "modules.tendons"

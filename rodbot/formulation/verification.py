@@ -41,11 +41,12 @@ class _RightHandSide:
 def reintegration_deviation(nlp: StaticsNLP, values: NlpValues, samples_per_element: int) -> float:
     """Largest centreline distance between collocation and re-integration [m]."""
     rhs = _RightHandSide()
-    worst = 0.0
+    worst, checked = 0.0, 0
     for segment in values.segments:
         rod = nlp.topology.rods[segment.rod]
         if nlp.carries_tendons(segment.rod, segment.segment):
             continue  # its strains follow from the implicit composite law, not from rod_rhs
+        checked += 1
         tau, states, _ = dense_segment(nlp, segment, samples_per_element, include_start=True)
         rhs.length[0] = segment.length
         rhs.compliance_bt[:] = rod.compliance_bt
@@ -60,4 +61,4 @@ def reintegration_deviation(nlp: StaticsNLP, values: NlpValues, samples_per_elem
         if not solution.success:
             return float("inf")
         worst = max(worst, float(np.max(np.linalg.norm(solution.y[:3] - states[:3], axis=0))))
-    return worst
+    return worst if checked else float("nan")  # nothing re-integrated is not a zero deviation

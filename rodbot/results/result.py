@@ -333,7 +333,11 @@ class StaticsResult(JsonResult):
                  "tip orientation: z axis [" + ", ".join(f"{v:+.5f}" for v in self.tip_rotation[:, 2])
                  + "], x axis [" + ", ".join(f"{v:+.5f}" for v in self.tip_rotation[:, 0]) + "]"]
         forces = "  ".join(f"{rod.name}={rod.base_axial_force:+.3f}" for rod in self.actuation_rods)
-        lines.append(f"rod base forces [N, tension +]: {forces}")
+        if self.actuation_rods or not self.tendon_tensions.size:
+            lines.append(f"rod base forces [N, tension +]: {forces}")
+        if self.tendon_tensions.size:
+            lines.append("tendon tensions [N]: " + "  ".join(f"{t:.4g}" for t in self.tendon_tensions)
+                         + "; path lengths [mm]: " + "  ".join(f"{1e3 * l:.3f}" for l in self.tendon_path_lengths))
         contacts = [c for rod in self.actuation_rods for c in rod.contact]
         if any(c in ("stick", "slip_distal", "slip_proximal") for c in contacts):
             largest = max(float(np.abs(rod.friction_force).max()) for rod in self.actuation_rods)

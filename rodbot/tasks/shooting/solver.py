@@ -30,6 +30,8 @@ def _check_supported(problem: Problem, topology: Topology) -> None:
                            "shooting has no friction law here); use the collocation solver, or turn friction "
                            "off (--set friction.enabled=false)")
     robot = problem.robot
+    if robot.tendon_count:
+        raise ProblemError("modules.tendons", "the shooting solver has no tendon model; use the collocation solver")
     needs = "the shooting solver needs a backbone from the base through every disk to the tip; " \
         "use the collocation solver"
     if robot.backbone is None:
@@ -58,7 +60,7 @@ class ShootingSolver:
     Raises
     ------
     ProblemError
-        If the problem has friction, or the robot has no backbone from the
+        If the problem has friction or tendons, or the robot has no backbone from the
         base through every disk to the tip (for example a parallel robot).
 
     Examples
