@@ -341,12 +341,15 @@ def _check(args: argparse.Namespace) -> int:
     problem = load_problem(args.problem, args.set or [])
     robot = problem.robot
     print(f"problem: {problem.name} ({args.problem}): valid")
+    tendons = sum(m.tendons.count for m in robot.modules)
     print(f"robot: {len(robot.modules)} module(s), {robot.disk_count - 1} disks, {robot.rod_count} actuation "
-          f"rods, length {1e3 * robot.length:.1f} mm, backbone {'yes' if robot.backbone else 'no'}")
+          f"rods" + (f", {tendons} tendons" if tendons else "") + f", length {1e3 * robot.length:.1f} mm, "
+          f"backbone {'yes' if robot.backbone else 'no'}")
     for w, module in enumerate(robot.modules):
         rods = module.rods
         line = (f"  module {w + 1}: length {1e3 * module.length:.1f} mm, {module.disks} disks of radius "
-                f"{1e3 * module.disk_radius:.1f} mm, {rods.count} rods")
+                f"{1e3 * module.disk_radius:.1f} mm, " + (f"{module.tendons.count} tendons" if module.tendons.count
+                                                           else f"{rods.count} rods"))
         if rods.count and args.verbose:
             radius = np.hypot(*rods.holes_base)
             line += f" at pitch radius {1e3 * radius.mean():.2f} mm, base twist {rods.base_twist}"
@@ -359,7 +362,7 @@ def _check(args: argparse.Namespace) -> int:
     print(f"model: {problem.strain_model}, degree {d.degree}, {d.elements_per_length} elements per length; "
           f"NLP: {count} variables and equations" + (f" (above the limit of {LARGE_NLP}: solving needs "
                                                       f"--allow-large)" if count > LARGE_NLP else ""))
-    if args.verbose:
+    if args.verbose and robot.rod_count:
         print("rod lengths [mm]: " + "  ".join(f"{n}={1e3 * v:.4f}"
                                                for n, v in zip(robot.rod_names(), problem.rod_lengths)))
     return 0
@@ -381,8 +384,9 @@ def _problems(args: argparse.Namespace) -> int:
         for line in path.read_text().splitlines():
             if line.startswith("description"):
                 description = line.partition("=")[2].strip().strip('"')
-        print(f"  {path.name:22} {problem.robot.disk_count - 1:3d} disks, {problem.robot.rod_count:2d} rods  "
-              f"{description}")
+        tendons = sum(m.tendons.count for m in problem.robot.modules)
+        drive = f"{tendons:2d} tendons" if tendons else f"{problem.robot.rod_count:2d} rods   "
+        print(f"  {path.name:27} {problem.robot.disk_count - 1:3d} disks, {drive}  {description}")
         if args.verbose:
             print(f"  {'':22} rodbot solve {path}")
     return 0
