@@ -188,3 +188,12 @@ def test_the_table_keeps_every_input_as_written(tmp_path: Path) -> None:
         assert [r.inputs[0] for r in SweepResult.from_dict(result.to_dict()).rows] == texts
 
     round_trip()
+
+
+def test_a_case_starts_warm_from_its_neighbour_only_where_the_actuation_stays() -> None:
+    loads = run_sweep(Sweep.grid(MODULE, ["loads[0].force=[0.0,0,0],[0.1,0,0],[0.2,0,0]"],
+                                 (*SMALL, 'loads=[{disk="tip"}]')), options=SERIAL)
+    bends = run_sweep(small_sweep(["actuation.configuration[0][0]=0.2,0.3,0.4"]), options=SERIAL)
+    # chunks of two: the first case of each chunk starts cold
+    assert ["chord Newton" in r.message for r in loads.rows] == [False, True, False]
+    assert not any("warm start" in r.message for r in bends.rows)

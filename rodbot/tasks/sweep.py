@@ -317,7 +317,7 @@ def neighbour_start(problem: Problem, previous: StaticsResult | None) -> Statics
     close to the equilibrium of a lightly loaded robot. A neighbour is the
     better start where the actuation stays (within :data:`WARM_ACTUATION_STEP`
     robot lengths) and loads, gravity or materials change. Across a step in
-    actuation a warm start was measured to cost 4 to 100 times a cold solve
+    actuation a warm start was measured to cost 4 to 130 times a cold solve
     (a workspace grid of the paper's robot, 45 degree steps).
     """
     if previous is None or not previous.success or previous.rod_lengths.shape != problem.rod_lengths.shape:
