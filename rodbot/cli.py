@@ -293,7 +293,7 @@ def _study(args: argparse.Namespace) -> int:
 
     from rodbot import plotting
     from rodbot.results.result import StaticsResult
-    from rodbot.studies import PAPER_CONFIGURATIONS, PAPER_PROBLEM, in_plane_deflection, report, study
+    from rodbot.studies import PAPER_CONFIGURATIONS, PAPER_PROBLEM, in_plane_deflection, loaded_rows, report, study
 
     chosen = study(args.name, args.problem or PAPER_PROBLEM, args.grid, args.friction)
     folder = Path(args.out)
@@ -323,7 +323,7 @@ def _study(args: argparse.Namespace) -> int:
                                       f"Tip deflection under 100 g, in-plane shapes ({friction})")
     else:
         series: dict[str, list[tuple[str, StaticsResult]]] = {name: [] for name in PAPER_CONFIGURATIONS}
-        for label, row in zip(chosen.labels, result.stage(1)):
+        for label, row in zip(chosen.labels, loaded_rows(chosen, result)):
             if row.json_path and Path(row.json_path).is_file():
                 name, mass = label.split(" ", 1)
                 series[name].append((mass, StaticsResult.read_json(row.json_path)))

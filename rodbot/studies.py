@@ -22,7 +22,7 @@ import numpy as np
 from rodbot.description.errors import ProblemError
 from rodbot.description.problem import STANDARD_GRAVITY, DiskLoad, Problem
 from rodbot.model.constant_curvature import configuration_to_rod_lengths
-from rodbot.results.sweep import SweepResult
+from rodbot.results.sweep import SweepResult, SweepRow
 from rodbot.tasks.sweep import Sweep
 
 PAPER_PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "paper_robot.toml"
@@ -166,6 +166,18 @@ def in_plane_deflection(result: SweepResult, grid: int) -> dict[str, np.ndarray]
             for shape, block in zip(IN_PLANE_SHAPES, deflection.reshape(len(IN_PLANE_SHAPES), -1))}
 
 
+def loaded_rows(chosen: Study, result: SweepResult) -> tuple[SweepRow, ...]:
+    """Per case of a study with stages, the row of the robot under its weight.
+
+    That is stage 1, but for a case without a weight: hanging nothing on the
+    unloaded robot would only move the slip reference of friction, so its row
+    is the unloaded state itself (stage 0), as the paper's experiments report it.
+    """
+    unloaded, loaded = result.stage(0), result.stage(1)
+    masses = [float(chosen.sweep.cases[row.case][1]) for row in loaded]
+    return tuple(a if mass == 0 else b for a, b, mass in zip(unloaded, loaded, masses))
+
+
 def report(chosen: Study, result: SweepResult) -> str:
     """The study's numbers, as printed by ``rodbot study`` and recorded in docs/studies.md."""
     lines = [f"{chosen.name}: {result.summary()}"]
@@ -181,7 +193,7 @@ def report(chosen: Study, result: SweepResult) -> str:
         for shape, deflection in in_plane_deflection(result, chosen.grid).items():
             lines.append(f"{shape}: mean {1e3 * np.nanmean(deflection):.2f} mm\n{np.round(1e3 * deflection, 2)}")
     else:
-        for label, row in zip(chosen.labels, result.stage(1)):
+        for label, row in zip(chosen.labels, loaded_rows(chosen, result)):
             lines.append(f"{label:>12}: tip [mm] {np.round(1e3 * row.tip_position, 2)}"
                          + ("" if row.success else f" (FAILED: {row.status.value})"))
     for row in result.failures[:10]:
