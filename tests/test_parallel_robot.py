@@ -53,7 +53,9 @@ def test_ik_matches_independent_shooting(parallel_ik: InverseSolver, reference: 
                                          name: str) -> None:
     position, rotation = TARGETS[name]
     lengths, base_forces = reference.solve(position, rotation)
-    result = parallel_ik.solve(IKTarget(position, rotation))
+    # the reduced-space method meets the 1e-9 m tolerance this comparison needs; the NLP method stops
+    # at Ipopt's tolerance (about 2e-9 m here) and is compared with it in test_optimisation.py
+    result = parallel_ik.solve(IKTarget(position, rotation), method="reduced_space")
     assert result.reached and result.success, result.message
     assert np.abs(result.rod_lengths - lengths).max() < LENGTH_TOLERANCE
     forces = np.column_stack([rod.base_force for rod in result.statics.actuation_rods])
