@@ -58,7 +58,9 @@ def test_unreachable_target_gives_the_closest_pose_without_exception(module_ik: 
     else:
         target = _pose_at(module_ik, np.array([2.0, -1.5, 0.5]) * 1e-3).tip_position
         bounds, distance = ActuationBounds.stroke(module_ik.problem, 5e-4), 0.05
-    result = module_ik.solve(IKTarget(target), bounds=bounds)
+    # the reduced space's closest pose (the NLP's, which may prestress the module closer, is
+    # checked in test_optimisation.py)
+    result = module_ik.solve(IKTarget(target), bounds=bounds, method="reduced_space")
     assert not result.reached
     assert result.success, result.message
     assert result.position_error == pytest.approx(np.linalg.norm(result.statics.tip_position - target))

@@ -1,0 +1,546 @@
+"""Optimisation on the statics NLP with Ipopt: build once, re-solve with new targets and limits.
+
+:class:`StaticsOptimiser` wraps one :class:`OptimisationNLP` (the statics
+equations with promoted inputs, limit rows and a weighted objective) in one
+Ipopt solver with CasADi's exact Hessian of the Lagrangian. Targets, weights
+and reference poses are parameters and limits are bounds, so a new target or
+a new set of limits never rebuilds anything. Every solve starts from a solved
+forward equilibrium (a point that satisfies the statics equations), or from a
+previous solution with its multipliers.
+
+What makes Ipopt converge here (measured on the paper's robot, docs/optimisation.md):
+
+- ``bound_relax_factor = 0``: Ipopt otherwise relaxes every bound by 1e-8
+  relative, and hard limits would not hold exactly;
+- the unknowns and rows are scaled to order one by the NLP's scales, and the
+  tip error of the objective is measured in millimetres;
+- MUMPS with AMD ordering and without its scaling preprocessing, as for the
+  square system (:func:`rodbot.tasks.forward.square_system_options`);
+- a start on the equilibrium manifold and within the limits: a start outside
+  a limit reaches it by a limit homotopy (each limit moved from the start's
+  value to its own in steps), so that every solve starts feasible;
+- with such starts, a smaller initial barrier parameter (``mu_init = 1e-3``):
+  with Ipopt's default 0.1 a force-limited IK on one module wandered for 200
+  iterations instead of converging in 17; with 1e-6 the barrier no longer
+  lends curvature to the redundant directions of the rod lengths, and the
+  first step of a redundant IK on the paper's robot went 1e3 (scaled) along them.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import casadi as ca
+import numpy as np
+
+from rodbot.description.problem import DiskLoad, Problem
+from rodbot.formulation.assembly import assemble_result
+from rodbot.formulation.optimisation import LENGTH_SCALE, WEIGHTS, LimitRow, OptimisationNLP
+from rodbot.formulation.problem_values import parameter_values
+from rodbot.model.quaternion import matrix_to_quaternion
+from rodbot.results.optimisation import ActiveLimit, OptimisationResult
+from rodbot.results.result import SolveOutcome, SolveStatus, StaticsResult
+from rodbot.tasks.forward import ForwardSolver, SolverOptions, residual_is_small
+from rodbot.tasks.stability import stability
+from rodbot.tasks.targets import ActuationBounds, IKTarget
+
+# a limit row counts as active within this distance of its bound (scaled units)
+ACTIVE_WITHIN = 1e-6
+# friction relaxation lengths [m] solved first with friction, as the forward solver does
+FRICTION_RELAXATIONS = (1e-4, 1e-6)
+
+
+@dataclass(frozen=True)
+class Objective:
+    """Weights of the objective's terms (:mod:`rodbot.formulation.optimisation`).
+
+    Parameters
+    ----------
+    pose : float
+        Tip pose error, ``(|dp|^2 + (l_o theta)^2) / (2 mm^2)``.
+    load : float
+        Minus the promoted load scale (in units of the NLP force scale).
+    energy : float
+        Elastic energy in units of F L.
+    actuation : float
+        Distance from the reference actuation, ``|dL / 1 mm|^2 / 2``.
+    """
+
+    pose: float = 0.0
+    load: float = 0.0
+    energy: float = 0.0
+    actuation: float = 0.0
+
+    def vector(self) -> np.ndarray:
+        """The weights in the order of ``WEIGHTS``, shape (4,)."""
+        return np.array([getattr(self, name) for name in WEIGHTS], dtype=float)
+
+
+@dataclass(frozen=True)
+class LoadDirection:
+    """The load a promoted load scale multiplies: a force (and moment) per newton on one disk.
+
+    Parameters
+    ----------
+    disk : int
+        Loaded disk.
+    force : numpy.ndarray
+        Force per unit load scale, shape (3,) [N/N].
+    moment : numpy.ndarray
+        Moment per unit load scale, shape (3,) [N m/N].
+    """
+
+    disk: int
+    force: np.ndarray
+    moment: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def wrench(self, disk_count: int) -> np.ndarray:
+        """The unit wrench table, shape (6, disk_count)."""
+        table = np.zeros((6, disk_count))
+        table[:3, self.disk] = self.force
+        table[3:, self.disk] = self.moment
+        return table
+
+    def applied(self, problem: Problem, load: float) -> Problem:
+        """`problem` with `load` [N] times this direction added to its loads."""
+        return problem.with_loads(problem.loads + (DiskLoad(self.disk, load * np.asarray(self.force, float),
+                                                            load * np.asarray(self.moment, float)),))
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Hard limits of an optimisation; None switches a limit off.
+
+    Parameters
+    ----------
+    actuation : ActuationBounds, optional
+        Rod length (stroke) and actuator force limits.
+    material : bool
+        Hold every rod below its material's allowable normal stress
+        (``Material.allowable_stress`` / ``allowable_strain``; rods without one are unlimited).
+    tip_deflection : float, optional
+        Largest distance of the tip from ``reference_tip`` [m].
+    reference_tip : numpy.ndarray, optional
+        Shape (3,) [m], needed with ``tip_deflection``.
+    target_distance : float, optional
+        Largest distance of the tip from the target [m].
+    load_upper : float
+        Largest promoted load scale [N].
+    """
+
+    actuation: ActuationBounds | None = None
+    material: bool = True
+    tip_deflection: float | None = None
+    reference_tip: np.ndarray | None = None
+    target_distance: float | None = None
+    load_upper: float = 1e6
+
+
+@dataclass(frozen=True)
+class OptimiserOptions:
+    """Ipopt settings of :class:`StaticsOptimiser`.
+
+    Parameters
+    ----------
+    tolerance : float
+        Ipopt's ``tol`` and ``constr_viol_tol``.
+    max_iterations : int
+        Ipopt's iteration limit per solve.
+    limit_tolerance : float
+        A limit counts as held within this fraction of its scale.
+    check_stability : bool
+        Check the stability of the final equilibrium.
+    homotopy_steps : int
+        If the direct solve from a start outside the limits fails, the limits are reached in
+        this many solves, each limit moving from the start's value to its own in equal steps.
+    ipopt : dict
+        Further Ipopt options, applied last.
+    """
+
+    tolerance: float = 1e-10
+    max_iterations: int = 150
+    limit_tolerance: float = 1e-6
+    check_stability: bool = True
+    homotopy_steps: int = 4
+    ipopt: dict | None = None
+
+
+def optimiser_ipopt_options(options: OptimiserOptions) -> dict:
+    """CasADi/Ipopt options of the optimisation solver (exact Hessian; see the module docstring)."""
+    ipopt = {"tol": options.tolerance, "constr_viol_tol": options.tolerance, "max_iter": options.max_iterations,
+             "print_level": 0, "sb": "yes", "bound_relax_factor": 0.0,
+             # every solve starts on the equilibrium manifold: a smaller initial barrier parameter
+             # than Ipopt's 0.1 keeps it near that point, a much smaller one leaves the redundant
+             # directions of the rod lengths without curvature (docs/optimisation.md)
+             "mu_init": 1e-3,
+             "mumps_pivot_order": 0, "mumps_permuting_scaling": 0, "mumps_scaling": 0}
+    ipopt.update(options.ipopt or {})
+    return {"ipopt": ipopt, "print_time": False, "error_on_fail": False}
+
+
+class StaticsOptimiser:
+    """Optimisation problems on one robot's statics NLP.
+
+    Parameters
+    ----------
+    problem : Problem
+        Robot, discretisation, loads and gravity; its actuation is the default start.
+    rod_lengths : bool
+        Rod lengths are unknowns.
+    load : LoadDirection, optional
+        A load scale along this direction is an unknown.
+    options : OptimiserOptions, optional
+    forward : ForwardSolver, optional
+        A forward solver of the same problem to share (its NLP is used).
+    """
+
+    def __init__(self, problem: Problem, rod_lengths: bool = True, load: LoadDirection | None = None,
+                 options: OptimiserOptions | None = None, forward: ForwardSolver | None = None) -> None:
+        start = time.perf_counter()
+        self.problem = problem
+        self.options = options or OptimiserOptions()
+        self.forward = forward or ForwardSolver(problem, SolverOptions(verify=False))
+        self.load_direction = load
+        self.nlp = self.forward.nlp
+        self.opt = OptimisationNLP(self.nlp, rod_lengths, load is not None)
+        self._solver = ca.nlpsol("optimisation", "ipopt", {"x": self.opt.w, "p": self.opt.p, "f": self.opt.f,
+                                                           "g": self.opt.g}, optimiser_ipopt_options(self.options))
+        # the derivatives Ipopt uses, for the KKT residuals of the result: none is built twice
+        self._gradient = self._solver.get_function("nlp_grad_f")
+        self._jacobian = self._solver.get_function("nlp_jac_g")
+        self.build_time = time.perf_counter() - start
+        self.last_stats: dict = {}
+
+    # ------------------------------------------------------------------ values
+    def parameters(self, problem: Problem, objective: Objective, target: IKTarget | None = None,
+                   reference_rod_lengths: np.ndarray | None = None,
+                   reference_tip: np.ndarray | None = None) -> np.ndarray:
+        """The optimisation's parameter vector (statics parameters that stay, then the task's)."""
+        nlp, opt = self.nlp, self.opt
+        statics = nlp.parameters.pack(nlp.parameters.unpack(parameter_values(nlp, problem)), opt.statics_names)
+        values: dict[str, np.ndarray | float] = {
+            "target_position": np.zeros(3) if target is None else target.position,
+            "target_quaternion": (np.array([1.0, 0, 0, 0]) if target is None or target.rotation is None
+                                  else matrix_to_quaternion(target.rotation)),
+            "orientation_weight": 0.0 if target is None or target.rotation is None else target.orientation_weight,
+            "weights": objective.vector(),
+            "reference_rod_lengths": problem.rod_lengths if reference_rod_lengths is None else reference_rod_lengths,
+            "reference_tip": np.zeros(3) if reference_tip is None else reference_tip,
+            "allowable_stress": np.array([rod.section.material.allowable_normal_stress
+                                          or rod.section.material.youngs_modulus for rod in nlp.topology.rods])}
+        if self.load_direction is not None:
+            values["fixed_wrenches"] = problem.disk_wrenches()
+            values["unit_wrenches"] = self.load_direction.wrench(nlp.topology.disk_count)
+        return np.concatenate([statics, opt.task.pack(values)])
+
+    def _bounds(self, problem: Problem, limits: Limits) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """lbx, ubx, lbg, ubg of `limits` (scaled)."""
+        opt, nlp = self.opt, self.nlp
+        n = nlp.variable_count
+        lbx, ubx = np.full(opt.size, -np.inf), np.full(opt.size, np.inf)
+        lbg, ubg = np.zeros(opt.g.numel()), np.zeros(opt.g.numel())
+        lbg[n:], ubg[n:] = -np.inf, np.inf
+        reference = problem.robot.reference_rod_lengths()
+        bounds = limits.actuation
+        if opt.promotes_rod_lengths:
+            where = slice(n, n + reference.size)
+            if bounds is not None:
+                lbx[where] = (bounds.length_lower - reference) / LENGTH_SCALE
+                ubx[where] = (bounds.length_upper - reference) / LENGTH_SCALE
+        if opt.promotes_load:
+            lbx[-1], ubx[-1] = 0.0, limits.load_upper / nlp.scales.force
+        if bounds is not None:
+            for j, row in enumerate(opt.limit_rows("force")):
+                if bounds.force_lower is not None:
+                    lbg[row.row] = bounds.force_lower[j] / row.scale
+                if bounds.force_upper is not None:
+                    ubg[row.row] = bounds.force_upper[j] / row.scale
+        if limits.material:
+            for row in opt.limit_rows("stress"):
+                if nlp.topology.rods[row.rod_index].section.material.allowable_normal_stress is not None:
+                    ubg[row.row] = 0.0
+        if limits.tip_deflection is not None:
+            if limits.reference_tip is None:
+                raise ValueError("limits.reference_tip: a deflection limit needs the reference tip position")
+            (row,) = opt.limit_rows("deflection")
+            ubg[row.row] = limits.tip_deflection**2 / row.scale
+        if limits.target_distance is not None:
+            (row,) = opt.limit_rows("target_distance")
+            ubg[row.row] = limits.target_distance**2 / row.scale
+        return lbx, ubx, lbg, ubg
+
+    # ------------------------------------------------------------------ solve
+    def solve(self, objective: Objective, limits: Limits, problem: Problem | None = None,
+              target: IKTarget | None = None, start: StaticsResult | None = None, load: float = 0.0,
+              warm: np.ndarray | None = None, reference_rod_lengths: np.ndarray | None = None,
+              label: str = "optimum") -> OptimisationResult:
+        """Minimise `objective` subject to the statics and `limits`.
+
+        Parameters
+        ----------
+        objective : Objective
+        limits : Limits
+        problem : Problem, optional
+            Loads, gravity, and (when the rod lengths are not unknowns) the actuation; default the
+            optimiser's problem.
+        target : IKTarget, optional
+            Tip target of the pose objective and the target-distance limit.
+        start : StaticsResult, optional
+            A solved equilibrium of `problem` (with `load` applied) to start from; default a forward solve.
+        load : float
+            Starting load scale [N] (with a promoted load).
+        warm : numpy.ndarray, optional
+            A previous solution of this optimiser, ``concatenate([solution, multipliers])`` of its
+            result: its unknowns and multipliers start the solve (takes precedence over `start`).
+        reference_rod_lengths : numpy.ndarray, optional
+            L_0 of the actuation term [m]; default the problem's.
+        label : str
+            What the message calls a converged solution.
+        """
+        clock = time.perf_counter()
+        problem = self.problem.require_same_model(problem or self.problem)
+        nlp, opt = self.nlp, self.opt
+        params = self.parameters(problem, objective, target, reference_rod_lengths, limits.reference_tip)
+        lbx, ubx, lbg, ubg = self._bounds(problem, limits)
+        rows = opt.g.numel()
+        relaxations: list[float] = []
+        if warm is not None and warm.size == 2 * opt.size + rows:
+            w0, lam_g0, lam_x0 = warm[:opt.size], warm[opt.size:opt.size + rows], warm[opt.size + rows:]
+        else:
+            relaxations = self._relaxations(problem)
+            loaded = self._with_load(problem, load)
+            if relaxations:  # the start on the loosest friction law (Coulomb's is nearly non-smooth)
+                assert loaded.friction is not None
+                loose = loaded.with_friction(replace(loaded.friction, regularisation=relaxations[0]))
+                start = self.forward.solve(loose, warm_start=start)
+            elif start is None:
+                start = self.forward.solve(loaded)
+            if not start.success:
+                return self.failed_result(problem, start, clock, "the forward solve at the start failed: "
+                                          + start.message)
+            w0 = self.start_vector(start, problem, load)
+            lam_g0, lam_x0 = np.zeros(rows), np.zeros(opt.size)
+        w0 = np.clip(w0, lbx, ubx)
+        first = self._relaxed(params, relaxations[0]) if relaxations else params
+        g0 = np.asarray(self._jacobian(w0, first)[0]).ravel()
+        excess = np.maximum(lbg - g0, 0.0) + np.maximum(g0 - ubg, 0.0)
+        excess[:nlp.variable_count] = 0.0
+        # with friction the law is tightened to its own relaxation, each solve starting where the
+        # last ended; if that fails from a start outside the limits, the limits are reached in
+        # steps first (a limit homotopy), each moving from the start's value to its own
+        tightening = [(f"friction relaxation {level:g} m", self._relaxed(params, level), lbg, ubg)
+                      for level in relaxations]
+        attempts = [tightening]
+        if np.any(excess > 0) and np.all(np.isfinite(excess)) and self.options.homotopy_steps > 1:
+            attempts.append([(f"limit homotopy step {fraction:.2f}", first,
+                              np.where(g0 < lbg, g0 + fraction * (lbg - g0), lbg),
+                              np.where(g0 > ubg, g0 + fraction * (ubg - g0), ubg))
+                             for fraction in np.linspace(0.0, 1.0, self.options.homotopy_steps + 1)[1:-1]]
+                            + tightening)
+        iterations, notes = 0, []
+        for number, stages in enumerate(attempts):
+            w_k, lam_g_k, lam_x_k = w0, lam_g0, lam_x0
+            failed = False
+            for name, stage_params, stage_lbg, stage_ubg in stages:
+                w, lam_g, lam_x, stats = self._run(w_k, stage_params, lbx, ubx, stage_lbg, stage_ubg, lam_g_k,
+                                                   lam_x_k)
+                iterations += int(stats["iter_count"])
+                if stats["return_status"] != "Solve_Succeeded":
+                    notes.append(f"{name} failed ({stats['return_status']})")
+                    failed = True
+                    break
+                w_k, lam_g_k, lam_x_k = w, lam_g, lam_x
+            if not failed:
+                w, lam_g, lam_x, stats = self._run(w_k, params, lbx, ubx, lbg, ubg, lam_g_k, lam_x_k)
+                iterations += int(stats["iter_count"])
+                if stats["return_status"] == "Solve_Succeeded":
+                    if stages:
+                        notes.append(f"{len(stages)} homotopy stages before the final solve")
+                    break
+                notes.append(f"{'direct solve' if number == 0 else 'final solve'} failed ({stats['return_status']})")
+        stats["iter_count"] = iterations
+        return self._result(problem, params, w, lam_g, lam_x, (lbx, ubx, lbg, ubg), stats, clock, label,
+                            "; ".join(notes))
+
+    def start_vector(self, start: StaticsResult, problem: Problem, load: float) -> np.ndarray:
+        """The optimisation's unknowns at a solved equilibrium `start` of `problem` with load scale `load` [N]."""
+        parts = [start.solution]
+        if self.opt.promotes_rod_lengths:
+            parts.append((start.rod_lengths - problem.robot.reference_rod_lengths()) / LENGTH_SCALE)
+        if self.opt.promotes_load:
+            parts.append(np.array([load / self.nlp.scales.force]))
+        return np.concatenate(parts)
+
+    def violated(self, problem: Problem, limits: Limits, start: StaticsResult) -> list[LimitRow]:
+        """The limit rows a solved equilibrium `start` of `problem` (load scale 0) violates."""
+        params = self.parameters(problem, Objective(), reference_tip=limits.reference_tip)
+        _, _, lbg, ubg = self._bounds(problem, limits)
+        g = np.asarray(self._jacobian(self.start_vector(start, problem, 0.0), params)[0]).ravel()
+        tolerance = self.options.limit_tolerance
+        return [row for row in self.opt.rows if row.kind != "stroke"
+                and (g[row.row] > ubg[row.row] + tolerance or g[row.row] < lbg[row.row] - tolerance)]
+
+    def _relaxations(self, problem: Problem) -> list[float]:
+        """Looser friction relaxations [m] to solve first, loosest first (none without friction)."""
+        if not self.nlp.friction or problem.friction is None or problem.friction.coefficient == 0:
+            return []
+        target = problem.friction.regularisation
+        return [level for level in FRICTION_RELAXATIONS if level > 10 * target]
+
+    def _relaxed(self, params: np.ndarray, relaxation: float) -> np.ndarray:
+        """`params` with the friction law's relaxation length set to `relaxation` [m]."""
+        offset = 0
+        for name in self.opt.statics_names:
+            block = self.nlp.parameters.blocks[name]
+            if name == "relaxation":
+                out = np.array(params, dtype=float)
+                out[offset:offset + block.size] = relaxation
+                return out
+            offset += block.size
+        return params
+
+    def _run(self, w0: np.ndarray, params: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray,
+             ubg: np.ndarray, lam_g0: np.ndarray, lam_x0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+        """One Ipopt solve: unknowns, row multipliers, bound multipliers and statistics."""
+        solution = self._solver(x0=w0, p=params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=lam_g0, lam_x0=lam_x0)
+        stats = dict(self._solver.stats())
+        self.last_stats = stats
+        return (np.asarray(solution["x"]).ravel(), np.asarray(solution["lam_g"]).ravel(),
+                np.asarray(solution["lam_x"]).ravel(), stats)
+
+    def _with_load(self, problem: Problem, load: float) -> Problem:
+        if self.load_direction is None or load == 0.0:
+            return problem
+        return self.load_direction.applied(problem, load)
+
+    def unknowns(self, w: np.ndarray, problem: Problem) -> tuple[np.ndarray, np.ndarray, float]:
+        """Scaled statics state, rod lengths [m] and load scale [N] of optimisation unknowns `w`."""
+        n = self.nlp.variable_count
+        lengths = problem.rod_lengths
+        if self.opt.promotes_rod_lengths:
+            lengths = problem.robot.reference_rod_lengths() + LENGTH_SCALE * w[n:n + lengths.size]
+        load = float(w[-1]) * self.nlp.scales.force if self.opt.promotes_load else float("nan")
+        return w[:n], lengths, load
+
+    def _result(self, problem: Problem, params: np.ndarray, w: np.ndarray, lam_g: np.ndarray, lam_x: np.ndarray,
+                bounds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], stats: dict, clock: float,
+                label: str, notes: str = "") -> OptimisationResult:
+        nlp, opt = self.nlp, self.opt
+        lbx, ubx, lbg, ubg = bounds
+        x, lengths, load = self.unknowns(w, problem)
+        solved = problem.with_rod_lengths(lengths)
+        if opt.promotes_load:
+            solved = self._with_load(solved, load)
+        status = (SolveStatus.of_ipopt(str(stats["return_status"])) if np.all(np.isfinite(w))
+                  else SolveStatus.DIVERGED)
+        f_dm, gradient_dm = self._gradient(w, params)
+        g_dm, jacobian_dm = self._jacobian(w, params)
+        gradient, g = np.asarray(gradient_dm).ravel(), np.asarray(g_dm).ravel()
+        jacobian = jacobian_dm.sparse()
+        stationarity = float(np.abs(gradient + jacobian.T @ lam_g + lam_x).max(initial=0.0))
+        violation = float(max(np.max(lbg - g, initial=0.0), np.max(g - ubg, initial=0.0),
+                              np.max(lbx - w, initial=0.0), np.max(w - ubx, initial=0.0)) if np.all(np.isfinite(g))
+                          else np.inf)
+        complementarity = _complementarity(g[nlp.variable_count:], lam_g[nlp.variable_count:],
+                                           lbg[nlp.variable_count:], ubg[nlp.variable_count:])
+        complementarity = max(complementarity, _complementarity(w, lam_x, lbx, ubx))
+        statics_params = parameter_values(nlp, solved)
+        residual = g[:nlp.variable_count]
+        message = f"Ipopt: {stats['return_status']}" + (f"; {notes}" if notes else "")
+        if status.converged and not residual_is_small(residual, self.options.tolerance):
+            status = SolveStatus.RESIDUAL_TOO_LARGE
+            message += f"; but the largest statics residual is {np.abs(residual).max():.3g}"
+        limits_hold = violation <= self.options.limit_tolerance
+        if status.converged and not limits_hold:
+            status = SolveStatus.FAILED
+            message += f"; but a limit is violated by {violation:.3g} of its scale"
+        # the equilibrium is an answer if its equations hold, whatever the optimisation's status
+        equilibrium = SolveStatus.CONVERGED if residual_is_small(residual, self.options.tolerance) else (
+            SolveStatus.RESIDUAL_TOO_LARGE)
+        outcome = SolveOutcome(equilibrium, message, int(stats["iter_count"]), time.perf_counter() - clock)
+        statics = assemble_result(nlp, solved, x, lam_g[:nlp.variable_count], statics_params, residual, outcome,
+                                  self.forward.build_time, False)
+        active = self._active(w, params, g, lam_g, lam_x, bounds)
+        report = None
+        if self.options.check_stability and statics.success:
+            report = stability(self.forward, statics, solved)
+        success = status.converged and limits_hold
+        if success:
+            message = f"{label} found ({message})"
+        return OptimisationResult(success, status, message, float(f_dm), int(stats["iter_count"]),
+                                  time.perf_counter() - clock, np.array(lengths, dtype=float), load, active,
+                                  violation, stationarity, complementarity, statics, report, w,
+                                  np.concatenate([lam_g, lam_x]))
+
+    def _active(self, w: np.ndarray, params: np.ndarray, g: np.ndarray, lam_g: np.ndarray, lam_x: np.ndarray,
+                bounds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]) -> tuple[ActiveLimit, ...]:
+        lbx, ubx, lbg, ubg = bounds
+        opt = self.opt
+        arcs = np.asarray(opt.node_arc_lengths(w, params)).ravel()
+        stresses = np.asarray(opt.node_stresses(w, params)).ravel()
+        out: list[ActiveLimit] = []
+        nodes: dict[int, int] = {}  # stress node -> its entry in out: one per node, the costliest row
+        for row in opt.rows:
+            on_x = row.kind == "stroke"
+            value, lower, upper, lam = ((w[row.row], lbx[row.row], ubx[row.row], lam_x[row.row]) if on_x
+                                        else (g[row.row], lbg[row.row], ubg[row.row], lam_g[row.row]))
+            for side, bound in (("lower", lower), ("upper", upper)):
+                if not np.isfinite(bound) or abs(value - bound) > ACTIVE_WITHIN:
+                    continue
+                if row.kind == "stress":
+                    limit = self._stress_limit(row, lam, stresses, arcs[row.node], params)
+                    if row.node not in nodes:
+                        nodes[row.node] = len(out)
+                        out.append(limit)
+                    elif abs(limit.multiplier) > abs(out[nodes[row.node]].multiplier):
+                        out[nodes[row.node]] = limit
+                else:
+                    out.append(self._limit(row, side, value, bound, lam))
+        return tuple(out)
+
+    def _stress_limit(self, row: LimitRow, lam: float, stresses: np.ndarray, arc: float,
+                      params: np.ndarray) -> ActiveLimit:
+        """An active stress row: the node's largest normal stress against the allowable [Pa].
+
+        The bending row is ``(flexural^2 - (sigma -+ N / A)^2) / S^2``, so relaxing sigma by
+        d sigma lowers it by ``2 flexural / S^2`` d sigma at the limit, where
+        ``sigma -+ N / A = flexural``; the axial row lowers by ``d sigma / S``.
+        """
+        allowable = float(self.opt.task.unpack(params[-self.opt.task.size:])["allowable_stress"].ravel()[row.rod_index])
+        plus, minus = stresses[2 * row.node], stresses[2 * row.node + 1]
+        flexural = 0.5 * (plus + minus)
+        value = flexural + abs(0.5 * (plus - minus))
+        slope = 1.0 / row.scale if row.axial else 2.0 * flexural / row.scale**2
+        return ActiveLimit("stress", row.rod, "upper", float(value), allowable, float(arc), float(lam),
+                           float(-lam * slope))
+
+    def _limit(self, row: LimitRow, side: str, value: float, bound: float, lam: float) -> ActiveLimit:
+        """An active row in physical units (squared distances back to distances)."""
+        reference = self.problem.robot.reference_rod_lengths()
+        if row.kind == "stroke":
+            j = row.row - self.nlp.variable_count
+            physical, limit = reference[j] + row.scale * value, reference[j] + row.scale * bound
+            cost = -lam / row.scale
+        elif row.kind in ("deflection", "target_distance"):
+            physical, limit = float(np.sqrt(max(value, 0.0) * row.scale)), float(np.sqrt(max(bound, 0.0) * row.scale))
+            # d f / d(limit) with the row (limit^2 / scale): chain rule
+            cost = -lam * 2 * limit / row.scale
+        else:
+            physical, limit = value * row.scale, bound * row.scale
+            cost = -lam / row.scale
+        return ActiveLimit(row.kind, row.rod, side, float(physical), float(limit), float("nan"),  # type: ignore[arg-type]
+                           float(lam), float(cost))
+
+    def failed_result(self, problem: Problem, start: StaticsResult, clock: float, message: str) -> OptimisationResult:
+        """A result that is no answer: `start` as its equilibrium, `message` says why."""
+        return OptimisationResult(False, start.status if not start.success else SolveStatus.FAILED, message,
+                                  float("nan"), 0, time.perf_counter() - clock, problem.rod_lengths.copy(),
+                                  float("nan"), (), float("nan"), float("nan"), float("nan"), start)
+
+
+def _complementarity(values: np.ndarray, multipliers: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float:
+    """Largest |multiplier x distance to the bound it acts on| (positive multipliers on upper bounds)."""
+    distance = np.where(multipliers > 0, upper - values, values - lower)
+    finite = np.isfinite(distance)
+    return float(np.abs(multipliers[finite] * distance[finite]).max(initial=0.0))

@@ -1,0 +1,230 @@
+"""Optimisation on the statics NLP: IK with hard limits, first-order optimality, load capacity.
+
+Every check compares with something the code under test does not compute:
+a forward solve at known inputs, the reduced-space IK, finite differences of
+forward solves (for the KKT conditions), stresses recomputed from the rods'
+moments and forces, and closed forms.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import nnls
+
+from rodbot import (ActuationRods, Discretization, Material, Module, Problem, Robot, RodSection,
+                    load_problem)
+from rodbot.cli import main
+from rodbot.results.inverse import IKResult
+from rodbot.results.optimisation import CapacityResult
+from rodbot.tasks.capacity import CapacityCriteria, CapacitySolver
+from rodbot.tasks.inverse import ActuationBounds, IKTarget, InverseSolver
+from tests.factories import PAPER_CONFIGURATIONS, PROBLEMS, configured, paper_problem
+
+LIMIT_TOLERANCE = 1e-6  # of the limit's scale
+# allowable stress of the module's NiTi [Pa]: above the stresses of the start and of the targets of
+# the first tests, below those of the material-limit test's target
+ALLOWABLE = 560e6
+
+
+@pytest.fixture(scope="module")
+def module_ik() -> InverseSolver:
+    problem = load_problem(PROBLEMS / "single_module.toml", [f"materials.niti.allowable_stress={ALLOWABLE!r}"])
+    return InverseSolver(problem)
+
+
+def _pose_at(ik: InverseSolver, change_mm) -> np.ndarray:
+    result = ik.forward.solve(ik.problem.with_rod_lengths(ik.problem.rod_lengths + 1e-3 * np.asarray(change_mm)))
+    assert result.success
+    return result
+
+
+def _forces(result: IKResult) -> np.ndarray:
+    return np.array([rod.base_axial_force for rod in result.statics.actuation_rods])
+
+
+def _largest_stress(statics) -> float:
+    """The largest |m_b| r / I + |N| / A over the samples of every rod, from the rods' own fields."""
+    largest = 0.0
+    for rod, section in zip(statics.rods, _sections(statics)):
+        normal = rod.rotation[:, 2, :]
+        axial = np.einsum("in,in->n", rod.force, normal)
+        bending = rod.moment - np.einsum("in,in->n", rod.moment, normal) * normal
+        stress = (np.linalg.norm(bending, axis=0) * section.diameter / 2 / section.second_moment
+                  + np.abs(axial) / section.area)
+        largest = max(largest, float(stress.max()))
+    return largest
+
+
+def _sections(statics):
+    problem = load_problem(PROBLEMS / "single_module.toml")
+    return [problem.robot.backbone] + [problem.robot.modules[0].rods.section] * len(statics.actuation_rods)
+
+
+def _reduced_kkt_residual(ik: InverseSolver, result: IKResult, target: np.ndarray,
+                          bounds: ActuationBounds) -> tuple[float, float]:
+    """First-order optimality of an IK result in the space of rod lengths, by finite differences.
+
+    The objective is the squared tip distance, phi(L) = |p_tip(L) - target|^2 / 2, with the
+    equilibrium solved by forward solves; the active limits are the rod lengths on their
+    strokes and the base forces on their limits. Returns the relative residual
+    ``min_{mu >= 0} |grad phi + sum mu_i grad c_i| / |grad phi|`` (c_i written as c_i <= 0) and
+    ``|grad phi|``.
+    """
+    lengths, h = result.rod_lengths, 1e-6
+    grad_phi, grad_force = np.zeros(lengths.size), np.zeros((lengths.size, lengths.size))
+    for j in range(lengths.size):
+        values = []
+        for sign in (+1, -1):
+            step = lengths.copy()
+            step[j] += sign * h
+            solved = ik.forward.solve(ik.problem.with_rod_lengths(step), warm_start=result.statics)
+            assert solved.success
+            forces = np.array([rod.base_axial_force for rod in solved.actuation_rods])
+            values.append((0.5 * np.sum((solved.tip_position - target) ** 2), forces))
+        grad_phi[j] = (values[0][0] - values[1][0]) / (2 * h)
+        grad_force[:, j] = (values[0][1] - values[1][1]) / (2 * h)
+    forces = _forces(result)
+    gradients = []  # of the active c_i <= 0
+    for j in range(lengths.size):
+        unit = np.eye(lengths.size)[j]
+        if abs(lengths[j] - bounds.length_upper[j]) < 1e-9:
+            gradients.append(unit)
+        if abs(lengths[j] - bounds.length_lower[j]) < 1e-9:
+            gradients.append(-unit)
+        if bounds.force_upper is not None and abs(forces[j] - bounds.force_upper[j]) < 1e-6 * abs(bounds.force_upper[j]):
+            gradients.append(grad_force[j])
+        if bounds.force_lower is not None and abs(forces[j] - bounds.force_lower[j]) < 1e-6 * abs(bounds.force_lower[j]):
+            gradients.append(-grad_force[j])
+    if not gradients:
+        return float(np.linalg.norm(grad_phi)), float(np.linalg.norm(grad_phi))
+    _, residual = nnls(np.column_stack(gradients), -grad_phi)
+    return residual / np.linalg.norm(grad_phi), float(np.linalg.norm(grad_phi))
+
+
+def test_in_nlp_and_reduced_space_ik_agree_on_a_reachable_target(module_ik: InverseSolver) -> None:
+    pose = _pose_at(module_ik, [2.0, -1.5, 0.5])
+    target = IKTarget(pose.tip_position)
+    nlp = module_ik.solve(target)
+    reduced = module_ik.solve(target, method="reduced_space")
+    assert nlp.method == "nlp" and reduced.method == "reduced_space"
+    assert nlp.reached and nlp.success and reduced.reached, (nlp.message, reduced.message)
+    assert np.linalg.norm(nlp.statics.tip_position - pose.tip_position) < 1e-6
+    # three rods, three tip coordinates: both must find the actuation of the forward solve. The
+    # common change of the three rods (a pretension) moves the tip least, so a tip within 1e-7 m
+    # fixes it only to some 1e-8 m
+    np.testing.assert_allclose(nlp.rod_lengths, pose.rod_lengths, atol=1e-7)
+    np.testing.assert_allclose(nlp.rod_lengths, reduced.rod_lengths, atol=1e-7)
+    assert not nlp.limits
+
+
+def test_force_limits_hold_and_the_solution_is_first_order_optimal(module_ik: InverseSolver) -> None:
+    pose = _pose_at(module_ik, [4.0, -3.0, -1.0])
+    peak = float(np.abs([rod.base_axial_force for rod in pose.actuation_rods]).max())
+    limit = 0.5 * peak
+    bounds = ActuationBounds.stroke(module_ik.problem, 0.01, force_limit=limit)
+    result = module_ik.solve(IKTarget(pose.tip_position), bounds=bounds)
+    assert result.success and not result.reached, result.message
+    assert np.all(np.abs(_forces(result)) <= limit * (1 + LIMIT_TOLERANCE))
+    assert any(active.kind == "force" for active in result.limits)
+    assert result.limit_violation <= LIMIT_TOLERANCE
+    residual, gradient = _reduced_kkt_residual(module_ik, result, pose.tip_position, bounds)
+    assert gradient > 1e-6  # the limits bind: the error alone is not stationary
+    assert residual < 1e-4
+
+
+def test_unreachable_target_ends_fast_at_the_closest_pose_within_every_limit(module_ik: InverseSolver) -> None:
+    target = np.array([0.3, 0.0, 0.05])  # farther from the base than the module is long
+    bounds = ActuationBounds.stroke(module_ik.problem, 0.005, force_limit=5.0)
+    result = module_ik.solve(IKTarget(target), bounds=bounds)
+    assert result.success and not result.reached, result.message
+    assert result.position_error == pytest.approx(np.linalg.norm(result.statics.tip_position - target), rel=1e-12)
+    assert np.all(result.rod_lengths >= bounds.length_lower) and np.all(result.rod_lengths <= bounds.length_upper)
+    assert np.all(np.abs(_forces(result)) <= 5.0 * (1 + LIMIT_TOLERANCE))
+    assert result.iterations < 100
+    residual, _ = _reduced_kkt_residual(module_ik, result, target, bounds)
+    assert residual < 1e-4
+
+
+def test_material_limit_holds_along_every_rod(module_ik: InverseSolver) -> None:
+    pose = _pose_at(module_ik, [-6.0, 3.0, 3.0])
+    # the only actuation reaching this target (three rods, three coordinates) overloads the rods
+    assert _largest_stress(pose) > 1.05 * ALLOWABLE
+    limited = module_ik.solve(IKTarget(pose.tip_position))
+    assert limited.success and not limited.reached, limited.message
+    stress = [active for active in limited.limits if active.kind == "stress"]
+    assert stress and all(active.value <= ALLOWABLE * (1 + LIMIT_TOLERANCE) for active in stress)
+    assert all(0.0 <= active.arc_length <= 0.3 for active in stress)
+    # between the nodes the limit is not imposed: the rods' samples may exceed it by the interpolation error
+    assert _largest_stress(limited.statics) <= ALLOWABLE * (1 + 1e-3)
+
+
+# ---------------------------------------------------------------------------- load capacity
+def test_cantilever_capacity_under_a_stress_limit_is_the_beam_value() -> None:
+    length, diameter, allowable = 0.5, 2e-3, 2e6  # m, m, Pa: a small deflection (about 1 mm)
+    steel = Material.from_poisson_ratio("steel", 200e9, 0.3, 0.0, allowable_stress=allowable)
+    empty = ActuationRods(None, np.zeros((2, 0)), np.zeros((2, 0)))
+    robot = Robot((Module(length, 1, 0.0, 0.01, empty),), RodSection(diameter, steel), "cantilever")
+    problem = Problem(robot, np.zeros(0), discretization=Discretization(4, 16))
+    direction = np.array([1.0, 0.0, 0.0])
+    result = CapacitySolver(problem, direction=direction).solve(CapacityCriteria(stress=True))
+    assert result.success, result.message
+    assert result.criterion == "stress" and result.rod == "backbone"
+    assert result.arc_length == pytest.approx(0.0, abs=1e-9)  # the clamp carries the largest moment
+    second_moment = np.pi * diameter**4 / 64
+    # the clamp moment of a transverse tip force P is P times the tip's height z_tip (statics of the
+    # whole rod); the stress there is that moment's bending stress (no axial force at the clamp)
+    z_tip = result.statics.tip_position[2]
+    assert allowable * second_moment / (diameter / 2 * z_tip) == pytest.approx(result.capacity, rel=1e-6)
+    # and for this small deflection, Euler-Bernoulli's sigma = P L r / I to the deflection's order
+    assert allowable * second_moment / (diameter / 2 * length) == pytest.approx(result.capacity, rel=1e-4)
+
+
+@pytest.mark.slow  # the paper's robot: the optimisation NLP with its exact Hessian takes about a minute to build
+def test_capacity_under_a_deflection_limit_is_the_load_of_that_deflection() -> None:
+    problem = configured(paper_problem(4), PAPER_CONFIGURATIONS["Conf4"], tip_mass=0.0)
+    solver = CapacitySolver(problem)  # a hanging mass at the tip, along gravity
+    unloaded = solver.forward.solve(problem)
+    load = 0.8  # N
+    loaded = solver.forward.solve(solver.load.applied(problem, load))
+    deflection = float(np.linalg.norm(loaded.tip_position - unloaded.tip_position))
+    result = solver.solve(CapacityCriteria(deflection=deflection, stress=False, stability=False))
+    assert result.success and result.criterion == "deflection", result.message
+    assert result.capacity == pytest.approx(load, rel=1e-6)
+    assert result.capacity_mass == pytest.approx(load / 9.80665, rel=1e-6)
+    assert result.deflection == pytest.approx(deflection, rel=1e-6)
+
+
+# ---------------------------------------------------------------------------- command line
+def test_capacity_command_writes_the_capacity_and_its_criterion(tmp_path) -> None:
+    out = tmp_path / "capacity.json"
+    # the file's 1 N tip load stays; the added load is along +x, the stress criterion at 2 GPa
+    code = main(["capacity", str(PROBLEMS / "cantilever.toml"), "--set", "materials.steel.allowable_stress=2e9",
+                 "--direction", "1,0,0", "--criteria", "stress", "--json", str(out)])
+    assert code == 0
+    result = CapacityResult.read_json(out)
+    assert result.success and result.criterion == "stress" and result.rod == "backbone"
+    # at the capacity the clamp's stress is the allowable: M = (1 N + capacity) * z_tip at the clamp
+    diameter = 2e-3
+    second_moment = np.pi * diameter**4 / 64
+    moment = (1.0 + result.capacity) * result.statics.tip_position[2]
+    assert moment * (diameter / 2) / second_moment == pytest.approx(2e9, rel=1e-6)
+    assert main(["capacity", str(PROBLEMS / "cantilever.toml"), "--criteria", "deflection"]) == 2
+
+
+@pytest.mark.slow  # the paper's robot with friction: builds the optimisation NLP, then several solves
+@pytest.mark.parametrize("options", [["--stroke", "0.005", "--force-limit", "30"], ["--force-limit", "0"]])
+def test_quoted_ik_cases_end_unreached_with_every_limit_holding(tmp_path, options) -> None:
+    out = tmp_path / "ik.json"
+    code = main(["ik", str(PROBLEMS / "paper_robot.toml"), "--target=0.5,0,0.1", *options, "--no-stability",
+                 "--json", str(out)])
+    result = IKResult.read_json(out)
+    assert code == 0 and result.success and not result.reached, result.message
+    limit = float(options[options.index("--force-limit") + 1])
+    forces = np.array([rod.base_axial_force for rod in result.statics.actuation_rods])
+    scale = max(limit, 1.0)  # newtons: a zero limit is measured in newtons
+    assert np.all(np.abs(forces) <= limit + 1e-6 * scale)
+    if "--stroke" in options:
+        reference = load_problem(PROBLEMS / "paper_robot.toml").robot.reference_rod_lengths()
+        assert np.all(np.abs(result.rod_lengths - reference) <= 0.005 + 1e-9)
+    assert result.statics.max_residual < 1e-7
