@@ -112,13 +112,14 @@ def study(name: str, problem: str | Path = PAPER_PROBLEM, grid: int | None = Non
     Raises
     ------
     ProblemError
-        For an unknown study, a grid below 2, or ``capacity`` (not available yet).
+        For an unknown study, a grid below 2, or ``capacity`` (not run through the sweep engine yet).
     """
     if name not in STUDIES:
         raise ProblemError("study", f"must be one of {', '.join(STUDIES)}, got {name!r}")
     if name == "capacity":
-        raise ProblemError("study", "capacity is not available yet: it needs the load-capacity optimisation "
-                           "(rodbot capacity), which this version does not have")
+        raise ProblemError("study", "capacity is not available as a study yet (the sweep engine solves "
+                           "statics, not capacity searches): run scripts/load_capacity.py for the paper's maps, "
+                           "or rodbot capacity per configuration (docs/capacity.md)")
     points = DEFAULT_GRID.get(name, 0) if grid is None else grid
     if name in DEFAULT_GRID and not 2 <= points <= 100:
         raise ProblemError("--grid", f"must be from 2 to 100 points per angle, got {points}")

@@ -113,7 +113,7 @@ def test_check_problems_version_and_capacity(capsys) -> None:
         main(["--version"])
     assert capsys.readouterr().out.strip() == f"rodbot {__version__}"
     assert main(["study", "capacity"]) == 2
-    assert "not available yet" in capsys.readouterr().err
+    assert "not available as a study yet" in capsys.readouterr().err
 
 
 def test_every_command_takes_verbose() -> None:
