@@ -43,7 +43,6 @@ trajectories without active force limits.
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -62,10 +61,6 @@ from rodbot.tasks.sensitivity import state_derivative_at, tip_twist
 from rodbot.tasks.targets import ActuationBounds, IKTarget
 
 LENGTH_SCALE = 1e-3  # m
-# IK in the NLP: targets farther than this many robot lengths from the start's tip are approached
-# through intermediate targets about this far apart, in at most TARGET_STEPS steps
-TARGET_STEP = 0.2
-TARGET_STEPS = 4
 # Levenberg-Marquardt damping of the scaled step: cold start, and the least it falls to
 SMALLEST_DAMPING = 1e-9
 
@@ -219,42 +214,13 @@ class InverseSolver:
             statics = self.forward.solve_from_state(problem.with_rod_lengths(lengths), state)
             position = statics.tip_position
             warm = None
-        limits = Limits(bounds, material=True)
-        far = float(np.linalg.norm(position - target.position)) > TARGET_STEP * problem.robot.length
-        outcome = None
-        if not far or warm is not None:
-            outcome = optimiser.solve(self._objective(position, target), limits, problem, target, statics,
-                                      warm=warm, reference_rod_lengths=lengths, label="closest pose")
-        if (outcome is None or not outcome.success) and statics is not None:
-            # a target homotopy: intermediate targets on the line from the start's tip, each
-            # solve warm from the last (a far target is approached this way from the start)
-            steps = min(TARGET_STEPS, max(2, int(np.ceil(np.linalg.norm(position - target.position)
-                                                         / (TARGET_STEP * problem.robot.length)))))
-            previous, tip, iterations = None, position, 0
-            for k in range(1, steps + 1):
-                step = IKTarget(position + k / steps * (target.position - position), target.rotation,
-                                target.orientation_weight)
-                outcome = optimiser.solve(self._objective(tip, step), limits, problem, step,
-                                          statics if previous is None else None, warm=previous,
-                                          reference_rod_lengths=lengths, label="closest pose")
-                iterations += outcome.iterations
-                if not outcome.success:
-                    break
-                previous = np.concatenate([outcome.solution, outcome.multipliers])
-                tip = outcome.statics.tip_position
-            assert outcome is not None
-            outcome = replace(outcome, iterations=iterations,
-                              message=outcome.message + f"; by a target homotopy in {steps} steps")
-        assert outcome is not None
-        return self._nlp_result(problem, target, bounds, outcome, start)
-
-    def _objective(self, position: np.ndarray, target: IKTarget) -> Objective:
-        """The pose objective divided by its value at the tip `position` [m] (when above 1).
-
-        A far target would otherwise make Ipopt's line search crawl (docs/optimisation.md).
-        """
+        # the objective is divided by its starting value: a far target would otherwise make
+        # Ipopt's line search crawl (docs/optimisation.md)
         weight = 1.0 / max(1.0, 0.5 * float(np.sum((position - target.position) ** 2)) / POSE_SCALE**2)
-        return Objective(pose=weight, actuation=weight * self.regularisation)
+        objective = Objective(pose=weight, actuation=weight * self.regularisation)
+        outcome = optimiser.solve(objective, Limits(bounds, material=True), problem, target, statics, warm=warm,
+                                  reference_rod_lengths=lengths, label="closest pose")
+        return self._nlp_result(problem, target, bounds, outcome, start)
 
     def _nlp_result(self, problem: Problem, target: IKTarget, bounds: ActuationBounds, outcome: OptimisationResult,
                     start: float) -> IKResult:
