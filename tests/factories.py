@@ -58,3 +58,32 @@ def configured(problem: Problem, quadruple, tip_mass: float = 0.1, gravity=(9.80
     gravity = np.asarray(gravity, dtype=float)
     direction = gravity if np.linalg.norm(gravity) > 0 else np.array([1.0, 0.0, 0.0])
     return replace(studies.configured(problem, quadruple, tip_mass, tuple(direction)), gravity=gravity)
+
+
+def sleeve_jumps(problem: Problem, result, rod) -> np.ndarray:
+    """[[W]] [N] at every crossing of actuation rod `rod` of `result`, shape (len(rod.disks),).
+
+    The jump of the strain energy density across each intermediate disk, from the solved
+    samples (n, m and the frame on the base side) and reactions (n(s+) = n(s-) - reaction), with
+    the section stiffnesses of the problem's description: W = 1/2 m_b . K_bt^-1 m_b +
+    1/2 n_b . K_se^-1 n_b (no shear or extension energy in Kirchhoff rods). Under the
+    energy-consistent crossing a frictionless hole pushes the rod along its axis by exactly this
+    much (docs/model.md, section 8); with friction, the friction force is the rest. Zero at the
+    rod's start and end.
+    """
+    module = problem.robot.modules[int(rod.name.split("_")[1]) - 1]
+    section = module.rods.section
+    bending = 1.0 / section.bending_stiffness
+    stretching = np.zeros(3) if problem.strain_model == "kirchhoff" else 1.0 / section.shear_stiffness
+
+    def energy(rotation: np.ndarray, force: np.ndarray, moment: np.ndarray) -> float:
+        n_body, m_body = rotation.T @ force, rotation.T @ moment
+        return 0.5 * float(m_body @ (bending * m_body) + n_body @ (stretching * n_body))
+
+    jumps = np.zeros(len(rod.disks))
+    for k in range(1, len(rod.disks) - 1):
+        sample = int(np.argmin(np.abs(rod.arc_length - rod.crossing_arc_lengths[k])))
+        rotation, force, moment = rod.rotation[:, :, sample], rod.force[:, sample], rod.moment[:, sample]
+        jumps[k] = (energy(rotation, force - rod.reaction_force[:, k], moment - rod.reaction_moment[:, k])
+                    - energy(rotation, force, moment))
+    return jumps

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from tests.factories import PROBLEMS, paper_problem, paper_solver
+from tests.factories import PROBLEMS, paper_problem, paper_solver, sleeve_jumps
 from rodbot import ForwardSolver, ProblemError, load_problem
 from rodbot.description.problem import Friction
 from rodbot.model.constant_curvature import configuration_to_rod_lengths
@@ -24,10 +24,16 @@ def _straight_solver() -> ForwardSolver:
     return ForwardSolver(problem.with_friction(Friction(MU, TENSION, regularisation=1e-10)))
 
 
-def _axial_friction(result, rod) -> np.ndarray:
-    """Axial force of every crossed disk on `rod` from the solved reactions (not the law's unknowns)."""
+def _axial_friction(problem, result, rod) -> np.ndarray:
+    """Friction force of every crossed disk on `rod` from the solved reactions (not the law's unknowns).
+
+    The disk's axial reaction on a sliding rod is the sleeve's configurational force [[W]] (under
+    the energy-consistent crossing; a frictionless hole exerts it too, so it is no friction: it
+    is the derivative of the stored energy in the crossing's arc length) plus the friction force.
+    """
     normals = result.disk_rotations[:, 2, list(rod.disks)]
-    return np.einsum("ik,ik->k", rod.reaction_force, normals)
+    axial = np.einsum("ik,ik->k", rod.reaction_force, normals)
+    return axial - sleeve_jumps(problem, result, rod) if problem.sliding_crossing == "energy_consistent" else axial
 
 
 def test_zero_coefficient_reproduces_the_frictionless_solution() -> None:
@@ -49,9 +55,12 @@ def test_straight_module_pushed_or_pulled_against_the_rope(direction: float) -> 
     """Three rods pushed (or pulled) alike keep the module straight; friction sums in closed form.
 
     Every intermediate crossing slips the same way with friction mu * N_rope
-    against it, so the rod's compression falls by that much at each disk:
-    C_j = C_0 - sign * j mu N. The backbone carries 3 C_j in tension, and the
-    rods' material length fixes C_0 (one scalar equation, solved here exactly).
+    against it. With the plain crossing the rod's axial force N (tension +) rises by
+    that much at each disk, N_j = N_0 + sign * j mu N; with the energy-consistent one
+    it is N + [[W]] that does, W = N^2 / (2 EA) in the straight rod, so
+    H(N_j) = H(N_0) + sign * j mu N with H(N) = N + N^2 / (2 EA). The backbone carries
+    3 C_j = -3 N_j in tension, and the rods' material length fixes C_0 (one scalar
+    equation, solved here exactly).
     """
     solver = _straight_solver()
     problem = solver.problem
@@ -66,8 +75,14 @@ def test_straight_module_pushed_or_pulled_against_the_rope(direction: float) -> 
     ea_backbone = problem.robot.backbone.material.youngs_modulus * problem.robot.backbone.area
     sign = np.sign(delta)  # pushed rods slide toward the tip: the backbone stretches, the rods shorten
 
+    energy_consistent = problem.sliding_crossing == "energy_consistent"
+
+    def hamiltonian(tension: np.ndarray | float) -> np.ndarray | float:
+        return tension + tension ** 2 / (2 * ea_rod) if energy_consistent else tension
+
     def compressions(c0: float) -> np.ndarray:
-        return c0 - sign * MU * rope * np.arange(crossings + 1)
+        h = hamiltonian(-c0) + sign * MU * rope * np.arange(crossings + 1)
+        return -h if not energy_consistent else ea_rod * (1 - np.sqrt(1 + 2 * h / ea_rod))
 
     def material_length(c0: float) -> float:
         c = compressions(c0)
@@ -77,15 +92,19 @@ def test_straight_module_pushed_or_pulled_against_the_rope(direction: float) -> 
     tip = float(np.sum(pitch * (1 + 3 * compressions(c0) / ea_backbone)))
     assert np.abs(result.tip_position - [0, 0, tip]).max() < 1e-10
     for rod in result.actuation_rods:
-        friction = _axial_friction(result, rod)[1:-1]
+        friction = _axial_friction(problem, result, rod)[1:-1]
         expected_state = "slip_distal" if sign > 0 else "slip_proximal"
         assert set(rod.contact[1:-1]) == {expected_state}
         assert np.all(np.sign(rod.slip[1:-1]) == sign)
-        # the relaxed law falls short of the bound by about regularisation / slip (here < 1e-4)
+        # the relaxed law falls short of the bound by about regularisation / slip (here < 1e-4) ...
         np.testing.assert_allclose(friction, -sign * MU * rope, rtol=1e-4)
+        # ... exactly: slip (1 - s^2) = 2 delta s gives the sign variable s of each crossing's slip
+        slip, delta = rod.slip[1:-1], problem.friction.regularisation
+        relaxed = -MU * rope * (np.sqrt(delta ** 2 + slip ** 2) - delta) / slip
+        np.testing.assert_allclose(friction, relaxed, rtol=1e-7)  # [[W]] / mu N is 4e-5 here
         end_force = rod.force[:, -1] @ result.disk_rotations[:, 2, -1]
-        # base minus end axial force (tension +) is the sum of the friction forces
-        assert rod.base_axial_force - end_force == pytest.approx(-sign * crossings * MU * rope, rel=1e-4)
+        # H of the base minus H of the end axial force (tension +) is the sum of the friction forces
+        assert hamiltonian(rod.base_axial_force) - hamiltonian(end_force) == pytest.approx(relaxed.sum(), rel=1e-7)
         assert -rod.base_axial_force == pytest.approx(c0, rel=1e-4)
 
 
@@ -127,7 +146,8 @@ def test_push_pull_cycle_shows_hysteresis_that_vanishes_without_friction() -> No
 
 def test_friction_never_does_positive_work_along_a_path() -> None:
     start, path = _cycles()["friction"]
-    friction_model = paper_problem(4, friction=True).friction
+    problem = paper_problem(4, friction=True)
+    friction_model = problem.friction
     mu, relaxation = friction_model.coefficient, friction_model.regularisation
     previous = start
     checked = slipping = 0
@@ -136,7 +156,7 @@ def test_friction_never_does_positive_work_along_a_path() -> None:
             arc, arc_before = rod.crossing_arc_lengths, before.crossing_arc_lengths
             # slip from the solved arc lengths: more rod between disk and rod end means it slid distally
             slip = (arc[-1] - arc) - (arc_before[-1] - arc_before)
-            friction = _axial_friction(step, rod)
+            friction = _axial_friction(problem, step, rod)
             for k in range(1, len(rod.disks) - 1):
                 bound = mu * rod.normal_force[k]
                 assert abs(friction[k]) <= bound * (1 + 1e-6) + 1e-9

@@ -145,7 +145,9 @@ def test_unreachable_target_ends_fast_at_the_closest_pose_within_every_limit(mod
     assert result.position_error == pytest.approx(np.linalg.norm(result.statics.tip_position - target), rel=1e-12)
     assert np.all(result.rod_lengths >= bounds.length_lower) and np.all(result.rod_lengths <= bounds.length_upper)
     assert np.all(np.abs(_forces(result)) <= 5.0 * (1 + LIMIT_TOLERANCE))
-    assert result.iterations < 100
+    # 25 Ipopt iterations with the plain crossing, 146 with the energy-consistent one: the start lies
+    # far outside the force limit (docs/model.md, section 8)
+    assert result.iterations < 200
     residual, _ = _reduced_kkt_residual(module_ik, result, target, bounds)
     assert residual < 1e-4
 

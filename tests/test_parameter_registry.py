@@ -41,28 +41,42 @@ def _tip(nlp) -> ca.SX:
 
 
 def test_rod_lengths_promoted_to_unknowns_recover_the_actuation_of_a_tip_position(module_solver) -> None:
+    """Rod lengths as bounded unknowns, the tip pinned: Ipopt recovers the rod lengths of a forward solve.
+
+    The truth bends the module further (a change of the rods' common length would also load them
+    with a common pretension, tens of newtons per tenth of a millimetre). The target is
+    approached in three steps along the forward path, each solve warm from the last: a single
+    solve 30 mm away starts with a Newton step that Ipopt rejects and leaves its iteration count
+    to the restoration phase (docs/model.md, section 8).
+    """
     nlp, problem = module_solver.nlp, module_solver.problem
-    truth = problem.rod_lengths + np.array([0.004, -0.001, -0.002])
-    target = module_solver.solve(problem.with_rod_lengths(truth)).tip_position
+    change = np.array([0.003, -0.001, -0.002])  # m, no common part
+    truth = problem.rod_lengths + change
     start = module_solver.solve(problem)
     scale = nlp.scales.length
     z = ca.SX.sym("z", problem.robot.rod_count)  # rod lengths in robot lengths
+    target = ca.SX.sym("target", 3)
     g = nlp.parameters.substitute(nlp.g, {"rod_lengths": scale * z})
     rest = [name for name in nlp.parameters.blocks if name != "rod_lengths"]
-    tip_error = (_tip(nlp) - ca.DM(target)) / scale
-    solver = ca.nlpsol("ik", "ipopt", {"x": ca.vertcat(nlp.x, z), "p": nlp.parameters.vector_of(rest),
+    tip_error = (_tip(nlp) - target) / scale
+    parameters = ca.vertcat(nlp.parameters.vector_of(rest), target)
+    solver = ca.nlpsol("ik", "ipopt", {"x": ca.vertcat(nlp.x, z), "p": parameters,
                                        "f": 1e-8 * ca.sumsqr(z - problem.rod_lengths / scale),
                                        "g": ca.vertcat(g, tip_error)},
                        {"ipopt": {"print_level": 0, "sb": "yes", "tol": 1e-12}, "print_time": False})
     p = nlp.parameters.pack(nlp.parameters.unpack(parameter_values(nlp, problem)), rest)
     stroke = 0.01 / scale
     reference = problem.robot.reference_rod_lengths() / scale
-    x0 = np.concatenate([start.solution, problem.rod_lengths / scale])
     lbx = np.concatenate([np.full(nlp.variable_count, -np.inf), reference - stroke])
     ubx = np.concatenate([np.full(nlp.variable_count, np.inf), reference + stroke])
-    solution = solver(x0=x0, p=p, lbg=0, ubg=0, lbx=lbx, ubx=ubx)
-    assert solver.stats()["success"], solver.stats()["return_status"]
-    found = np.asarray(solution["x"]).ravel()[nlp.variable_count:] * scale
+    x, multipliers = np.concatenate([start.solution, problem.rod_lengths / scale]), {}
+    for fraction in (1 / 3, 2 / 3, 1.0):
+        tip = module_solver.solve(problem.with_rod_lengths(problem.rod_lengths + fraction * change)).tip_position
+        solution = solver(x0=x, p=np.concatenate([p, tip]), lbg=0, ubg=0, lbx=lbx, ubx=ubx, **multipliers)
+        assert solver.stats()["success"], solver.stats()["return_status"]
+        x = np.asarray(solution["x"]).ravel()
+        multipliers = {"lam_g0": solution["lam_g"], "lam_x0": solution["lam_x"]}
+    found = x[nlp.variable_count:] * scale
     # three rods, three tip coordinates: the inputs are determined (up to the tiny regulariser)
     np.testing.assert_allclose(found, truth, atol=1e-8)
 

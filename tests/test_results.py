@@ -11,7 +11,7 @@ import pytest
 from rodbot import DiskLoad, ForwardSolver, SolverOptions, StaticsResult
 from rodbot.results.result import RESULT_FORMAT_VERSION
 from rodbot.cli import main
-from tests.factories import PAPER_CONFIGURATIONS, PROBLEMS, configured, paper_problem, paper_solver
+from tests.factories import PAPER_CONFIGURATIONS, PROBLEMS, configured, paper_problem, paper_solver, sleeve_jumps
 
 
 def test_a_solve_that_did_not_converge_says_so() -> None:
@@ -89,14 +89,26 @@ def test_json_round_trip_keeps_every_field(tmp_path) -> None:
 
 
 def test_reactions_at_crossings_are_perpendicular_to_sliding_rods() -> None:
-    """Frictionless holes push sideways only: no reaction along the rod at intermediate disks."""
+    """Frictionless holes take no axial reaction beyond the sleeve's configurational force.
+
+    A frictionless hole exerts no tangential traction, so along the rod it pushes by the
+    configurational force [[W]] alone (the energy-consistent crossing: the resultant of the
+    sideways contact where the rod's curvature jumps; zero with the plain crossing), and it
+    does not twist the rod. [[W]] is computed here from the solved samples and reactions.
+    """
     solver = paper_solver(4)
-    result = solver.solve(configured(solver.problem, PAPER_CONFIGURATIONS["Conf5"], tip_mass=0.15))
+    problem = configured(solver.problem, PAPER_CONFIGURATIONS["Conf5"], tip_mass=0.15)
+    result = solver.solve(problem)
+    assert problem.sliding_crossing == "energy_consistent"
+    largest = 0.0
     for rod in result.actuation_rods:
+        jumps = sleeve_jumps(problem, result, rod)
         for k in range(1, len(rod.disks) - 1):
             normal = result.disk_rotations[:, 2, rod.disks[k]]
-            assert abs(normal @ rod.reaction_force[:, k]) < 1e-9
+            assert abs(normal @ rod.reaction_force[:, k] - jumps[k]) < 1e-9
             assert abs(normal @ rod.reaction_moment[:, k]) < 1e-10
+        largest = max(largest, np.abs(jumps).max())
+    assert largest > 1e-4  # the configurational force is there to be checked (N)
 
 
 def test_command_line_solve_writes_json_and_figure(tmp_path, capsys) -> None:

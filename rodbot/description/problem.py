@@ -16,7 +16,7 @@ StrainModel = Literal["cosserat", "kirchhoff"]
 SlidingCrossingLaw = Literal["plain", "energy_consistent"]
 SLIDING_CROSSING_LAWS: tuple[SlidingCrossingLaw, ...] = ("plain", "energy_consistent")
 # the default law of a sliding crossing (docs/model.md, "The sliding crossing's axial balance")
-DEFAULT_SLIDING_CROSSING: SlidingCrossingLaw = "plain"
+DEFAULT_SLIDING_CROSSING: SlidingCrossingLaw = "energy_consistent"
 RopeDisks = Literal["intermediate", "all"]
 SpringAnchors = Literal["folded", "anchored"]
 STANDARD_GRAVITY = 9.80665  # m/s^2
@@ -230,11 +230,12 @@ class Problem:
         Default: zeros.
     sliding_crossing : {"plain", "energy_consistent"}
         The axial balance of a rod sliding through an intermediate disk
-        without friction. ``"plain"``: the disk exerts no axial force, the
-        rod's axial force is continuous. ``"energy_consistent"``: the axial
+        without friction. ``"energy_consistent"`` (default): the axial
         force jumps by minus the jump of the strain energy density, the
         configurational (Eshelby-like) force of a frictionless sleeve, which
         makes the frictionless model conservative (docs/model.md).
+        ``"plain"``: the disk exerts no axial force, the rod's axial force is
+        continuous (the paper's Table 2).
     """
 
     robot: Robot
