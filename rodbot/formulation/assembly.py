@@ -15,6 +15,7 @@ from rodbot.description.problem import Problem
 from rodbot.formulation.extraction import NlpValues, dense_segment, evaluate
 from rodbot.formulation.problem_values import friction_coefficients
 from rodbot.formulation.statics_nlp import StaticsNLP
+from rodbot.formulation.verification import reintegration_deviation
 from rodbot.model.quaternion import rotations
 from rodbot.results.result import Residuals, RodResult, SolveOutcome, StaticsResult, TendonResult
 
@@ -52,7 +53,7 @@ def assemble_result(nlp: StaticsNLP, problem: Problem, x: np.ndarray, lam: np.nd
     build_time : float
         Time the solver took to build [s].
     verify : bool
-        Re-integrate every segment with scipy (``verification_deviation``).
+        Re-integrate every segment (``verification_deviation``; :mod:`rodbot.formulation.verification`).
     """
     values = evaluate(nlp, x, params, problem.gravity)
     physical = x * nlp.x_scale
@@ -63,8 +64,6 @@ def assemble_result(nlp: StaticsNLP, problem: Problem, x: np.ndarray, lam: np.nd
         physical[nlp.variables.index(("disk_quaternion", d))] for d in disks]))
     deviation = float("nan")
     if verify and np.all(np.isfinite(x)):
-        from rodbot.formulation.verification import reintegration_deviation  # scipy.integrate: on demand
-
         deviation = reintegration_deviation(nlp, values, problem.discretization.samples_per_element)
     rods = _rod_results(nlp, values, problem, params)
     result = StaticsResult.of_shape(outcome, "collocation", build_time, disk_positions, disk_rotations, rods,

@@ -204,14 +204,30 @@ class StaticsNLP:
                    "_crossing_moment", "_disk_positions", "_disk_quaternions", "_disk_force", "_disk_moment",
                    "_friction_outputs", "_tendon_tension", "_tendon_length", "_progress")
 
+    # large functions a solve may not need, stored serialised and read back on first use (the cache's
+    # load time is CasADi deserialising about a microsecond per instruction)
+    _DEFERRED = ("parameter_jacobian",)
+
     def __getstate__(self) -> dict:
         """The NLP without its build-time intermediates (for :mod:`rodbot.formulation.build_cache`).
 
         The equations :attr:`g` travel as :attr:`residual_function` only (the
         solver's residual, stored once); they are expanded again on first use.
+        The functions of ``_DEFERRED`` travel as CasADi's serialised text,
+        deserialised when first used.
         """
         self.residual_function  # noqa: B018
-        return {k: v for k, v in self.__dict__.items() if k not in self._BUILD_ONLY and k != "g"}
+        state = {k: v for k, v in self.__dict__.items()
+                 if k not in self._BUILD_ONLY and k != "g" and k not in self._DEFERRED}
+        deferred = dict(self.__dict__.get("_deferred", {}))
+        deferred.update({name: self.__dict__[name].serialize() for name in self._DEFERRED if name in self.__dict__})
+        state["_deferred"] = deferred
+        return state
+
+    def _stored(self, name: str) -> ca.Function | None:
+        """The deferred function `name` of an NLP read back from the build cache, or None if it has none."""
+        text = self.__dict__.get("_deferred", {}).pop(name, None)
+        return None if text is None else ca.Function.deserialize(text)
 
     def __getattr__(self, name: str) -> ca.SX:
         """:attr:`g` of an NLP read back without it: the residual function applied to :attr:`x` and :attr:`p`."""
@@ -676,7 +692,17 @@ class StaticsNLP:
     @cached_property
     def parameter_jacobian(self) -> ca.Function:
         """(x, p) -> dg/dp, the scaled equations' derivative by the parameters (built on first use)."""
-        return ca.Function("jac_g_p", [self.x, self.p], [ca.jacobian(self.g, self.p)])
+        return self._stored("parameter_jacobian") or ca.Function("jac_g_p", [self.x, self.p],
+                                                                 [ca.jacobian(self.g, self.p)])
+
+    @cached_property
+    def wrench_jacobian(self) -> ca.Function:
+        """(x, p) -> dg/d(disk_wrenches), shape (n_x, 6 disks), columns in the order of ``p``'s block.
+
+        The disk wrenches enter the disk balances linearly, so this is a small
+        constant function (the stability probes), unlike :attr:`parameter_jacobian`.
+        """
+        return ca.Function("jac_g_wrenches", [self.x, self.p], [ca.jacobian(self.g, ca.vec(self.p_wrenches))])
 
     @cached_property
     def actuation_force_jacobians(self) -> ca.Function:

@@ -282,7 +282,7 @@ class StaticsResult(JsonResult):
         Largest disk moment imbalance [N m].
     verification_deviation : float
         Largest distance between the collocated centrelines and every segment
-        re-integrated with scipy from its solved start state [m]; NaN if the
+        re-integrated (Runge-Kutta) from its solved start state [m]; NaN if the
         check was not run. In the continuous tendon model the segments that carry
         tendons are not re-integrated (their strains follow from an implicit law).
     tendon_tensions : numpy.ndarray

@@ -81,7 +81,7 @@ class SolverOptions:
     continuation_steps : int
         Initial number of equal ramp steps (halved on failure, up to 6 times).
     verify : bool
-        Re-integrate every segment with scipy after the solve (costs time,
+        Re-integrate every segment after the solve (milliseconds; costs time,
         not counted in ``solve_time``).
     print_level : int
         Ipopt's print level (0 is silent).
@@ -122,7 +122,7 @@ class SolverOptions:
 
 def model_key(problem: Problem) -> dict:
     """What the statics NLP of `problem` depends on: the key of its entry in the build cache."""
-    return {"kind": "statics", **problem.model_fields(), "prebuilt": ("parameter_jacobian",)}
+    return {"kind": "statics", **problem.model_fields(), "prebuilt": ("parameter_jacobian", "wrench_jacobian")}
 
 
 def ipopt_solver(nlp: StaticsNLP, residual: ca.Function, jacobian: ca.Function, options: SolverOptions) -> ca.Function:
@@ -245,7 +245,9 @@ class ForwardSolver:
                                ["g", "jac_g_x"])
         entry = {"nlp": nlp, "residual": residual, "jacobian": jacobian}
         if self.options.cache and cache_enabled():
-            nlp.parameter_jacobian  # noqa: B018  (sensitivities, stability: built now, so that the cache has it)
+            # sensitivities and stability: built now, so that the cache has them
+            nlp.parameter_jacobian  # noqa: B018
+            nlp.wrench_jacobian  # noqa: B018
         return entry
 
     # ------------------------------------------------------------------ public API
