@@ -200,9 +200,10 @@ def load_entry(key: str) -> dict[str, Any] | None:
     try:
         data = path.read_bytes()
         header = len(MAGIC) + 9
-        if not data.startswith(MAGIC) or data[len(MAGIC):header - 1] != f"{zlib.crc32(data[header:]):08x}".encode():
+        body = memoryview(data)[header:]  # not a copy: entries are tens of MB
+        if not data.startswith(MAGIC) or data[len(MAGIC):header - 1] != f"{zlib.crc32(body):08x}".encode():
             raise ValueError("not an entry of this format, or its checksum does not match (a damaged file)")
-        payload = pickle.loads(data[header:])
+        payload = pickle.loads(body)
         if payload.get("format") != FORMAT:
             raise ValueError(f"format {payload.get('format')!r}, expected {FORMAT}")
         entry = _load(*payload["entry"])
