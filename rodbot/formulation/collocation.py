@@ -46,10 +46,12 @@ class CollocationScheme:
         """Lagrange basis polynomials at `tau` in [0, 1], shape (d + 1, len(tau))."""
         tau = np.atleast_1d(np.asarray(tau, dtype=float))
         values = np.ones((self.degree + 1, tau.size))
-        for r, node_r in enumerate(self.nodes):
-            for k, node_k in enumerate(self.nodes):
-                if k != r:
-                    values[r] *= (tau - node_k) / (node_r - node_k)
+        for k, node_k in enumerate(self.nodes):  # every basis polynomial at once, factor by factor
+            denominator = self.nodes[:, None] - node_k
+            denominator[k] = 1.0
+            factor = (tau[None, :] - node_k) / denominator
+            factor[k] = 1.0
+            values *= factor
         return values
 
 

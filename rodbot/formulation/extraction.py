@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import numpy as np
 
+from rodbot.formulation.dense_evaluation import DenseEvaluator
 from rodbot.formulation.statics_nlp import StaticsNLP
 
 
@@ -52,10 +53,13 @@ class NlpValues:
 
 def evaluate(nlp: StaticsNLP, x: np.ndarray, p: np.ndarray, gravity: np.ndarray) -> NlpValues:
     """Evaluate the NLP outputs at scaled solution `x` and parameters `p`."""
-    out = nlp.outputs(x=x, p=p)
-    nodes = np.asarray(out["nodes"])
-    forces = np.asarray(out["segment_force"])
-    lengths = np.asarray(out["segment_length"]).ravel()
+    evaluator = nlp.__dict__.get("_outputs_evaluator")
+    if evaluator is None:  # kept on the NLP (not pickled: see StaticsNLP._BUILD_ONLY)
+        evaluator = nlp.__dict__["_outputs_evaluator"] = DenseEvaluator(nlp.outputs)
+    out = dict(zip(nlp.outputs.name_out(), evaluator(x, p)))
+    nodes = out["nodes"]
+    forces = out["segment_force"]
+    lengths = out["segment_length"].ravel()
     width = nlp.scheme.degree + 1
     per_segment: dict[tuple[int, int], list[np.ndarray]] = {}
     for i, element in enumerate(nlp.elements):
@@ -66,9 +70,8 @@ def evaluate(nlp: StaticsNLP, x: np.ndarray, p: np.ndarray, gravity: np.ndarray)
         rod = nlp.topology.rods[r]
         segments.append(SegmentSolution(r, k, element_nodes, forces[:, slot], float(lengths[slot]),
                                         rod.section.mass_per_length * np.asarray(gravity, dtype=float)))
-    return NlpValues(segments, np.asarray(out["crossing_force"]), np.asarray(out["crossing_moment"]),
-                     np.asarray(out["friction"]).reshape(4, -1), np.asarray(out["tendons"]).reshape(2, -1),
-                     np.asarray(out["tendon_segments"]).reshape(2, -1))
+    return NlpValues(segments, out["crossing_force"], out["crossing_moment"], out["friction"].reshape(4, -1),
+                     out["tendons"].reshape(2, -1), out["tendon_segments"].reshape(2, -1))
 
 
 def dense_segment(nlp: StaticsNLP, segment: SegmentSolution, samples_per_element: int,

@@ -25,6 +25,7 @@ import casadi as ca
 import numpy as np
 
 from rodbot.formulation.collocation import CollocationScheme, gauss_legendre
+from rodbot.formulation.dense_evaluation import DenseEvaluator
 from rodbot.formulation.symbols import ParameterRegistry, VariableRegistry
 from rodbot.model.quaternion import (quaternion_axis, quaternion_conjugate, quaternion_product,
                                      quaternion_to_matrix, twist_quaternion)
@@ -75,6 +76,10 @@ def fischer_burmeister(a: ca.SX, b: ca.SX, relaxation: ca.SX) -> ca.SX:
     """Smoothed Fischer-Burmeister function: zero iff a > 0, b > 0 and a b = relaxation."""
     return a + b - ca.sqrt(a**2 + b**2 + 2 * relaxation)
 
+
+# parameter blocks whose Jacobians (StaticsNLP.block_jacobian) are built with the NLP and cached:
+# what sensitivities, IK and stability differentiate by
+PREBUILT_BLOCKS = ("rod_lengths", "disk_wrenches", "tendon_tensions", "tendon_retractions")
 
 # (stage, fraction done in [0, 1]) -> None
 BuildProgress = Callable[[str, float], None]
@@ -200,7 +205,7 @@ class StaticsNLP:
 
     # build-time intermediates, left out when the NLP is pickled (the build cache): once x, p, g
     # and the functions exist, nothing reads them
-    _BUILD_ONLY = ("_equations", "_element_nodes", "_segment_force", "_segment_length", "_crossing_force",
+    _BUILD_ONLY = ("_block_evaluators", "_outputs_evaluator", "_equations", "_element_nodes", "_segment_force", "_segment_length", "_crossing_force",
                    "_crossing_moment", "_disk_positions", "_disk_quaternions", "_disk_force", "_disk_moment",
                    "_friction_outputs", "_tendon_tension", "_tendon_length", "_progress")
 
@@ -695,14 +700,39 @@ class StaticsNLP:
         return self._stored("parameter_jacobian") or ca.Function("jac_g_p", [self.x, self.p],
                                                                  [ca.jacobian(self.g, self.p)])
 
-    @cached_property
-    def wrench_jacobian(self) -> ca.Function:
-        """(x, p) -> dg/d(disk_wrenches), shape (n_x, 6 disks), columns in the order of ``p``'s block.
+    def block_jacobian(self, block: str) -> ca.Function:
+        """(x, p) -> dg/d(parameter block `block`), shape (n_x, block size), columns in ``p``'s order.
 
-        The disk wrenches enter the disk balances linearly, so this is a small
-        constant function (the stability probes), unlike :attr:`parameter_jacobian`.
+        Small where the block enters few equations (rod lengths: the last
+        segment of each sliding rod; disk wrenches: the disk balances, linearly),
+        so sensitivities and stability need not evaluate the whole
+        :attr:`parameter_jacobian`. Built on first use and kept (the build
+        cache stores those of :data:`PREBUILT_BLOCKS`).
         """
-        return ca.Function("jac_g_wrenches", [self.x, self.p], [ca.jacobian(self.g, ca.vec(self.p_wrenches))])
+        functions = self.__dict__.setdefault("_block_jacobians", {})
+        if block not in functions:
+            symbol = ca.vec(self.parameters.symbols[block])
+            functions[block] = ca.Function(f"jac_g_{block}", [self.x, self.p], [ca.jacobian(self.g, symbol)])
+        return functions[block]
+
+    def parameter_derivative(self, x: np.ndarray, p: np.ndarray, columns: np.ndarray) -> np.ndarray:
+        """dg/dp at scaled `x` and parameters `p` for the entries `columns` of p, dense, shape (n_x, len(columns)).
+
+        Evaluated block by block (:meth:`block_jacobian`) straight into numpy
+        (:class:`~rodbot.formulation.dense_evaluation.DenseEvaluator`).
+        """
+        columns = np.asarray(columns, dtype=int).ravel()
+        out = np.zeros((self.variable_count, columns.size))
+        evaluators = self.__dict__.setdefault("_block_evaluators", {})
+        for name, block in self.parameters.blocks.items():
+            index = block.index
+            wanted = np.flatnonzero((columns >= index.start) & (columns < index.stop))
+            if wanted.size == 0:
+                continue
+            if name not in evaluators:
+                evaluators[name] = DenseEvaluator(self.block_jacobian(name))
+            out[:, wanted] = evaluators[name](x, p)[0][:, columns[wanted] - index.start]
+        return out
 
     @cached_property
     def actuation_force_jacobians(self) -> ca.Function:

@@ -26,7 +26,7 @@ from rodbot.formulation.build_cache import cache_enabled, cached_build
 from rodbot.formulation.chord_newton import ChordNewton, NewtonTimings
 from rodbot.formulation.initial_guess import constant_curvature_guess, friction_start
 from rodbot.formulation.problem_values import parameter_values, slip_references, with_relaxation
-from rodbot.formulation.statics_nlp import BuildProgress, StaticsNLP
+from rodbot.formulation.statics_nlp import PREBUILT_BLOCKS, BuildProgress, StaticsNLP
 from rodbot.model.topology import build_topology
 from rodbot.results.result import SolveOutcome, SolveStatus, StaticsResult
 from rodbot.tasks.continuation import ramp
@@ -122,7 +122,7 @@ class SolverOptions:
 
 def model_key(problem: Problem) -> dict:
     """What the statics NLP of `problem` depends on: the key of its entry in the build cache."""
-    return {"kind": "statics", **problem.model_fields(), "prebuilt": ("parameter_jacobian", "wrench_jacobian")}
+    return {"kind": "statics", **problem.model_fields(), "prebuilt": ("parameter_jacobian", *PREBUILT_BLOCKS)}
 
 
 def ipopt_solver(nlp: StaticsNLP, residual: ca.Function, jacobian: ca.Function, options: SolverOptions) -> ca.Function:
@@ -247,7 +247,8 @@ class ForwardSolver:
         if self.options.cache and cache_enabled():
             # sensitivities and stability: built now, so that the cache has them
             nlp.parameter_jacobian  # noqa: B018
-            nlp.wrench_jacobian  # noqa: B018
+            for block in PREBUILT_BLOCKS:
+                nlp.block_jacobian(block)
         return entry
 
     # ------------------------------------------------------------------ public API

@@ -14,7 +14,6 @@ where dtheta is the small rotation vector of the tip frame (dR = [dtheta]x R).
 from __future__ import annotations
 
 
-import casadi as ca
 import numpy as np
 import scipy.sparse.linalg as spla
 
@@ -61,8 +60,7 @@ def state_derivative_at(solver: ForwardSolver, state: np.ndarray, params: np.nda
     solver's (:meth:`ForwardSolver.factorise`, with `reuse_within`), so its
     next warm solve from `state` reuses it.
     """
-    jac_p = solver.nlp.parameter_jacobian(state, params)
-    rhs = np.asarray(ca.densify(jac_p[:, list(map(int, columns))]))
+    rhs = solver.nlp.parameter_derivative(state, params, columns)
     return -equilibrium_factorisation(solver, state, params, reuse_within).solve(rhs)
 
 

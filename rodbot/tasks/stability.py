@@ -125,11 +125,11 @@ def flexibility(solver: ForwardSolver, result: StaticsResult, problem: Problem |
     moments = sp.csc_matrix((probes.equation_weights, (probes.equation_rows, np.arange(probes.equation_rows.size))),
                             shape=(n, probes.equation_rows.size))
     # dg/dW of the disks >= 1 (the base's wrench, columns 0-5, acts on the fixed world frame)
-    jac_w = nlp.wrench_jacobian(result.solution, params)
+    wrench_columns = nlp.parameter_slices()["disk_wrenches"].start + 6 + np.arange(6 * (nlp.topology.disk_count - 1))
     wrench_scale = np.tile(np.r_[np.full(3, nlp.scales.force), np.full(3, nlp.scales.moment)],
                            nlp.topology.disk_count - 1)
-    disks = sp.csc_matrix(jac_w[:, 6:].sparse()) @ sp.diags(wrench_scale)
-    rhs = sp.hstack([moments, disks]).toarray()
+    disks = nlp.parameter_derivative(result.solution, params, wrench_columns) * wrench_scale
+    rhs = np.hstack([moments.toarray(), disks])
     dx = -equilibrium_factorisation(solver, result.solution, params).solve(rhs)
     return _conjugate_displacements(nlp, probes, result.solution, dx)
 

@@ -1,0 +1,110 @@
+"""Benchmark of warm IK along a trajectory on the continuum Stewart-Gough robot (`problems/parallel_robot.toml`).
+
+The platform follows a circle of radius ``--radius`` about the published target
+(0, 0, 0.4) m, tilted 10 degrees about y as in that target, with ``--points``
+poses ``--step`` apart along it (position and orientation targets). Each IK is
+warm-started from the previous point's result, the first from an IK of the
+published target. The baseline, in the same process: warm forward solves
+along the rod lengths the IK found (what a controller that knew the rod
+lengths would pay per point). Medians over the points, in ms per point.
+
+    python scripts/bench_pcr_ik.py [--points 50] [--step 1e-3] [--radius 0.02] [--methods reduced_space,nlp]
+    python scripts/bench_pcr_ik.py --profile        # where the reduced-space IK's time goes (cProfile)
+
+Target (docs/benchmarks.md): at most 2 ms per point.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import pstats
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from rodbot import load_problem
+from rodbot.results.inverse import IKResult
+from rodbot.tasks.inverse import IKTarget, InverseSolver
+
+PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "parallel_robot.toml"
+METHODS = ("reduced_space", "nlp")
+CENTRE = np.array([0.0, 0.0, 0.4])
+TILT = Rotation.from_rotvec([0.0, np.radians(10.0), 0.0]).as_matrix()
+
+
+def trajectory(points: int, step: float, radius: float) -> list[IKTarget]:
+    """`points` platform poses `step` apart [m] on a circle of `radius` [m] about the published target."""
+    angles = np.arange(1, points + 1) * step / radius
+    return [IKTarget(CENTRE + radius * np.array([np.cos(a) - 1.0, np.sin(a), 0.0]), TILT) for a in angles]
+
+
+def follow(solver: InverseSolver, method: str, targets: list[IKTarget]) -> tuple[list[IKResult], float]:
+    """Warm IK along `targets`; returns the results and the time of the first (cold) IK [s]."""
+    first = solver.solve(IKTarget(CENTRE, TILT), method=method)  # type: ignore[arg-type]
+    results, previous = [], first
+    for target in targets:
+        previous = solver.solve(target, warm_start=previous, method=method)  # type: ignore[arg-type]
+        results.append(previous)
+    return results, first.solve_time
+
+
+def forward_baseline(solver: InverseSolver, results: list[IKResult]) -> list[float]:
+    """Warm forward solve times [s] along the rod lengths of `results`, each from the previous solution."""
+    problem = solver.problem
+    state = solver.forward.solve(problem.with_rod_lengths(results[0].rod_lengths))
+    times = []
+    for result in results[1:]:
+        state = solver.forward.solve(problem.with_rod_lengths(result.rod_lengths), warm_start=state)
+        times.append(state.solve_time)
+    return times
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--points", type=int, default=50)
+    parser.add_argument("--step", type=float, default=1e-3, help="distance between poses [m]")
+    parser.add_argument("--radius", type=float, default=0.02, help="radius of the circle [m]")
+    parser.add_argument("--methods", default="reduced_space", help=f"comma-separated, of {', '.join(METHODS)}")
+    parser.add_argument("--profile", action="store_true", help="profile the reduced-space trajectory")
+    args = parser.parse_args()
+    methods = [name.strip() for name in args.methods.split(",") if name.strip()]
+    if not methods or any(name not in METHODS for name in methods):
+        parser.error(f"--methods: choose from {', '.join(METHODS)}")
+    problem = load_problem(PROBLEM)
+    targets = trajectory(args.points, args.step, args.radius)
+    print(f"{PROBLEM.name}: {args.points} poses {1e3 * args.step:g} mm apart on a circle of {1e3 * args.radius:g} mm "
+          f"about (0, 0, 0.4) m, tilted 10 deg about y; medians per point")
+    print()
+    print(f"{'method':>14} {'build s':>8} {'first ms':>9} {'reached':>8} {'iters':>6} {'median ms':>10} "
+          f"{'worst ms':>9} {'fwd ms':>7} {'IK/fwd':>7}")
+    for method in methods:
+        start = time.perf_counter()
+        solver = InverseSolver(problem, method=method)  # type: ignore[arg-type]
+        build = time.perf_counter() - start
+        if args.profile and method == "reduced_space":
+            profiler = cProfile.Profile()
+            profiler.enable()
+        results, first = follow(solver, method, targets)
+        if args.profile and method == "reduced_space":
+            profiler.disable()
+        times = np.array([r.solve_time for r in results])
+        forward = float(np.median(forward_baseline(solver, results)))
+        reached = sum(r.reached for r in results)
+        iterations = float(np.median([r.iterations for r in results]))
+        print(f"{method:>14} {build:8.2f} {1e3 * first:9.1f} {reached:>4}/{len(results):<3} {iterations:6.0f} "
+              f"{1e3 * np.median(times):10.2f} {1e3 * times.max():9.2f} {1e3 * forward:7.2f} "
+              f"{np.median(times) / forward:7.2f}", flush=True)
+        if args.profile and method == "reduced_space":
+            stream = io.StringIO()
+            pstats.Stats(profiler, stream=stream).sort_stats("tottime").print_stats(18)
+            print(stream.getvalue())
+    print("\nfwd ms: warm forward solves along the IK's rod lengths (the baseline, this process); target <= 2 ms "
+          "per point")
+
+
+if __name__ == "__main__":
+    main()
