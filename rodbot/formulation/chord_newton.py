@@ -136,6 +136,13 @@ class ChordNewton:
         self._factorise(x)
         return self._lu
 
+    def residual(self, x: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """g(`x`, `p`), shape (n,), through the preallocated buffers (not counted in :attr:`timings`)."""
+        self._p[:] = p
+        self._x[:] = x
+        self._evaluate_residual()
+        return self._g.copy()
+
     def _residual(self, x: np.ndarray) -> np.ndarray:
         start = time.perf_counter()
         self._x[:] = x

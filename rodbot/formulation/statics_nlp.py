@@ -205,7 +205,7 @@ class StaticsNLP:
 
     # build-time intermediates, left out when the NLP is pickled (the build cache): once x, p, g
     # and the functions exist, nothing reads them
-    _BUILD_ONLY = ("_block_evaluators", "_outputs_evaluator", "_equations", "_element_nodes", "_segment_force", "_segment_length", "_crossing_force",
+    _BUILD_ONLY = ("_block_evaluators", "_outputs_evaluator", "_force_evaluator", "_equations", "_element_nodes", "_segment_force", "_segment_length", "_crossing_force",
                    "_crossing_moment", "_disk_positions", "_disk_quaternions", "_disk_force", "_disk_moment",
                    "_friction_outputs", "_tendon_tension", "_tendon_length", "_progress")
 
@@ -733,6 +733,17 @@ class StaticsNLP:
                 evaluators[name] = DenseEvaluator(self.block_jacobian(name))
             out[:, wanted] = evaluators[name](x, p)[0][:, columns[wanted] - index.start]
         return out
+
+    def actuation_force_values(self, x: np.ndarray, p: np.ndarray) -> list[np.ndarray]:
+        """:attr:`actuation_force_jacobians` at scaled `x` and parameters `p`, as dense numpy arrays.
+
+        Returns [F (rods, 1) [N], dF/dx (rods, n_x), dF/dp (rods, n_p)], evaluated
+        without DM conversions (:class:`~rodbot.formulation.dense_evaluation.DenseEvaluator`).
+        """
+        evaluator = self.__dict__.get("_force_evaluator")
+        if evaluator is None:
+            evaluator = self.__dict__["_force_evaluator"] = DenseEvaluator(self.actuation_force_jacobians)
+        return evaluator(x, p)
 
     @cached_property
     def actuation_force_jacobians(self) -> ca.Function:

@@ -313,7 +313,7 @@ class ForwardSolver:
             attempt, steps = self._continue(problem, references, attempt)
         if not attempt.success:
             attempt = replace(attempt, message=attempt.message + _jamming_hint(problem))
-        residual = np.asarray(self._residual(attempt.x, params)).ravel()
+        residual = self._newton.residual(attempt.x, params)
         status = attempt.status
         if status.converged and not residual_is_small(residual, self.options.tolerance):
             # the solver's own stopping test passed but the equations do not hold: not an answer

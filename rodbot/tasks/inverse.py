@@ -376,7 +376,7 @@ class InverseSolver:
         jacobian = twist[:rows].copy()
         if rows == 6:
             jacobian[3:] *= target.orientation_weight
-        forces, d_forces_dx, d_forces_dp = nlp.actuation_force_jacobians(state, params)
+        forces, d_forces_dx, d_forces_dp = nlp.actuation_force_values(state, params)
         force_jacobian = np.asarray(d_forces_dx) @ dx + np.asarray(d_forces_dp)[:, columns]
         return jacobian, np.asarray(forces).ravel(), force_jacobian
 
