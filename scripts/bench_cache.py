@@ -4,8 +4,9 @@ Each command runs in its own process (what a user waits for), with a temporary
 cache folder (RODBOT_CACHE_DIR): first `--no-cache` (the baseline: today's
 build), then one run that builds and stores, then repeats that load the stored
 build. Also the wall time of starting Python, importing CasADi and importing
-rodbot's command line, and in one process the parts of a cached start (loading
-the entry, making Ipopt's solver). Medians of the repeats.
+rodbot's command line, and in one process the parts of a cached solve (imports,
+loading the entry, making Ipopt's solver, the solve, the stability check).
+Medians of the repeats.
 
     python scripts/bench_cache.py [--problem problems/paper_robot.toml] [--repeats 3] [-- extra rodbot args]
 """
@@ -40,19 +41,31 @@ def _times(line: str) -> str:
 
 
 def _parts(problem: str, overrides: list[str]) -> str:
-    """In this process: load the cached entry, then make Ipopt's solver, then one solve (seconds each)."""
+    """In this process, the parts of a cached `rodbot solve`: imports, loading the entry, the rest of the
+    build (Ipopt's solver), the solve (with the result and its re-integration check), the stability check."""
     code = f"""
 import time
 start = time.perf_counter()
+import rodbot.cli, rodbot.tasks.methods
 from rodbot import load_problem, ForwardSolver
+from rodbot.formulation.build_cache import cache_key, load_entry
+from rodbot.tasks.forward import model_key
+from rodbot.tasks.methods import stability_of
 imported = time.perf_counter()
 problem = load_problem({problem!r}, {overrides!r})
+loaded = time.perf_counter()
+load_entry(cache_key(model_key(problem)))
+entry = time.perf_counter()
 solver = ForwardSolver(problem)
 built = time.perf_counter()
 result = solver.solve()
 solved = time.perf_counter()
-print(f"import rodbot {{imported - start:.2f}} s, cached build {{built - imported:.2f}} s (from cache: "
-      f"{{solver.from_cache}}), solve {{solved - built:.2f}} s ({{result.status.value}})")
+report = stability_of(solver, result, problem)
+checked = time.perf_counter()
+print(f"imports {{imported - start:.2f}} s; problem file {{loaded - imported:.2f}} s; loading the entry "
+      f"{{entry - loaded:.2f}} s; cached build (the entry again and Ipopt's solver) {{built - entry:.2f}} s "
+      f"(from cache: {{solver.from_cache}}); solve with result and re-integration {{solved - built:.2f}} s "
+      f"({{result.status.value}}); stability {{checked - solved:.2f}} s")
 """
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=os.environ.copy(),
                           check=True).stdout.strip()
@@ -62,6 +75,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--problem", default=str(ROOT / "problems" / "paper_robot.toml"))
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--parts", type=int, default=1, help="runs of the in-process split")
     parser.add_argument("extra", nargs="*", help="further arguments of rodbot solve (after --)")
     args = parser.parse_args()
     rodbot = [sys.executable, "-m", "rodbot.cli", "solve", args.problem, *args.extra]
@@ -76,7 +90,7 @@ def main() -> None:
         storing = _wall(rodbot, env)
         cached = [_wall(rodbot, env) for _ in range(args.repeats)]
         os.environ["RODBOT_CACHE_DIR"] = folder
-        parts = _parts(args.problem, [])
+        parts = [_parts(args.problem, []) for _ in range(args.parts)]
         size = sum(p.stat().st_size for p in Path(folder).glob("*.nlp"))
     print(f"rodbot solve {Path(args.problem).name} {' '.join(args.extra)}; medians of {args.repeats} "
           f"(load average {os.getloadavg()[0]:.1f})\n")
@@ -91,7 +105,8 @@ def main() -> None:
           f"{_times(cached[-1][1])}")
     print(f"\nratio baseline / cached: {np.median([t for t, _ in fresh]) / np.median([t for t, _ in cached]):.1f}; "
           f"cache entry {size / 1e6:.0f} MB")
-    print(f"in one process: {parts}")
+    for line in parts:
+        print(f"in one process: {line}")
 
 
 if __name__ == "__main__":

@@ -39,9 +39,19 @@ def rotation_increment(q: np.ndarray, dq: np.ndarray) -> np.ndarray:
     numpy.ndarray
         Shape (3, m) [rad]: (0, dtheta) = 2 dq * conj(q).
     """
-    w, v = q[0], q[1:]
-    dw, dv = dq[0], dq[1:]
-    return 2.0 * (w * dv - dw[None, :] * v[:, None] - np.cross(dv.T, v).T) / float(q @ q)
+    return rotation_increments(np.asarray(q)[None, :], np.asarray(dq)[None])[0]
+
+
+def rotation_increments(q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+    """:func:`rotation_increment` of k quaternions at once: `q` shape (k, 4), `dq` (k, 4, m); returns (k, 3, m)."""
+    w, v = q[:, 0, None], q[:, 1:]
+    dw, dv = dq[:, 0], dq[:, 1:]
+    # dv x v, component by component (as np.cross(dv, v))
+    cross = np.stack([dv[:, 1] * v[:, 2, None] - dv[:, 2] * v[:, 1, None],
+                      dv[:, 2] * v[:, 0, None] - dv[:, 0] * v[:, 2, None],
+                      dv[:, 0] * v[:, 1, None] - dv[:, 1] * v[:, 0, None]], axis=1)
+    norm = np.einsum("ki,ki->k", q, q)[:, None, None]
+    return 2.0 * (w[:, :, None] * dv - dw[:, None, :] * v[:, :, None] - cross) / norm
 
 
 def state_derivative(solver: ForwardSolver, problem: Problem, result: StaticsResult,

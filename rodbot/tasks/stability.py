@@ -57,7 +57,7 @@ from rodbot.model.rod import MOMENT, QUATERNION
 from rodbot.results.result import StaticsResult
 from rodbot.results.stability import StabilityReport
 from rodbot.tasks.forward import ForwardSolver
-from rodbot.tasks.sensitivity import equilibrium_factorisation, rotation_increment
+from rodbot.tasks.sensitivity import equilibrium_factorisation, rotation_increment, rotation_increments
 
 
 @dataclass(frozen=True)
@@ -100,7 +100,8 @@ def _probes(nlp: StaticsNLP) -> _Probes:
 
 def _conjugate_displacements(nlp: StaticsNLP, probes: _Probes, x: np.ndarray, dx: np.ndarray) -> np.ndarray:
     """Rotations at the probe nodes, then translation and rotation of every disk (dimensionless)."""
-    rows = [rotation_increment(x[q], dx[q]) for q in probes.rotation_nodes]
+    nodes = np.array([np.arange(q.start, q.stop) for q in probes.rotation_nodes], dtype=int).reshape(-1, 4)
+    rows = [rotation_increments(x[nodes], dx[nodes]).reshape(-1, dx.shape[1])]
     for p_slice, q_slice in probes.disks:
         rows.append(dx[p_slice])  # scaled x: positions are already in robot lengths
         rows.append(rotation_increment(x[q_slice] * nlp.x_scale[q_slice], dx[q_slice]))
