@@ -4,8 +4,8 @@ Building the NLP of the paper's robot takes seconds, most of them CasADi derivin
 the constraint Jacobian. A cache entry holds what a solver needs to start at once:
 the :class:`~rodbot.formulation.statics_nlp.StaticsNLP` (its registries, blocks,
 symbolic expressions and small functions), the residual function and the Jacobian
-function, every CasADi object serialised into one stream (so that expressions keep
-sharing their symbols) inside one pickle.
+function: every CasADi object serialised into one CasADi stream (so that expressions
+keep sharing their symbols), read straight from the file, then a pickle of the rest.
 
 Entries are keyed by a hash of everything the equations depend on (the robot, the
 strain model, the discretisation, friction on or off, the tendon model and control,
@@ -46,10 +46,14 @@ NO_CACHE_VARIABLE = "RODBOT_NO_CACHE"
 SIZE_LIMIT_VARIABLE = "RODBOT_CACHE_MAX_MB"
 DEFAULT_SIZE_LIMIT_MB = 2000.0
 # bumped when the layout of an entry changes
-FORMAT = 1
-# an entry file: this header, the CRC-32 of the rest (8 hex digits and a newline), the pickle; the
+FORMAT = 2
+# an entry file: CasADi's serialised objects (read by its FileDeserializer straight from the file,
+# without copies of tens of MB in Python), then the pickle, then this trailer: MAGIC, the CRC-32
+# of everything before the trailer, the pickle's length and the number of CasADi objects (hex); the
 # checksum keeps a damaged file from reaching CasADi's deserialiser
 MAGIC = b"rodbot build cache\n"
+TRAILER = len(MAGIC) + 8 + 16 + 8 + 1
+_CHUNK = 1 << 20
 _CASADI_TYPES = (ca.SX, ca.MX, ca.DM, ca.Function, ca.Sparsity)
 _PACKAGES = ("description", "model", "formulation")
 
@@ -115,8 +119,11 @@ def cache_key(parts: dict[str, Any]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
-def _dump(value: Any) -> tuple[bytes, int, str]:
-    """Pickle `value`, every CasADi object in it serialised into one stream (shared symbols stay shared)."""
+def _dump(value: Any) -> tuple[bytes, list[Any]]:
+    """Pickle `value` with every CasADi object in it left out as a reference, and those objects in order.
+
+    The objects are then serialised into one CasADi stream, so that shared symbols stay shared.
+    """
     objects: list[Any] = []
     seen: dict[int, int] = {}
 
@@ -130,23 +137,30 @@ def _dump(value: Any) -> tuple[bytes, int, str]:
             return seen[id(obj)]
 
     buffer = io.BytesIO()
-    _Pickler(buffer, protocol=pickle.HIGHEST_PROTOCOL).dump(value)
-    serializer = ca.StringSerializer()
-    for obj in objects:
-        serializer.pack(obj)
-    return buffer.getvalue(), len(objects), serializer.encode()
+    _Pickler(buffer, protocol=pickle.HIGHEST_PROTOCOL).dump({"format": FORMAT, "entry": value})
+    return buffer.getvalue(), objects
 
 
-def _load(pickled: bytes, count: int, text: str) -> Any:
+def _load(pickled: bytes, objects: list[Any]) -> Any:
     """Inverse of :func:`_dump`."""
-    deserializer = ca.StringDeserializer(text)
-    objects = [deserializer.unpack() for _ in range(count)]
 
     class _Unpickler(pickle.Unpickler):
         def persistent_load(self, pid: Any) -> Any:
             return objects[pid]
 
     return _Unpickler(io.BytesIO(pickled)).load()
+
+
+def _checksum(path: Path, length: int) -> int:
+    """CRC-32 of the first `length` bytes of `path`, read in chunks."""
+    crc, left = 0, length
+    with path.open("rb") as handle:
+        while left > 0:
+            chunk = handle.read(min(_CHUNK, left))
+            if not chunk:
+                break
+            crc, left = zlib.crc32(chunk, crc), left - len(chunk)
+    return crc
 
 
 def save_entry(key: str, entry: dict[str, Any]) -> Path | None:
@@ -159,12 +173,23 @@ def save_entry(key: str, entry: dict[str, Any]) -> Path | None:
         return None
     folder = cache_dir()
     try:
-        payload = pickle.dumps({"format": FORMAT, "entry": _dump(entry)},
-                               protocol=pickle.HIGHEST_PROTOCOL)
+        pickled, objects = _dump(entry)
         folder.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=folder, prefix=f".{key}.", delete=False) as handle:
-            handle.write(MAGIC + f"{zlib.crc32(payload):08x}\n".encode() + payload)
-        os.replace(handle.name, folder / f"{key}.nlp")
+            temporary = Path(handle.name)
+        try:
+            serializer = ca.FileSerializer(str(temporary))
+            for obj in objects:
+                serializer.pack(obj)
+            del serializer  # closes the file
+            with temporary.open("ab") as handle:
+                handle.write(pickled)
+            crc = _checksum(temporary, temporary.stat().st_size)
+            with temporary.open("ab") as handle:
+                handle.write(MAGIC + f"{crc:08x}{len(pickled):016x}{len(objects):08x}\n".encode())
+            os.replace(temporary, folder / f"{key}.nlp")
+        finally:
+            temporary.unlink(missing_ok=True)
         _evict(folder, keep=folder / f"{key}.nlp")
     except OSError as error:
         warnings.warn(f"rodbot: the build cache in {folder} is not writable ({error}); continuing without it",
@@ -198,15 +223,29 @@ def load_entry(key: str) -> dict[str, Any] | None:
     if not path.is_file():
         return None
     try:
-        data = path.read_bytes()
-        header = len(MAGIC) + 9
-        body = memoryview(data)[header:]  # not a copy: entries are tens of MB
-        if not data.startswith(MAGIC) or data[len(MAGIC):header - 1] != f"{zlib.crc32(body):08x}".encode():
-            raise ValueError("not an entry of this format, or its checksum does not match (a damaged file)")
-        payload = pickle.loads(body)
-        if payload.get("format") != FORMAT:
-            raise ValueError(f"format {payload.get('format')!r}, expected {FORMAT}")
-        entry = _load(*payload["entry"])
+        size = path.stat().st_size
+        with path.open("rb") as handle:
+            handle.seek(max(size - TRAILER, 0))
+            trailer = handle.read()
+            if size < TRAILER or not trailer.startswith(MAGIC) or not trailer.endswith(b"\n"):
+                raise ValueError("not an entry of this format (a damaged or truncated file)")
+            fields = trailer[len(MAGIC):-1].decode("ascii")
+            crc, length, count = int(fields[:8], 16), int(fields[8:24], 16), int(fields[24:], 16)
+            body = size - TRAILER
+            if not 0 < length <= body:
+                raise ValueError("its lengths do not fit the file (a damaged file)")
+            handle.seek(body - length)
+            pickled = handle.read(length)
+        if _checksum(path, body) != crc:
+            raise ValueError("its checksum does not match (a damaged file)")
+        deserializer = ca.FileDeserializer(str(path))
+        objects = [deserializer.unpack() for _ in range(count)]
+        del deserializer
+        payload = _load(pickled, objects)
+        if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+            raise ValueError(f"format {payload.get('format') if isinstance(payload, dict) else None!r}, "
+                             f"expected {FORMAT}")
+        entry = payload["entry"]
         if not isinstance(entry, dict):
             raise ValueError("not a cache entry")
         os.utime(path)  # recently used: the last to be evicted
