@@ -135,6 +135,9 @@ def ipopt_solver(nlp: StaticsNLP, residual: ca.Function, jacobian: ca.Function, 
     oracle = ca.Function("nlp", [x, p], [ca.MX(0), residual(x, p)], ["x", "p"], ["f", "g"])
     casadi_options = square_system_options(nlp, options)
     casadi_options["jac_g"] = jacobian
+    # no gradient of the Lagrangian: CasADi would derive it (a reverse sweep of the residual, a third of
+    # a second) only for the multipliers of x and p, which a square system's solve does not use
+    casadi_options.update({"no_nlp_grad": True, "calc_lam_x": False, "calc_lam_p": False})
     return ca.nlpsol("statics", "ipopt", oracle, casadi_options)
 
 
