@@ -48,7 +48,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from rodbot.description.problem import Problem
@@ -123,14 +122,15 @@ def flexibility(solver: ForwardSolver, result: StaticsResult, problem: Problem |
     n = nlp.variable_count
     params = solver.parameter_values(problem)
     probes = _probes(nlp)
-    moments = sp.csc_matrix((probes.equation_weights, (probes.equation_rows, np.arange(probes.equation_rows.size))),
-                            shape=(n, probes.equation_rows.size))
+    count = probes.equation_rows.size
+    # dg/dQ: a moment probe enters one collocation equation; then the disk probes
+    rhs = np.zeros((n, count + 6 * (nlp.topology.disk_count - 1)))
+    rhs[probes.equation_rows, np.arange(count)] = probes.equation_weights
     # dg/dW of the disks >= 1 (the base's wrench, columns 0-5, acts on the fixed world frame)
     wrench_columns = nlp.parameter_slices()["disk_wrenches"].start + 6 + np.arange(6 * (nlp.topology.disk_count - 1))
     wrench_scale = np.tile(np.r_[np.full(3, nlp.scales.force), np.full(3, nlp.scales.moment)],
                            nlp.topology.disk_count - 1)
-    disks = nlp.parameter_derivative(result.solution, params, wrench_columns) * wrench_scale
-    rhs = np.hstack([moments.toarray(), disks])
+    rhs[:, count:] = nlp.parameter_derivative(result.solution, params, wrench_columns) * wrench_scale
     dx = -equilibrium_factorisation(solver, result.solution, params).solve(rhs)
     return _conjugate_displacements(nlp, probes, result.solution, dx)
 
