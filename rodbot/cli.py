@@ -274,6 +274,13 @@ def _capacity(args: argparse.Namespace) -> int:
         if not 1 <= args.members <= 200:
             raise ProblemError("--members", f"must be an integer in [1, 200], got {args.members}")
         _positive_option(args.step, "--step")
+        if args.within is not None:
+            if args.objective != "compliance":
+                raise ProblemError("--within", "the region variant is solved for --objective compliance only")
+            if not (math.isfinite(args.within) and args.within >= 0):
+                raise ProblemError("--within", f"must be a finite number >= 0 [m], got {args.within!r}")
+    elif args.within is not None:
+        raise ProblemError("--within", "needs --best-at (and --objective compliance)")
     disk, direction, criteria, names = _capacity_search(args, problem)
     check_output(args.json, "--json")
     _check_size(problem, args.allow_large)
@@ -306,7 +313,7 @@ def _best_configuration(args: argparse.Namespace, problem: "Problem", disk: int,
         activity.phase("building the optimisation NLP")
         solver = BestConfigurationSolver(problem, disk, direction)
         activity.phase("tracing the family of configurations")
-        result = solver.solve(target, criteria, args.objective, args.step, args.members)
+        result = solver.solve(target, criteria, args.objective, args.step, args.members, within=args.within)
     print(f"problem: {problem.name}; criteria: {', '.join(names)}")
     print(result.summary())
     if result.capacity is not None:
@@ -635,6 +642,10 @@ def build_parser() -> argparse.ArgumentParser:
     capacity.add_argument("--objective", choices=("capacity", "compliance"), default="capacity",
                           help="with --best-at: largest capacity (default), or least tip compliance along the "
                                "direction")
+    capacity.add_argument("--within", type=float, metavar="M",
+                          help="with --best-at and --objective compliance: the least compliant configuration with "
+                               "the tip anywhere within M [m] of X,Y,Z along each axis (a region), found in the NLP; "
+                               "without it, the exact optimum at X,Y,Z")
     capacity.add_argument("--step", type=float, default=0.1, metavar="RAD",
                           help="with --best-at: step along the family in configuration space (default 0.1 rad)")
     capacity.add_argument("--members", type=int, default=15, metavar="N",

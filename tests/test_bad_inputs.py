@@ -131,6 +131,12 @@ CASES: list[tuple[str, Callable[[Path], list[str]], str]] = [
     ("ik-stroke-zero", ik("--target=0,0,0.2", "--stroke=0"), "--stroke"),
     ("ik-stroke-nan", ik("--target=0,0,0.2", "--stroke=nan"), "--stroke"),
     ("ik-stroke-inf", ik("--target=0,0,0.2", "--stroke=inf"), "--stroke"),
+    # best configuration options
+    ("within-without-best-at", lambda tmp: ["capacity", PAPER, "--within", "0.01"], "--within"),
+    ("within-with-capacity-objective", lambda tmp: ["capacity", PAPER, "--best-at", "0.2,0,0.4", "--within", "0.01"],
+     "--within"),
+    ("within-negative", lambda tmp: ["capacity", PAPER, "--best-at", "0.2,0,0.4", "--objective", "compliance",
+                                     "--within", "-0.01"], "--within"),
     # waypoint files
     ("waypoints-directory", lambda tmp: ["path", SINGLE, "--waypoints", str(tmp)], "is a directory"),
     ("waypoints-binary", lambda tmp: ["path", SINGLE, "--waypoints", write(tmp, "W.csv", bytes(range(256)))],

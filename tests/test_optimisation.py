@@ -18,6 +18,7 @@ from rodbot.cli import main
 from rodbot import configuration_to_rod_lengths
 from rodbot.results.inverse import IKResult
 from rodbot.results.optimisation import BestConfigurationResult, CapacityResult
+from rodbot.tasks.best_configuration import BestConfigurationSolver
 from rodbot.tasks.capacity import CapacityCriteria, CapacitySolver
 from rodbot.tasks.forward import ForwardSolver
 from rodbot.tasks.inverse import ActuationBounds, IKTarget, InverseSolver
@@ -286,6 +287,56 @@ def test_tip_compliance_along_a_direction_is_the_beam_value() -> None:
     direction = np.array([1.0, 0.0, 1.0])  # half bending (x), half axial (z): no coupling of the two
     expected = 0.5 * (length**3 / (3 * ei) + length / ga + length / ea)
     assert compliance_along(solver, result, direction, problem) == pytest.approx(expected, rel=1e-8)
+
+
+def test_compliance_objective_of_the_nlp_is_the_beam_value() -> None:
+    """The tangent carried in the NLP gives the cantilever's tip compliance of the closed form."""
+    problem = cantilever(elements=8)
+    optimiser = StaticsOptimiser(problem, rod_lengths=False, compliance=True)
+    direction = (1.0, 0.0, 1.0)  # half bending (x), half axial (z)
+    result = optimiser.solve(Objective(compliance=1.0, compliance_direction=direction), Limits(material=False))
+    assert result.success, result.message
+    section, length = problem.robot.backbone, problem.robot.length
+    ei = section.material.youngs_modulus * section.second_moment
+    ea = section.material.youngs_modulus * section.area
+    ga = section.material.shear_modulus * section.area
+    assert result.compliance == pytest.approx(0.5 * (length**3 / (3 * ei) + length / ga + length / ea), rel=1e-8)
+
+
+@pytest.mark.slow  # the compliance NLP of the paper's robot (coarse; about three times a usual build) and a family
+def test_least_compliant_configuration_in_the_nlp_is_the_minimum_along_the_traced_family() -> None:
+    overrides = ["modules[0].disks=2", "modules[1].disks=2", "friction.enabled=false",
+                 "discretization={degree=2, elements_per_length=4}"]
+    problem = load_problem(PROBLEMS / "paper_robot.toml", overrides)
+    direction = np.array([1.0, 1.0, 0.0]) / np.sqrt(2.0)
+    solver = BestConfigurationSolver(problem, direction=direction)
+    forward = solver.forward
+    off_plane = np.array([[0.5, 0.4], [0.3, -0.6]])  # a target off every plane of symmetry
+    target = forward.solve(problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot, off_plane))).tip_position
+    family = solver.family(target, None, step=0.15, members=21)  # rated by compliance alone
+    compliances = np.array([member.compliance for member in family])
+    best = int(np.argmin(compliances))
+    assert 0 < best < len(family) - 1, "the family's least compliant member should be inside the traced part"
+    optimum = solver.least_compliant(target, family[best].statics)
+    assert optimum.success, optimum.message
+    # independently of the NLP's tangent: a forward solve at its configuration, and the compliance there
+    lengths = configuration_to_rod_lengths(problem.robot, optimum.configuration)
+    pose = forward.solve(problem.with_rod_lengths(lengths))
+    assert np.linalg.norm(pose.tip_position - target) < 1e-7
+    along = compliance_along(forward, pose, direction, problem.with_rod_lengths(lengths))
+    assert optimum.compliance == pytest.approx(along, rel=1e-8)
+    # below every sample of the family, and at the vertex of the parabola through the best three
+    assert optimum.compliance <= compliances.min() * (1 + 1e-9)
+    arcs = np.array([member.arc for member in family])[best - 1:best + 2]
+    a, b, c = np.polyfit(arcs, compliances[best - 1:best + 2], 2)
+    assert a > 0 and optimum.compliance == pytest.approx(c - b * b / (4 * a), rel=2e-4)
+    # the region variant: the tip anywhere in a 5 mm box can only do better, and stays in the box
+    region = solver.least_compliant(target, optimum.statics, within=0.005)
+    assert region.success, region.message
+    assert region.compliance <= optimum.compliance * (1 + 1e-9)
+    lengths = configuration_to_rod_lengths(problem.robot, region.configuration)
+    offset = forward.solve(problem.with_rod_lengths(lengths)).tip_position - target
+    assert np.all(np.abs(offset) <= 0.005 * (1 + LIMIT_TOLERANCE))
 
 
 @pytest.mark.slow  # two optimisation NLPs of the paper's robot (coarse), then a family of IK and capacity solves

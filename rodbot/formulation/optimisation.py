@@ -36,7 +36,30 @@ limits:
   and a smoothed one made Ipopt stall at the unloaded start of a capacity
   search;
 - ``deflection``: ``|p_tip - p_ref|^2 / L^2`` with the reference tip a parameter;
-- ``target_distance``: ``|p_tip - p_target|^2 / L^2``.
+- ``target_distance``: ``|p_tip - p_target|^2 / L^2``;
+- ``tip_box`` (built only when asked for): the tip's offset from the target,
+  ``(p_tip - p_target) / L``, one row per axis: equal bounds of zero put the tip exactly at the
+  target, a box of bounds around zero keeps it in a region (linear rows, unlike the squared
+  distance, whose gradient vanishes at zero distance). Unused, these rows are not free: with
+  infinite bounds on both sides they made a best-configuration IK fail in Ipopt's step
+  computation, so an optimisation carries them only when it is built for them.
+
+With ``compliance=True`` the NLP also carries the tangent of the equilibrium
+along a tip force, so that the tip compliance along a direction ``d`` is a
+smooth function of the unknowns and can be an objective: tangent unknowns
+``t`` (one per statics unknown) with the linearised statics as equality rows
+after the limit rows,
+
+    (dg/dx) t + (dg/dF_tip) d F = 0,        c = d . (x_scale t)_tip / F   [m/N],
+
+``F`` the NLP's force scale (so ``t`` is the state change per ``F`` of tip
+force along ``d``, of order one). The rows are the equilibrium's own Jacobian
+applied to ``t`` (``casadi.jtimes``), so ``c`` is the compliance of the robot
+with its actuation held, the same quantity as
+:func:`rodbot.tasks.sensitivity.compliance_along` (which solves the same linear
+system once at a given equilibrium). The exact Hessian then holds second
+derivatives of the statics times ``t``: the symbolic build takes about three
+times as long, so the tangent is built only when asked for.
 
 The objective is a weighted sum whose weights are parameters:
 
@@ -44,6 +67,7 @@ The objective is a weighted sum whose weights are parameters:
         - w_load s
         + w_energy U / (F L)
         + w_actuation (|(L - L_0) / LENGTH_SCALE|^2 + |(T - T_0) / TENSION_SCALE|^2) / 2
+        + w_compliance c F / L
 
 with ``e = POSE_SCALE``, ``l_o`` the orientation weight [m/rad] (the second
 term is the squared rotation angle for small angles), ``U`` the elastic energy
@@ -73,9 +97,10 @@ LENGTH_SCALE = 1e-3  # m: unit of the rod-length unknowns and of the actuation r
 POSE_SCALE = 1e-3  # m: unit of the tip error in the objective
 TENSION_SCALE = 1.0  # N: unit of the tendon-tension unknowns and of their regulariser
 
-LimitKind = Literal["stroke", "force", "stress", "deflection", "target_distance", "tension", "retraction"]
+LimitKind = Literal["stroke", "force", "stress", "deflection", "target_distance", "tip_box", "tension",
+                    "retraction"]
 Side = Literal["lower", "upper"]
-WEIGHTS = ("pose", "load", "energy", "actuation")
+WEIGHTS = ("pose", "load", "energy", "actuation", "compliance")
 
 
 @dataclass(frozen=True)
@@ -84,7 +109,7 @@ class LimitRow:
 
     Attributes
     ----------
-    kind : {"stroke", "force", "stress", "deflection", "target_distance", "tension", "retraction"}
+    kind : {"stroke", "force", "stress", "deflection", "target_distance", "tip_box", "tension", "retraction"}
     rod : str
         The rod (or tendon) it belongs to (``""`` for the tip rows).
     row : int
@@ -183,6 +208,11 @@ class OptimisationNLP:
     tendons : bool
         Promote the tendon tensions (tension control) or retractions
         (displacement control) to unknowns (the promotion ``"tendons"``, before the load).
+    compliance : bool
+        Carry the equilibrium's tangent along a tip force (the promotion ``"tangent"``, last) and
+        the tip compliance along ``compliance_direction`` as an objective term.
+    tip_box : bool
+        Build the ``tip_box`` rows (the tip's offset from the target, per axis).
 
     Attributes
     ----------
@@ -202,11 +232,11 @@ class OptimisationNLP:
     task : ParameterRegistry
         The task's parameter blocks: ``target_position`` (3),
         ``target_quaternion`` (4), ``orientation_weight`` (1) [m/rad],
-        ``weights`` (4: pose, load, energy, actuation), ``reference_rod_lengths``
+        ``weights`` (5: pose, load, energy, actuation, compliance), ``reference_rod_lengths``
         (rod_count) [m] (the actuation regulariser's L_0), ``reference_tendon_actuation``
         (tendon_count) [N or m] (its T_0), ``reference_tip`` (3)
         [m] (the deflection row's reference), ``allowable_stress`` (one per rod
-        of the topology) [Pa] and, with a promoted load,
+        of the topology) [Pa], ``compliance_direction`` (3, a unit vector) and, with a promoted load,
         ``fixed_wrenches`` and ``unit_wrenches`` (6, disks).
     f : casadi.SX
         Objective.
@@ -214,6 +244,10 @@ class OptimisationNLP:
         Statics rows (equalities), then the limit rows of :attr:`rows`.
     rows : list of LimitRow
         The inequality rows (and the stroke unknowns).
+    tangent_rows : slice
+        The rows of g that hold the tangent (empty without `compliance`); equalities.
+    compliance_value : casadi.SX
+        The tip compliance along ``compliance_direction`` [m/N] (zero without `compliance`).
     node_arc_lengths : casadi.Function
         (w, p) -> arc length of every stress node along its rod [m].
     node_stresses : casadi.Function
@@ -221,7 +255,8 @@ class OptimisationNLP:
     """
 
     def __init__(self, nlp: StaticsNLP, rod_lengths: bool = True, load: bool = False, configuration: bool = False,
-                 promotions: Sequence[Promotion] = (), tendons: bool = False) -> None:
+                 promotions: Sequence[Promotion] = (), tendons: bool = False, compliance: bool = False,
+                 tip_box: bool = False) -> None:
         if rod_lengths and configuration:
             raise ValueError("configuration: the rod lengths follow from the configuration; promote one of the two")
         self.nlp = nlp
@@ -242,6 +277,8 @@ class OptimisationNLP:
         reference_tendons = task.new("reference_tendon_actuation", len(nlp.topology.tendons))
         reference_tip = task.new("reference_tip", 3)
         self.p_allowable = task.new("allowable_stress", len(nlp.topology.rods))
+        direction = task.new("compliance_direction", 3)
+        self.promotes_tangent = compliance
 
         reference = ca.DM(robot.reference_rod_lengths())
         chosen: list[Promotion] = []
@@ -280,6 +317,9 @@ class OptimisationNLP:
             self.s = ca.SX(0, 1)
             load_value = ca.SX(0)
         chosen += list(promotions)
+        if compliance:  # last, so that it cannot shift the unknowns of the other promotions
+            self.tangent = ca.SX.sym("t", n)
+            chosen.append(Promotion("tangent", self.tangent, np.ones(n)))
         replacements: dict[str, ca.SX] = {}
         self.unknown_slices: dict[str, slice] = {}
         where = n
@@ -351,7 +391,26 @@ class OptimisationNLP:
         rows.append(ca.sumsqr(tip_position - reference_tip) / length**2)
         self.rows.append(LimitRow("target_distance", "", offset + len(rows), length**2))
         rows.append(ca.sumsqr(tip_position - target) / length**2)
-        self.g = ca.vertcat(statics, *rows)
+        if tip_box:
+            for axis, name in enumerate("xyz"):
+                self.rows.append(LimitRow("tip_box", name, offset + len(rows), length))
+                rows.append((tip_position[axis] - target[axis]) / length)
+        # ---- the tangent along a tip force, and the compliance ----
+        self.compliance_value = ca.SX(0)
+        if not compliance:
+            self.tangent = ca.SX(0, 1)
+        tangent_rows: list[ca.SX] = []
+        if compliance:
+            wrenches = nlp.parameters.symbols["disk_wrenches"]
+            push = ca.SX.zeros(*wrenches.shape)
+            push[:3, nlp.topology.disk_count - 1] = nlp.scales.force * direction
+            tangent_rows.append(promoted(ca.jtimes(nlp.g, nlp.x, self.tangent)
+                                         + ca.jtimes(nlp.g, ca.vec(wrenches), ca.vec(push))))
+            p_slice = nlp.disk_pose_slices(nlp.topology.disk_count - 1)[0]
+            self.compliance_value = ca.dot(direction, ca.DM(nlp.x_scale[p_slice]) * self.tangent[p_slice]) / (
+                nlp.scales.force)
+        self.tangent_rows = slice(offset + len(rows), offset + len(rows) + (n if compliance else 0))
+        self.g = ca.vertcat(statics, *rows, *tangent_rows)
         self.statics_rows = n
 
         # ---- objective ----
@@ -362,12 +421,13 @@ class OptimisationNLP:
         actuation = 0.5 * (ca.sumsqr((lengths - reference_lengths) / LENGTH_SCALE)
                            + ca.sumsqr((tendon_values - reference_tendons) / self.tendon_scale))
         self.f = (weights[0] * pose - weights[1] * load_value + weights[2] * energy
-                  + weights[3] * promoted(actuation))
+                  + weights[3] * promoted(actuation) + weights[4] * self.compliance_value * nlp.scales.force / length)
         self.node_arc_lengths = ca.Function("node_arc_lengths", [self.w, self.p],
                                             [promoted(ca.vertcat(*arc_expressions))])
         self.node_stresses = ca.Function("node_stresses", [self.w, self.p],
                                          [promoted(ca.vertcat(*stress_expressions))])
         self.tip_pose = ca.Function("tip_pose", [self.w], [tip_position, tip_quaternion])
+        self.compliance = ca.Function("compliance", [self.w, self.p], [self.compliance_value])
 
     # ------------------------------------------------------------------ pieces
     def _tip(self) -> tuple[ca.SX, ca.SX]:

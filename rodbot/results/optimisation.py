@@ -101,6 +101,9 @@ class OptimisationResult(JsonResult):
         Multipliers of its constraint rows and then of its unknowns' bounds, for warm starts.
     tendon_actuation : numpy.ndarray
         Tendon tensions [N] (or retractions [m]) at the solution, shape (tendon_count,).
+    compliance : float
+        Tip compliance along the objective's direction at the solution [m/N], when the
+        optimisation carried the equilibrium's tangent (NaN otherwise).
     """
 
     json_exclude: ClassVar[tuple[str, ...]] = ("solution", "multipliers")
@@ -123,6 +126,7 @@ class OptimisationResult(JsonResult):
     solution: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
     multipliers: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
     tendon_actuation: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    compliance: float = float("nan")
 
     def active(self, kind: LimitName) -> tuple[ActiveLimit, ...]:
         """The active limits of one kind."""
@@ -247,6 +251,12 @@ class BestConfigurationResult(JsonResult):
         [s]
     capacity : CapacityResult or None
         The winner's capacity, with its equilibrium at the limit.
+    optimum : OptimisationResult or None
+        With the compliance objective: the least compliant configuration found exactly by one
+        optimisation on the statics NLP from the winner (its own ``success``, ``configuration``
+        and ``compliance``), with the tip at the target or within `within` of it.
+    within : float
+        Half-width of the box around the target the optimum's tip may end in [m] (0: at it).
     """
 
     success: bool
@@ -262,6 +272,8 @@ class BestConfigurationResult(JsonResult):
     best: int
     solve_time: float
     capacity: CapacityResult | None = None
+    optimum: OptimisationResult | None = None
+    within: float = 0.0
 
     @property
     def configuration(self) -> np.ndarray:
@@ -280,5 +292,10 @@ class BestConfigurationResult(JsonResult):
             b1, p1, b2, p2 = np.degrees(configuration)
             lines.append(f"  {self.arc[k]:+9.3f}  {b1:12.2f}  {p1:11.2f}  {b2:12.2f}  {p2:11.2f}  "
                          f"{self.capacities[k]:12.5g}  {self.criteria[k]:>9}  {1e3 * self.compliances[k]:17.5g}{mark}")
+        if self.optimum is not None and self.optimum.success:
+            b1, p1, b2, p2 = np.degrees(self.optimum.configuration.ravel())
+            where = "at the target" if self.within == 0 else f"within {1e3 * self.within:g} mm of the target"
+            lines.append(f"  least compliant in the NLP ({where}): beta_1 {b1:.2f}, phi_1 {p1:.2f}, beta_2 {b2:.2f}, "
+                         f"phi_2 {p2:.2f} deg; compliance {1e3 * self.optimum.compliance:.5g} mm/N")
         lines.append(self.message)
         return "\n".join(lines)

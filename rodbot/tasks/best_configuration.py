@@ -27,12 +27,23 @@ compliance along a direction, ``d . (d p_tip / d F) d`` for a tip force
 ``F d`` [m/N] (:func:`rodbot.tasks.sensitivity.compliance_along`). The best
 member (largest capacity, or least compliance) is the best sample of the
 traced curve: its resolution is the step.
+
+The least compliance is also found exactly, as one optimisation on the statics
+NLP (:meth:`BestConfigurationSolver.least_compliant`): the configuration is
+the unknown, the tip is held at the target by equality rows (or in a box
+around it: the region variant), and the compliance is the objective, through
+the equilibrium's tangent along the tip force carried in the NLP
+(:class:`rodbot.formulation.optimisation.OptimisationNLP` with
+``compliance=True``). It starts from the family's best member, so it refines
+the sample to the optimum; with a region it may leave the family for a better
+tip position inside the box.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -42,7 +53,7 @@ from rodbot.description.configuration import (configuration_to_rod_lengths, leng
 from rodbot.description.errors import ProblemError
 from rodbot.description.problem import Problem
 from rodbot.formulation.optimisation import POSE_SCALE
-from rodbot.results.optimisation import BestConfigurationResult, CapacityResult
+from rodbot.results.optimisation import BestConfigurationResult, CapacityResult, OptimisationResult
 from rodbot.results.result import StaticsResult
 from rodbot.tasks.capacity import CapacityCriteria, CapacitySolver
 from rodbot.tasks.optimise import Limits, Objective, OptimiserOptions, StaticsOptimiser
@@ -70,7 +81,8 @@ class FamilyMember:
         ``[beta_1, phi_1, beta_2, phi_2]`` [rad], shape (4,).
     statics : StaticsResult
         Its equilibrium (the tip at the target).
-    capacity : CapacityResult
+    capacity : CapacityResult or None
+        None when the family was traced without capacity criteria.
     compliance : float
         Tip compliance along the direction [m/N].
     tangent : numpy.ndarray
@@ -80,7 +92,7 @@ class FamilyMember:
     arc: float
     configuration: np.ndarray
     statics: StaticsResult
-    capacity: CapacityResult
+    capacity: CapacityResult | None
     compliance: float
     tangent: np.ndarray
 
@@ -117,7 +129,15 @@ class BestConfigurationSolver:
         self.forward = self.capacity.forward
         self.direction = self.capacity.direction
         self.ik: StaticsOptimiser = self.capacity.optimiser
+        self.options = options
         self.build_time = time.perf_counter() - start
+
+    @cached_property
+    def compliance_optimiser(self) -> StaticsOptimiser:
+        """The optimisation of the least compliance (built on first use: its exact Hessian holds the
+        second derivatives of the statics along the tangent, about three times the usual build)."""
+        return StaticsOptimiser(self.problem, rod_lengths=False, configuration=True, compliance=True,
+                                tip_box=True, forward=self.forward, options=self.options)
 
     # ------------------------------------------------------------------ pieces
     def _ik(self, problem: Problem, target: IKTarget, guess: np.ndarray, near: StaticsResult | None,
@@ -159,15 +179,15 @@ class BestConfigurationSolver:
         return vt[-1] / np.linalg.norm(vt[-1])
 
     def _member(self, problem: Problem, arc: float, configuration: np.ndarray, statics: StaticsResult,
-                criteria: CapacityCriteria) -> FamilyMember:
+                criteria: CapacityCriteria | None) -> FamilyMember:
         configured = problem.with_rod_lengths(statics.rod_lengths)
-        capacity = self.capacity.solve(criteria, configured)
+        capacity = None if criteria is None else self.capacity.solve(criteria, configured)
         compliance = compliance_along(self.forward, statics, self.direction, configured)
         return FamilyMember(arc, configuration, statics, capacity, compliance,
                             self.tangent(problem, statics, configuration))
 
     # ------------------------------------------------------------------ the family
-    def family(self, target: np.ndarray, criteria: CapacityCriteria, step: float = 0.1, members: int = 15,
+    def family(self, target: np.ndarray, criteria: CapacityCriteria | None, step: float = 0.1, members: int = 15,
                problem: Problem | None = None) -> list[FamilyMember]:
         """The traced family of configurations reaching `target` [m], ordered along it.
 
@@ -175,8 +195,8 @@ class BestConfigurationSolver:
         ----------
         target : numpy.ndarray
             Tip position, shape (3,) [m], with the problem's own loads applied.
-        criteria : CapacityCriteria
-            Criteria of each member's capacity.
+        criteria : CapacityCriteria or None
+            Criteria of each member's capacity; None rates the members by compliance alone.
         step : float
             Step along the family in configuration space [rad].
         members : int
@@ -221,8 +241,45 @@ class BestConfigurationSolver:
                 traced.append(member)
         return sorted(traced, key=lambda m: m.arc)
 
+    def least_compliant(self, target: np.ndarray, start: StaticsResult, within: float = 0.0,
+                        problem: Problem | None = None) -> OptimisationResult:
+        """The configuration of least tip compliance along the direction with the tip at `target`.
+
+        One optimisation on the statics NLP (see the module's docstring): unknowns the
+        equilibrium, the configuration and the equilibrium's tangent along the tip force; the tip
+        held at `target` (or within `within` of it along each axis); objective the compliance.
+
+        Parameters
+        ----------
+        target : numpy.ndarray
+            Tip position, shape (3,) [m], with the problem's own loads applied.
+        start : StaticsResult
+            A solved equilibrium to start from (a family member: the tip already at the target).
+        within : float
+            Half-width of the box around `target` the tip may end in [m] (0: exactly at it).
+        problem : Problem, optional
+            Other loads or gravity of the same robot.
+
+        Returns
+        -------
+        OptimisationResult
+            Its ``configuration`` and ``compliance`` [m/N]; ``success`` only if Ipopt converged,
+            the statics hold and the tip is in the box.
+        """
+        if not (np.isfinite(within) and within >= 0):
+            raise ProblemError("within", f"must be a finite number >= 0 [m], got {within!r}")
+        problem = problem or self.problem
+        box = (np.full(3, -within), np.full(3, within))
+        beta = np.array([0.0, -np.inf, 0.0, -np.inf]), np.array([BETA_UPPER, np.inf, BETA_UPPER, np.inf])
+        direction = tuple(float(v) for v in self.direction)
+        return self.compliance_optimiser.solve(
+            Objective(compliance=1.0, compliance_direction=direction),  # type: ignore[arg-type]
+            Limits(material=False, tip_box=box, unknowns={"configuration": beta}), problem,
+            IKTarget(np.asarray(target, dtype=float)), start=start, label="least compliant configuration")
+
     def solve(self, target: np.ndarray, criteria: CapacityCriteria, objective: BestObjective = "capacity",
-              step: float = 0.1, members: int = 15, problem: Problem | None = None) -> BestConfigurationResult:
+              step: float = 0.1, members: int = 15, problem: Problem | None = None,
+              within: float | None = None) -> BestConfigurationResult:
         """The family of configurations reaching `target` [m] (:meth:`family`), and its best member.
 
         Parameters
@@ -237,24 +294,32 @@ class BestConfigurationSolver:
         members : int
             Largest number of members.
         problem : Problem, optional
+        within : float, optional
+            With the compliance objective, the least compliant configuration is then found exactly
+            (:meth:`least_compliant`) from the best member, with the tip at the target (None or
+            0) or anywhere within this half-width of it along each axis [m] (the region variant).
         """
         clock = time.perf_counter()
         if objective not in ("capacity", "compliance"):
             raise ProblemError("--objective", f"must be 'capacity' or 'compliance', got {objective!r}")
+        if within is not None and objective != "compliance":
+            raise ProblemError("--within", "the region variant is solved for the compliance objective only "
+                               "(--objective compliance); the capacity is rated on the traced family")
         position = IKTarget(np.asarray(target, dtype=float)).position
         traced = self.family(position, criteria, step, members, problem)
+        capacities = [m.capacity for m in traced if m.capacity is not None]  # every member: criteria were given
 
-        def score(member: FamilyMember) -> float:
-            if not member.capacity.success:
+        def score(member: FamilyMember, capacity: CapacityResult) -> float:
+            if not capacity.success:
                 return np.inf
-            return -member.capacity.capacity if objective == "capacity" else member.compliance
+            return -capacity.capacity if objective == "capacity" else member.compliance
 
-        scores = np.array([score(m) for m in traced])
+        scores = np.array([score(m, c) for m, c in zip(traced, capacities)])
         success = bool(scores.size and np.isfinite(scores.min()))
         best = int(np.argmin(scores)) if scores.size else -1
         if success:
             winner = traced[best]
-            value = (f"capacity {winner.capacity.capacity:.6g} N" if objective == "capacity"
+            value = (f"capacity {capacities[best].capacity:.6g} N" if objective == "capacity"
                      else f"compliance {winner.compliance:.6g} m/N")
             message = (f"best configuration at arc {winner.arc:+.3f} rad along the family: {value}; "
                        f"{len(traced)} members traced with steps of {step:g} rad")
@@ -262,9 +327,14 @@ class BestConfigurationSolver:
             message = f"NOT found: no capacity of the {len(traced)} traced members converged"
         else:
             message = "NOT found: the IK in configuration space did not reach the target from the problem's configuration"
+        optimum = None
+        if success and objective == "compliance":
+            optimum = self.least_compliant(position, traced[best].statics, within or 0.0, problem)
+            message += (f"; exact optimum in the NLP: compliance {optimum.compliance:.6g} m/N" if optimum.success
+                        else f"; the exact optimum in the NLP was NOT found ({optimum.message})")
         return BestConfigurationResult(
             success, message, position.copy(), objective, self.direction.copy(),
             np.array([m.arc for m in traced]), np.array([m.configuration for m in traced]).reshape(-1, 4),
-            np.array([m.capacity.capacity for m in traced]), tuple(m.capacity.criterion for m in traced),
+            np.array([c.capacity for c in capacities]), tuple(c.criterion for c in capacities),
             np.array([m.compliance for m in traced]), best, time.perf_counter() - clock,
-            traced[best].capacity if success else None)
+            capacities[best] if success else None, optimum, float(within or 0.0))

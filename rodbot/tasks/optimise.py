@@ -44,6 +44,7 @@ from rodbot.model.quaternion import matrix_to_quaternion
 from rodbot.results.optimisation import ActiveLimit, OptimisationResult
 from rodbot.results.result import SolveOutcome, SolveStatus, StaticsResult
 from rodbot.tasks.forward import ForwardSolver, SolverOptions, residual_is_small
+from rodbot.tasks.sensitivity import state_derivative_at
 from rodbot.tasks.stability import stability
 from rodbot.tasks.targets import ActuationBounds, IKTarget
 
@@ -67,16 +68,32 @@ class Objective:
         Elastic energy in units of F L.
     actuation : float
         Distance from the reference actuation, ``|dL / 1 mm|^2 / 2``.
+    compliance : float
+        Tip compliance along `compliance_direction`, in units of L / F (needs an optimiser built
+        with ``compliance=True``).
+    compliance_direction : tuple of float
+        Direction of the tip force of the compliance, shape (3,) (normalised when used).
     """
 
     pose: float = 0.0
     load: float = 0.0
     energy: float = 0.0
     actuation: float = 0.0
+    compliance: float = 0.0
+    compliance_direction: tuple[float, float, float] = (1.0, 0.0, 0.0)
 
     def vector(self) -> np.ndarray:
-        """The weights in the order of ``WEIGHTS``, shape (4,)."""
+        """The weights in the order of ``WEIGHTS``, shape (5,)."""
         return np.array([getattr(self, name) for name in WEIGHTS], dtype=float)
+
+    def direction(self) -> np.ndarray:
+        """The unit compliance direction, shape (3,)."""
+        direction = np.asarray(self.compliance_direction, dtype=float)
+        norm = float(np.linalg.norm(direction))
+        if direction.shape != (3,) or not np.isfinite(norm) or norm == 0.0:
+            raise ValueError(f"objective.compliance_direction: a non-zero 3-vector is needed, got "
+                             f"{self.compliance_direction!r}")
+        return direction / norm
 
 
 @dataclass(frozen=True)
@@ -127,6 +144,9 @@ class Limits:
         Shape (3,) [m], needed with ``tip_deflection``.
     target_distance : float, optional
         Largest distance of the tip from the target [m].
+    tip_box : (numpy.ndarray, numpy.ndarray), optional
+        Bounds (lower, upper) on the tip's offset from the target, shape (3,) each [m]: zeros put
+        the tip exactly at the target, a box around zero keeps it in a region.
     load_upper : float
         Largest promoted load scale [N].
     unknowns : mapping of str to (numpy.ndarray, numpy.ndarray)
@@ -140,6 +160,7 @@ class Limits:
     tip_deflection: float | None = None
     reference_tip: np.ndarray | None = None
     target_distance: float | None = None
+    tip_box: tuple[np.ndarray, np.ndarray] | None = None
     load_upper: float = 1e6
     unknowns: Mapping[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
 
@@ -207,18 +228,25 @@ class StaticsOptimiser:
         Further parameter blocks made unknowns (:class:`rodbot.formulation.optimisation.Promotion`).
     tendons : bool
         Tendon tensions (tension control) or retractions (displacement control) are unknowns.
+    compliance : bool
+        Carry the equilibrium's tangent along a tip force, so that the tip compliance can be an
+        objective (``Objective.compliance``); the build takes about three times as long.
+    tip_box : bool
+        Build the rows of ``Limits.tip_box`` (the tip at the target, or in a box around it).
     """
 
     def __init__(self, problem: Problem, rod_lengths: bool = True, load: LoadDirection | None = None,
                  options: OptimiserOptions | None = None, forward: ForwardSolver | None = None,
-                 configuration: bool = False, promotions: Sequence[Promotion] = (), tendons: bool = False) -> None:
+                 configuration: bool = False, promotions: Sequence[Promotion] = (), tendons: bool = False,
+                 compliance: bool = False, tip_box: bool = False) -> None:
         start = time.perf_counter()
         self.problem = problem
         self.options = options or OptimiserOptions()
         self.forward = forward or ForwardSolver(problem, SolverOptions(verify=False))
         self.load_direction = load
         self.nlp = self.forward.nlp
-        self.opt = OptimisationNLP(self.nlp, rod_lengths, load is not None, configuration, promotions, tendons)
+        self.opt = OptimisationNLP(self.nlp, rod_lengths, load is not None, configuration, promotions, tendons,
+                                   compliance, tip_box)
         self._solver = ca.nlpsol("optimisation", "ipopt", {"x": self.opt.w, "p": self.opt.p, "f": self.opt.f,
                                                            "g": self.opt.g}, optimiser_ipopt_options(self.options))
         # the derivatives Ipopt uses, for the KKT residuals of the result: none is built twice
@@ -245,6 +273,7 @@ class StaticsOptimiser:
             "reference_tendon_actuation": (problem.applied_tendon_actuation if reference_tendon_actuation is None
                                            else reference_tendon_actuation),
             "reference_tip": np.zeros(3) if reference_tip is None else reference_tip,
+            "compliance_direction": objective.direction(),
             "allowable_stress": np.array([rod.section.material.allowable_normal_stress
                                           or rod.section.material.youngs_modulus for rod in nlp.topology.rods])}
         if self.load_direction is not None:
@@ -304,6 +333,15 @@ class StaticsOptimiser:
         if limits.target_distance is not None:
             (row,) = opt.limit_rows("target_distance")
             ubg[row.row] = limits.target_distance**2 / row.scale
+        if limits.tip_box is not None:
+            if not opt.limit_rows("tip_box"):
+                raise ValueError("limits.tip_box: this optimiser has no tip rows (build it with tip_box=True)")
+            low, high = (np.asarray(bound, dtype=float) for bound in limits.tip_box)
+            if low.shape != (3,) or high.shape != (3,) or np.any(low > high):
+                raise ValueError("limits.tip_box: (lower, upper) offsets of shape (3,) with lower <= upper are needed")
+            for axis, row in enumerate(opt.limit_rows("tip_box")):
+                lbg[row.row], ubg[row.row] = low[axis] / row.scale, high[axis] / row.scale
+        lbg[opt.tangent_rows], ubg[opt.tangent_rows] = 0.0, 0.0
         return lbx, ubx, lbg, ubg
 
     # ------------------------------------------------------------------ solve
@@ -361,13 +399,14 @@ class StaticsOptimiser:
             if not start.success:
                 return self.failed_result(problem, start, clock, "the forward solve at the start failed: "
                                           + start.message)
-            w0 = self.start_vector(start, problem, load)
+            w0 = self.start_vector(start, problem, load, objective.direction() if opt.promotes_tangent else None)
             lam_g0, lam_x0 = np.zeros(rows), np.zeros(opt.size)
         w0 = np.clip(w0, lbx, ubx)
         first = self._relaxed(params, relaxations[0]) if relaxations else params
         g0 = np.asarray(self._jacobian(w0, first)[0]).ravel()
         excess = np.maximum(lbg - g0, 0.0) + np.maximum(g0 - ubg, 0.0)
         excess[:nlp.variable_count] = 0.0
+        excess[opt.tangent_rows] = 0.0
         # with friction the law is tightened to its own relaxation, each solve starting where the
         # last ended; if that fails from a start outside the limits, the limits are reached in
         # steps first (a limit homotopy), each moving from the start's value to its own
@@ -405,18 +444,33 @@ class StaticsOptimiser:
         return self._result(problem, params, w, lam_g, lam_x, (lbx, ubx, lbg, ubg), stats, clock, label,
                             "; ".join(notes))
 
-    def start_vector(self, start: StaticsResult, problem: Problem, load: float) -> np.ndarray:
-        """The optimisation's unknowns at a solved equilibrium `start` of `problem` with load scale `load` [N]."""
+    def start_vector(self, start: StaticsResult, problem: Problem, load: float,
+                     direction: np.ndarray | None = None) -> np.ndarray:
+        """The optimisation's unknowns at a solved equilibrium `start` of `problem` with load scale `load` [N].
+
+        With a tangent, `direction` (shape (3,), a unit vector) sets it: the equilibrium's
+        derivative along a tip force there (zero if None).
+        """
         parts = [start.solution]
         solved = problem.with_rod_lengths(start.rod_lengths)
         for promotion in self.opt.promotions:
             if promotion.name == "load":
                 parts.append(np.array([load / self.nlp.scales.force]))
+            elif promotion.name == "tangent":
+                parts.append(np.zeros(promotion.size) if direction is None
+                             else self._tangent(start, self._with_load(solved, load), direction))
             elif promotion.value is not None:
                 parts.append(np.asarray(promotion.value(solved), dtype=float).ravel())
             else:
                 raise ValueError(f"promotion {promotion.name!r} has no start value")
         return np.concatenate(parts)
+
+    def _tangent(self, start: StaticsResult, problem: Problem, direction: np.ndarray) -> np.ndarray:
+        """The equilibrium's derivative along a tip force of one force scale along `direction` (scaled x)."""
+        nlp = self.nlp
+        tip_force = nlp.parameter_slices()["disk_wrenches"].start + 6 * (nlp.topology.disk_count - 1) + np.arange(3)
+        dx = state_derivative_at(self.forward, start.solution, self.forward.parameter_values(problem), tip_force)
+        return nlp.scales.force * dx @ direction
 
     def violated(self, problem: Problem, limits: Limits, start: StaticsResult) -> list[LimitRow]:
         """The limit rows a solved equilibrium `start` of `problem` (load scale 0) violates."""
@@ -537,7 +591,8 @@ class StaticsOptimiser:
         return OptimisationResult(success, status, message, float(f_dm), int(stats["iter_count"]),
                                   time.perf_counter() - clock, np.array(lengths, dtype=float), load, active,
                                   violation, stationarity, complementarity, statics, report,
-                                  self.configuration(w), w, np.concatenate([lam_g, lam_x]), tendons)
+                                  self.configuration(w), w, np.concatenate([lam_g, lam_x]), tendons,
+                                  float(opt.compliance(w, params)) if opt.promotes_tangent else float("nan"))
 
     def _active(self, w: np.ndarray, params: np.ndarray, g: np.ndarray, lam_g: np.ndarray, lam_x: np.ndarray,
                 bounds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]) -> tuple[ActiveLimit, ...]:
