@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
+
 import numpy as np
 
+from rodbot.formulation.collocation import gauss_legendre
 from rodbot.formulation.dense_evaluation import DenseEvaluator
 from rodbot.formulation.statics_nlp import StaticsNLP
 
@@ -74,6 +77,16 @@ def evaluate(nlp: StaticsNLP, x: np.ndarray, p: np.ndarray, gravity: np.ndarray)
                      out["tendons"].reshape(2, -1), out["tendon_segments"].reshape(2, -1))
 
 
+@lru_cache(maxsize=None)
+def _sampling(degree: int, samples_per_element: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sample points of an element in [0, 1] and the Lagrange basis there (read-only, computed once)."""
+    local = np.linspace(0.0, 1.0, samples_per_element + 1)
+    basis = gauss_legendre(degree).basis(local)
+    local.setflags(write=False)
+    basis.setflags(write=False)
+    return local, basis
+
+
 def dense_segment(nlp: StaticsNLP, segment: SegmentSolution, samples_per_element: int,
                   include_start: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Dense samples of one segment from its collocation polynomials.
@@ -87,10 +100,8 @@ def dense_segment(nlp: StaticsNLP, segment: SegmentSolution, samples_per_element
     forces : numpy.ndarray
         Internal forces, shape (3, n) [N].
     """
-    scheme = nlp.scheme
     elements = len(segment.nodes)
-    local = np.linspace(0.0, 1.0, samples_per_element + 1)
-    basis = scheme.basis(local)
+    local, basis = _sampling(nlp.scheme.degree, samples_per_element)
     tau, states = [], []
     for e, nodes in enumerate(segment.nodes):
         first = 0 if (e == 0 and include_start) else 1

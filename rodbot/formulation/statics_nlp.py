@@ -671,10 +671,15 @@ class StaticsNLP:
         return {name: block.index for name, block in self.parameters.blocks.items()}
 
     def equation_rows(self, *kinds: EquationKind) -> np.ndarray:
-        """Rows of :attr:`g` of every equation block of the given kinds, in order."""
-        wanted = set(kinds)
-        return np.array([row for block in self.equations if block.kind in wanted
-                         for row in range(block.rows.start, block.rows.stop)], dtype=int)
+        """Rows of :attr:`g` of every equation block of the given kinds, in order (read-only; kept per kinds)."""
+        cached = self.__dict__.setdefault("_equation_rows_of", {})
+        if kinds not in cached:
+            wanted = set(kinds)
+            rows = np.array([row for block in self.equations if block.kind in wanted
+                             for row in range(block.rows.start, block.rows.stop)], dtype=int)
+            rows.setflags(write=False)
+            cached[kinds] = rows
+        return cached[kinds]
 
     @property
     def variable_count(self) -> int:
