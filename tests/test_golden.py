@@ -27,8 +27,9 @@ RELATIVE_TOLERANCE = 1e-10  # of the robot length (positions), of the largest ba
 GOLDEN_COMMIT = "bb07985"
 # files regenerated deliberately since, for an intended change of the statics: problem -> commit
 # (paper_robot: its friction became the rope-only reading with T = 0.1 N and springs at their anchors,
-# decided by scripts/friction_readings.py, docs/friction.md)
-REGENERATED = {"paper_robot": "f8932a6"}
+# decided by scripts/friction_readings.py, docs/friction.md, at f8932a6; then the energy-consistent
+# sliding crossing became the default, docs/model.md section 8, at 6b0b7f1)
+REGENERATED = {"paper_robot": "6b0b7f1"}
 
 
 def _golden(name: str) -> dict:

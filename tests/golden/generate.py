@@ -9,7 +9,9 @@ modules began, with
 
 paper_robot.json was regenerated from commit f8932a6, whose problems/paper_robot.toml takes the
 friction reading that scripts/friction_readings.py decides (rope-only normal force, T = 0.1 N,
-springs at their anchors; docs/friction.md), with ``generate.py paper_robot`` from a clean checkout.
+springs at their anchors; docs/friction.md), with ``generate.py paper_robot`` from a clean checkout,
+and again from commit 6b0b7f1, which makes the energy-consistent sliding crossing the default
+(docs/model.md, section 8): the paper robot's disks moved by 0.0029 mm at most.
 
 They pin the statics the restructuring must not change: per problem the disk centres (3, n) [m],
 the tip rotation, the actuation rods' base axial forces [N] and the robot length [m], plus the
