@@ -143,8 +143,8 @@ def _inverse(args: argparse.Namespace) -> int:
                            "(every modules[i].rods.count is 0)")
     if args.tension_limit is not None:
         _positive_option(args.tension_limit, "--tension-limit")
-        if problem.robot.tendon_count == 0 or problem.tendon_control != "tension":
-            raise ProblemError("--tension-limit", "applies to tension-controlled tendons; this robot has none")
+        if problem.robot.tendon_count == 0:
+            raise ProblemError("--tension-limit", "applies to tendons; this robot has none")
     position = _target(args.target, problem)
     orientation = None if args.orientation is None else _vector(args.orientation, "--orientation")
     _positive_option(args.stroke, "--stroke")
@@ -175,7 +175,8 @@ def _inverse(args: argparse.Namespace) -> int:
             defaults = solver.default_bounds()
             stroke = args.stroke if args.stroke is not None else defaults.length_upper.max(initial=0.0)
             bounds = replace(ActuationBounds.stroke(problem, stroke, args.force_limit),
-                             tendon_lower=defaults.tendon_lower, tendon_upper=defaults.tendon_upper)
+                             tendon_lower=defaults.tendon_lower, tendon_upper=defaults.tendon_upper,
+                             tension_upper=defaults.tension_upper)
         activity.phase(f"solving to the target ({args.method})")
         result = solver.solve(target, bounds)
     print(f"problem: {problem.name} (IK method: {result.method})")
@@ -583,7 +584,8 @@ def _capacity_options(command: argparse.ArgumentParser) -> None:
                               "if a material has an allowable, and those whose limit is given)")
     command.add_argument("--deflection-limit", type=float, metavar="M",
                          help="largest tip deflection from the unloaded pose [m]")
-    command.add_argument("--force-limit", type=float, metavar="N", help="largest |rod base force| [N]")
+    command.add_argument("--force-limit", type=float, metavar="N",
+                         help="largest |rod base force| [N], and largest tension of displacement-controlled tendons")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -616,7 +618,8 @@ def build_parser() -> argparse.ArgumentParser:
     inverse.add_argument("--stroke", type=float, metavar="M", help="each rod within +-M of its straight length")
     inverse.add_argument("--force-limit", type=float, metavar="N", help="|rod base force| <= N")
     inverse.add_argument("--tension-limit", type=float, metavar="N",
-                         help="tendon robots: every tension within [0, N] (default 20)")
+                         help="tendon robots: every tension within [0, N] (default 20), also the tensions "
+                              "of displacement-controlled tendons")
     inverse.add_argument("--method", choices=("nlp", "reduced_space"), default="nlp",
                          help="IK inside the statics NLP with hard limits (default), or reduced-space Gauss-Newton "
                               "(linearised force limits; docs/optimisation.md)")

@@ -50,7 +50,9 @@ def main() -> None:
           f"{'cold ok':>8} {'ok %':>6} {'continued':>9} {'worst cold ms':>13}")
     cases = [("per_disk", None), ("continuous", None), ("per_disk", Friction(args.friction))]
     for model, friction in cases:
-        problem = load_problem(PROBLEM, [f"model.tendons={model}"]).with_friction(friction)
+        # tendon friction holds the pull along the tendon that the file's disk-plane convention drops
+        overrides = [f"model.tendons={model}"] + ([] if friction is None else ["model.tendon_disk_force=resultant"])
+        problem = load_problem(PROBLEM, overrides).with_friction(friction)
         start = time.perf_counter()
         solver = ForwardSolver(problem)
         build = time.perf_counter() - start

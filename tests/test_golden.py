@@ -45,8 +45,9 @@ def _note(name: str, golden: dict) -> str:
 
 
 # tendon-driven robots came after the golden commit, so it has no results for them to pin;
-# tests/test_tendons.py checks them against closed forms and each other
-TENDON_PROBLEMS = ("tdcr_two_segment", "tendon_single_gravity")
+# tests/test_tendons.py checks them against closed forms and each other, tests/test_tendon_reference.py
+# against an independent shooting oracle
+TENDON_PROBLEMS = ("tdcr_two_segment", "tendon_single_gravity", "tendon_robot_till")
 
 
 def test_every_bundled_problem_has_a_golden_file() -> None:

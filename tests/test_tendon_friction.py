@@ -139,12 +139,13 @@ def test_path_command_takes_tendon_columns(tmp_path) -> None:
     waypoints.write_text("tendon_1_1,tip_fx\n2.0,0.0\n4.0,0.05\n")
     out = tmp_path / "path.json"
     code = main(["path", str(PROBLEMS / "tdcr_two_segment.toml"), "--set", "modules[0].disks=3", "--set",
-                 "modules[1].disks=3", "--set", "friction={coefficient=0.1}", "--waypoints", str(waypoints),
+                 "modules[1].disks=3", "--set", "friction={coefficient=0.1}", "--set",
+                 "model.tendon_disk_force=resultant", "--waypoints", str(waypoints),
                  "--substeps", "2", "--quiet", "--json", str(out)])
     assert code == 0
     path = PathResult.read_json(out)
-    # the file's 3 N on tendon 1, then +1, +2, +3, +4 N; tendon 5 stays at 1 N
-    np.testing.assert_allclose([step.tendons[0].tensions[0] for step in path.steps], [3.0, 4.0, 5.0, 6.0, 7.0])
-    np.testing.assert_allclose([step.tendons[4].tensions[0] for step in path.steps], 1.0)
+    # the file's 4 N on tendon 1, then +1, +2, +3, +4 N; tendon 5 stays at 2 N
+    np.testing.assert_allclose([step.tendons[0].tensions[0] for step in path.steps], [4.0, 5.0, 6.0, 7.0, 8.0])
+    np.testing.assert_allclose([step.tendons[4].tensions[0] for step in path.steps], 2.0)
     # pulled harder at every step: tendon 1 slides toward the base through every hole it passes
     assert all(step.tendons[0].contact[1:-1] == ("slip_proximal",) * 2 for step in path.steps[1:])

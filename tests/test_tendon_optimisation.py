@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
@@ -10,6 +11,7 @@ import pytest
 from rodbot import Discretization, ForwardSolver, IKResult, Problem
 from rodbot.cli import main
 from rodbot.results.optimisation import CapacityResult
+from rodbot.tasks.capacity import CapacityCriteria, CapacitySolver
 from rodbot.tasks.inverse import InverseSolver
 from rodbot.tasks.sensitivity import tip_sensitivity
 from rodbot.tasks.targets import IKTarget
@@ -93,3 +95,52 @@ def test_ik_and_capacity_commands_on_the_two_segment_tdcr(tmp_path) -> None:
     assert capacity.success and capacity.criterion == "deflection"
     # tensions are an input error where there are none
     assert main(["ik", str(PROBLEMS / "single_module.toml"), "--target=0.05,0,0.23", "--tension-limit", "5"]) == 2
+
+
+# ---------------------------------------------------------------------------- displacement control
+PAID_OUT = -3e-3  # m: antagonists paid out so that they stay slack while the robot bends toward +y
+
+
+@lru_cache(maxsize=None)
+def displaced() -> Problem:
+    """The tdcr() robot with its tendons under displacement control (retractions given, tensions unknown)."""
+    return replace(tdcr(), tendon_control="displacement", tendon_actuation=np.zeros(6))
+
+
+def retractions(first: float, fourth: float) -> np.ndarray:
+    """Tendons 1 and 4 (both at 90 degrees) pulled in, the others paid out [m]."""
+    return np.array([first, PAID_OUT, PAID_OUT, fourth, PAID_OUT, PAID_OUT])
+
+
+def test_ik_holds_displacement_controlled_tensions_within_their_limit() -> None:
+    limit = 1.0  # N
+    solver = InverseSolver(displaced(), tension_limit=limit)
+    # a tip that tendon 1 reaches at 1.46 N (tendon 4, shortened less than tendon 1 shortens its path, is slack)
+    target = solver.forward.solve(displaced().with_tendon_actuation(retractions(4e-4, 2e-4)))
+    assert target.success and 1.3 * limit < target.tendon_tensions[0] < 2 * limit, target.tendon_tensions
+    result = solver.solve(IKTarget(target.tip_position))
+    assert result.success and not result.reached, result.message
+    tensions = result.statics.tendon_tensions
+    # hard limits on an output of the statics: never negative, never above the limit
+    assert np.all(tensions >= 0.0) and np.all(tensions <= limit * (1 + 1e-9)), tensions
+    bound = [a for a in result.limits if a.kind == "tendon_tension" and a.side == "upper"]
+    assert bound and all(a.value == pytest.approx(limit, rel=1e-8) for a in bound), result.limits
+    # the forward statics at the retractions found give the same tensions: the limit holds at the equilibrium
+    again = ForwardSolver(displaced()).solve(displaced().with_tendon_actuation(result.tendon_actuation))
+    assert again.success
+    np.testing.assert_allclose(again.tendon_tensions, tensions, rtol=0, atol=1e-7)
+
+
+def test_capacity_holds_displacement_controlled_tensions_below_the_force_limit() -> None:
+    problem = displaced().with_tendon_actuation(retractions(5e-4, PAID_OUT))
+    # a sideways tip load against the bend: tendon 1, its length held, pulls harder as the load grows
+    solver = CapacitySolver(problem, direction=np.array([0.0, -1.0, 0.0]))
+    unloaded = solver.forward.solve(problem)
+    assert unloaded.success and unloaded.tendon_tensions[0] > 0.1
+    limit = 1.5 * unloaded.tendon_tensions[0]
+    result = solver.solve(CapacityCriteria(force_limit=limit, stress=False, stability=False))
+    assert result.success and result.criterion == "force" and result.rod == "tendon_1_1", result.message
+    assert result.statics.tendon_tensions[0] == pytest.approx(limit, rel=1e-7)
+    # independently: the forward statics under the capacity load put tendon 1 at the limit
+    loaded = solver.forward.solve(solver.load.applied(problem, result.capacity), warm_start=result.statics)
+    assert loaded.success and loaded.tendon_tensions[0] == pytest.approx(limit, rel=1e-6)

@@ -10,7 +10,7 @@ import numpy as np
 
 from rodbot.description.errors import ProblemError
 from rodbot.description.ranges import RANGES, check_range, check_vector
-from rodbot.description.robot import Robot, TendonControl, TendonModel
+from rodbot.description.robot import TENDON_DISK_FORCES, Robot, TendonControl, TendonDiskForce, TendonModel
 
 StrainModel = Literal["cosserat", "kirchhoff"]
 SlidingCrossingLaw = Literal["plain", "energy_consistent"]
@@ -235,6 +235,14 @@ class Problem:
         force jumps by minus the jump of the strain energy density, the
         configurational (Eshelby-like) force of a frictionless sleeve, which
         makes the frictionless model conservative (docs/model.md).
+    tendon_disk_force : {"resultant", "disk_plane"}
+        Per-disk tendon model: a disk a tendon passes takes the resultant of
+        the tendon's two segments (``"resultant"``, a frictionless hole), or
+        only its component in the disk's plane, the component along the disk
+        normal dropped (``"disk_plane"``, the convention of the published TDCR
+        benchmark suite); the end disk takes the last segment's pull either
+        way. The continuous model has no disk forces and ignores it
+        (docs/tendons.md).
     """
 
     robot: Robot
@@ -249,6 +257,7 @@ class Problem:
     tendon_control: TendonControl = "tension"
     tendon_actuation: np.ndarray = field(default_factory=lambda: np.zeros(0))
     sliding_crossing: SlidingCrossingLaw = DEFAULT_SLIDING_CROSSING
+    tendon_disk_force: TendonDiskForce = "resultant"
 
     def __post_init__(self) -> None:
         self._check_tendon_actuation()
@@ -271,6 +280,10 @@ class Problem:
             raise ProblemError("model.sliding_crossing", "must be one of "
                                + ", ".join(repr(law) for law in SLIDING_CROSSING_LAWS)
                                + f", got {self.sliding_crossing!r}")
+        if self.tendon_disk_force not in TENDON_DISK_FORCES:
+            raise ProblemError("model.tendon_disk_force", "must be one of "
+                               + ", ".join(repr(law) for law in TENDON_DISK_FORCES)
+                               + f", got {self.tendon_disk_force!r}")
         object.__setattr__(self, "loads", tuple(self.loads))
         if self.friction is not None and not isinstance(self.friction, Friction):
             raise ProblemError("friction", f"must be a Friction or None, got {type(self.friction).__name__}")
@@ -278,6 +291,10 @@ class Problem:
                 and self.friction.tendon_friction_coefficient > 0):
             raise ProblemError("friction.tendon_coefficient", "friction along tendons is modelled in the per-disk "
                                "tendon model only: set [model] tendons = 'per_disk', or tendon_coefficient = 0")
+        if (self.friction is not None and self.robot.tendon_count and self.tendon_model == "per_disk"
+                and self.tendon_disk_force == "disk_plane" and self.friction.tendon_friction_coefficient > 0):
+            raise ProblemError("model.tendon_disk_force", "'disk_plane' drops the axial pull that tendon friction "
+                               "holds: use 'resultant' with friction along tendons, or tendon_coefficient = 0")
         radius = None if self.friction is None else self.friction.spring_anchor_radius
         if radius is not None:
             rim = min(module.disk_radius for module in self.robot.modules)
@@ -362,7 +379,8 @@ class Problem:
         """
         return {"robot": self.robot, "strain_model": self.strain_model, "discretization": self.discretization,
                 "friction": self.friction is not None, "tendon_model": self.tendon_model,
-                "tendon_control": self.tendon_control, "sliding_crossing": self.sliding_crossing}
+                "tendon_control": self.tendon_control, "sliding_crossing": self.sliding_crossing,
+                "tendon_disk_force": self.tendon_disk_force}
 
     def same_model(self, other: "Problem", discretization: bool = True) -> bool:
         """Whether `other` has this problem's :meth:`model_fields`.

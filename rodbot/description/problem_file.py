@@ -21,7 +21,7 @@ from rodbot.description.problem import (DEFAULT_SLIDING_CROSSING, SLIDING_CROSSI
                                         Discretization, Friction, Problem, RopeDisks, SlidingCrossingLaw,
                                         SpringAnchors, StrainModel)
 from rodbot.description.robot import (ActuationRods, Material, Module, Robot, RodSection, TendonControl,
-                                      TendonModel, Tendons, TwistCondition, holes_on_circle, no_tendons,
+                                      TENDON_DISK_FORCES, TendonDiskForce, TendonModel, Tendons, TwistCondition, holes_on_circle, no_tendons,
                                       paper_hole_angles)
 from rodbot.description.configuration import configuration_to_rod_lengths
 
@@ -466,6 +466,7 @@ def problem_from_dict(data: dict[str, Any], source: str = "problem") -> Problem:
     tendon_model = cast(TendonModel, model.string("tendons", "per_disk", ("per_disk", "continuous")))
     sliding = cast(SlidingCrossingLaw, model.string("sliding_crossing", DEFAULT_SLIDING_CROSSING,
                                                     SLIDING_CROSSING_LAWS))
+    disk_force = cast(TendonDiskForce, model.string("tendon_disk_force", "resultant", TENDON_DISK_FORCES))
     model.finish()
     disc = root.table("discretization", {})
     settings = (disc.integer("degree", Discretization.degree),
@@ -482,7 +483,7 @@ def problem_from_dict(data: dict[str, Any], source: str = "problem") -> Problem:
     if unknown:
         raise ProblemError(unknown[0], f"unknown section (valid: {', '.join(sorted(_TOP_LEVEL))})")
     return Problem(robot, lengths, gravity, loads, strain, discretization, str(data.get("name", source)), friction,
-                   tendon_model, control, tendon_values, sliding)
+                   tendon_model, control, tendon_values, sliding, disk_force)
 
 
 def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:

@@ -24,6 +24,10 @@ RodKind = Literal["backbone", "actuation"]
 TendonModel = Literal["per_disk", "continuous"]
 # tendons actuated by given tensions, or by given retractions of their proximal ends
 TendonControl = Literal["tension", "displacement"]
+# per-disk model: what a disk takes of a passing tendon's pull, the resultant of its two segments or
+# only its component in the disk's plane (the published benchmark suite's convention)
+TendonDiskForce = Literal["resultant", "disk_plane"]
+TENDON_DISK_FORCES: tuple[str, ...] = ("resultant", "disk_plane")
 
 
 def _number(value: float, field_name: str) -> float:

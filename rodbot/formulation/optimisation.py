@@ -25,6 +25,10 @@ unlimited row gets infinite bounds), so one Ipopt solver serves every set of
 limits:
 
 - ``force``: each actuation rod's axial base force, by ``F``;
+- ``tendon_tension`` (displacement control): each tendon's tension, an
+  unknown of the statics, bounded above as an unknown (``on_unknowns``), in
+  units of ``F``; it is never negative, since the slack law (the smoothed
+  Fischer-Burmeister equation, an equality of the statics) holds it positive;
 - ``stress``: at every node of every rod (each element's start, its
   collocation points and its end), the largest normal stress of the
   section, ``|m_b| r / I + |N| / A``, at most the allowable ``sigma`` (a
@@ -73,7 +77,8 @@ LENGTH_SCALE = 1e-3  # m: unit of the rod-length unknowns and of the actuation r
 POSE_SCALE = 1e-3  # m: unit of the tip error in the objective
 TENSION_SCALE = 1.0  # N: unit of the tendon-tension unknowns and of their regulariser
 
-LimitKind = Literal["stroke", "force", "stress", "deflection", "target_distance", "tension", "retraction"]
+LimitKind = Literal["stroke", "force", "stress", "deflection", "target_distance", "tension", "retraction",
+                    "tendon_tension"]
 Side = Literal["lower", "upper"]
 WEIGHTS = ("pose", "load", "energy", "actuation")
 
@@ -84,7 +89,8 @@ class LimitRow:
 
     Attributes
     ----------
-    kind : {"stroke", "force", "stress", "deflection", "target_distance", "tension", "retraction"}
+    kind : {"stroke", "force", "stress", "deflection", "target_distance", "tension", "retraction",
+           "tendon_tension"}
     rod : str
         The rod (or tendon) it belongs to (``""`` for the tip rows).
     row : int
@@ -327,6 +333,11 @@ class OptimisationNLP:
             for i, tendon in enumerate(nlp.topology.tendons):
                 self.rows.append(LimitRow(kind, tendon.name, first + i, self.tendon_scale, on_unknowns=True,
                                           actuator=i))
+        # ---- displacement-controlled tendons: their tensions, unknowns of the statics ----
+        if nlp.topology.tendon_control == "displacement":
+            for i, tendon in enumerate(nlp.topology.tendons):
+                self.rows.append(LimitRow("tendon_tension", tendon.name, nlp.variables.index(("tendon_tension", i)).start,
+                                          nlp.scales.force, on_unknowns=True, actuator=i))
         # ---- actuator forces ----
         force_scale = nlp.scales.force
         for r, (rod, force) in enumerate(zip(nlp.topology.rods, nlp.base_axial_forces)):

@@ -29,6 +29,7 @@ from rodbot.formulation.symbols import ParameterRegistry, VariableRegistry
 from rodbot.model.quaternion import (quaternion_axis, quaternion_conjugate, quaternion_product,
                                      quaternion_to_matrix, twist_quaternion)
 from rodbot.description.problem import DEFAULT_SLIDING_CROSSING, SlidingCrossingLaw
+from rodbot.description.robot import TendonDiskForce
 from rodbot.model.rod import MOMENT, POSITION, QUATERNION, STATE_SIZE, rod_rhs, strain_energy_density, strain_rhs
 from rodbot.model.scales import Scales
 from rodbot.model.tendon import chord_pull, composite_strain_residual, material_length, slack_tension
@@ -121,6 +122,10 @@ class StaticsNLP:
         so that the axial force jumps by minus the jump of the strain energy
         density W (``"energy_consistent"``, docs/model.md). With friction,
         the friction force is what remains of the axial jump beyond that.
+    tendon_disk_force : {"resultant", "disk_plane"}
+        Per-disk tendon model: what a disk a tendon passes takes of its pull,
+        the resultant of its two segments or its component in the disk's
+        plane (``Problem.tendon_disk_force``).
     progress : callable, optional
         Called as ``progress(stage, fraction)`` while the equations are built
         (large robots take a while).
@@ -166,10 +171,12 @@ class StaticsNLP:
 
     def __init__(self, topology: Topology, degree: int, friction: bool = False,
                  progress: BuildProgress | None = None,
-                 sliding_crossing: SlidingCrossingLaw = DEFAULT_SLIDING_CROSSING) -> None:
+                 sliding_crossing: SlidingCrossingLaw = DEFAULT_SLIDING_CROSSING,
+                 tendon_disk_force: TendonDiskForce = "resultant") -> None:
         self.topology = topology
         self.friction = friction
         self.sliding_crossing = sliding_crossing
+        self.tendon_disk_force = tendon_disk_force
         # friction along tendons at the holes they pass: the per-disk model only (docs/tendons.md)
         self.tendon_friction = friction and topology.tendon_model == "per_disk" and bool(topology.tendons)
         self.friction_crossings: list[FrictionCrossing] = []
@@ -520,6 +527,9 @@ class StaticsNLP:
                     pulled = -tensions[k - 1] * units[k - 1]  # the segment toward the previous disk
                     if k < last:
                         pulled = pulled + tensions[k] * units[k]
+                        if self.tendon_disk_force == "disk_plane":  # the disk takes none along its normal
+                            normal = quaternion_axis(self._disk_pose(d)[1], 2)
+                            pulled = pulled - ca.dot(normal, pulled) * normal
                     self._disk_force[d] = self._disk_force[d] + pulled
                     self._disk_moment[d] = self._disk_moment[d] + ca.cross(holes[k] - self._disk_positions[d], pulled)
                     if k < last and self.tendon_friction:

@@ -11,7 +11,8 @@ from rodbot.results.result import SolveStatus, StaticsResult
 from rodbot.results.serialisation import JsonResult
 from rodbot.results.stability import StabilityReport
 
-LimitName = Literal["stroke", "force", "stress", "deflection", "target_distance", "tension", "retraction"]
+LimitName = Literal["stroke", "force", "stress", "deflection", "target_distance", "tension", "retraction",
+                    "tendon_tension"]
 LimitSide = Literal["lower", "upper"]
 
 
@@ -21,7 +22,8 @@ class ActiveLimit(JsonResult):
 
     Attributes
     ----------
-    kind : {"stroke", "force", "stress", "deflection", "target_distance", "tension", "retraction"}
+    kind : {"stroke", "force", "stress", "deflection", "target_distance", "tension", "retraction",
+           "tendon_tension"}
         Rod length, actuator (axial base) force, largest normal stress of a
         section, tip deflection from the reference pose, tip distance to the
         target, a tendon's tension or retraction (with promoted tendon actuation).

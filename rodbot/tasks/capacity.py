@@ -54,7 +54,9 @@ class CapacityCriteria:
     stress : bool
         Material limits (the materials' ``allowable_stress`` / ``allowable_strain``).
     force_limit : float, optional
-        Largest |axial base force| of every actuation rod [N].
+        Largest |axial base force| of every actuation rod [N], and largest tension of every
+        displacement-controlled tendon (whose tension is an output of the statics; tension-controlled
+        tendons hold theirs).
     stability : bool
         The equilibrium must stay stable (checked at the optimum, bisection if not).
     load_limit : float
@@ -152,14 +154,16 @@ class CapacitySolver:
             lengths = (np.full(problem.robot.rod_count, -np.inf), np.full(problem.robot.rod_count, np.inf))
         if criteria.force_limit is not None:
             limit = np.full(problem.robot.rod_count, criteria.force_limit)
-            bounds = ActuationBounds(*lengths, -limit, limit)
+            tensions = (np.full(problem.robot.tendon_count, criteria.force_limit)
+                        if problem.tendon_control == "displacement" else None)
+            bounds = ActuationBounds(*lengths, -limit, limit, tension_upper=tensions)
         limits = Limits(bounds, material=criteria.stress, tip_deflection=criteria.deflection,
                         reference_tip=unloaded.tip_position, load_upper=criteria.load_limit, unknowns=held)
         broken = self.optimiser.violated(problem, limits, unloaded)
         if broken:
             first = broken[0]
             kind: CapacityCriterion = "stress" if first.kind == "stress" else (
-                "force" if first.kind == "force" else "deflection")
+                "force" if first.kind in ("force", "tendon_tension") else "deflection")
             message = (f"the problem's own loads already break the {kind} criterion ({first.rod or 'tip'}): "
                        "no load can be added")
             outcome = replace(self.optimiser.failed_result(problem, unloaded, clock, message), success=True,
@@ -188,7 +192,7 @@ class CapacitySolver:
         if outcome.active_limits:
             binding = max(outcome.active_limits, key=lambda limit: abs(limit.multiplier))
             criterion = "stress" if binding.kind == "stress" else (
-                "force" if binding.kind == "force" else "deflection")
+                "force" if binding.kind in ("force", "tendon_tension") else "deflection")
             rod, arc = binding.rod, binding.arc_length
         elif outcome.load < criteria.load_limit * (1 - 1e-6):
             criterion = "stability"  # a maximum of the load on the branch: a fold

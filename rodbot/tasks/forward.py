@@ -232,7 +232,8 @@ class ForwardSolver:
         topology = build_topology(problem.robot, problem.discretization, problem.strain_model,
                                   problem.tendon_model, problem.tendon_control)
         nlp = StaticsNLP(topology, problem.discretization.degree, friction=problem.friction is not None,
-                         progress=progress, sliding_crossing=problem.sliding_crossing)
+                         progress=progress, sliding_crossing=problem.sliding_crossing,
+                         tendon_disk_force=problem.tendon_disk_force)
         if progress is not None:
             progress("derivatives", 0.0)
         residual = nlp.residual_function

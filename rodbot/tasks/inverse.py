@@ -105,7 +105,8 @@ class InverseSolver:
     tension_limit : float
         Default largest tendon tension [N] of a tension-controlled tendon robot
         (:meth:`default_bounds`); the tendons' tensions are unknowns of the
-        ``"nlp"`` method next to the rod lengths, each in [0, tension_limit].
+        ``"nlp"`` method next to the rod lengths, each in [0, tension_limit]; under displacement
+        control the retractions are the unknowns and the tensions, outputs, at most tension_limit.
     """
 
     def __init__(self, problem: Problem, position_tolerance: float = 1e-7, orientation_tolerance: float = 1e-6,
@@ -144,7 +145,8 @@ class InverseSolver:
     def default_bounds(self, problem: Problem | None = None) -> ActuationBounds:
         """The paper's workspace: each rod within r pi/2 per module crossed of its straight length.
 
-        Tendons: tensions in [0, ``tension_limit``]; retractions within r pi/2 per module crossed.
+        Tendons: tensions in [0, ``tension_limit``]; under displacement control, retractions within
+        r pi/2 per module crossed and the tensions (then outputs) at most ``tension_limit``.
         """
         problem = problem or self.problem
         robot = problem.robot
@@ -161,6 +163,8 @@ class InverseSolver:
             upper = np.array([0.5 * np.pi * np.hypot(*t.holes[:2, 0]) * (robot.module_of_disk(t.end_disk) + 1)
                               for t in tendons])
             lower = -upper
+            return ActuationBounds(reference - stroke, reference + stroke, tendon_lower=lower, tendon_upper=upper,
+                                   tension_upper=np.full(len(tendons), self.tension_limit))
         return ActuationBounds(reference - stroke, reference + stroke, tendon_lower=lower, tendon_upper=upper)
 
     def solve(self, target: IKTarget, bounds: ActuationBounds | None = None, problem: Problem | None = None,

@@ -275,6 +275,11 @@ class StaticsOptimiser:
                 ubx[where] = bounds.tendon_upper / opt.tendon_scale
             if opt.limit_rows("tension"):  # a tendon cannot push
                 lbx[where] = np.maximum(lbx[where], 0.0)
+        # displacement control: the tension, an unknown of the statics, below its limit; it cannot
+        # fall below zero, since the smoothed slack law (an equality) holds it strictly positive
+        for row in opt.limit_rows("tendon_tension"):
+            if bounds is not None and bounds.tension_upper is not None:
+                ubx[row.row] = bounds.tension_upper[row.actuator] / row.scale
         if opt.promotes_load:
             where = opt.unknown_slices["load"].start
             lbx[where], ubx[where] = 0.0, limits.load_upper / nlp.scales.force
@@ -421,11 +426,14 @@ class StaticsOptimiser:
     def violated(self, problem: Problem, limits: Limits, start: StaticsResult) -> list[LimitRow]:
         """The limit rows a solved equilibrium `start` of `problem` (load scale 0) violates."""
         params = self.parameters(problem, Objective(), reference_tip=limits.reference_tip)
-        _, _, lbg, ubg = self._bounds(problem, limits)
-        g = np.asarray(self._jacobian(self.start_vector(start, problem, 0.0), params)[0]).ravel()
+        _, ubx, lbg, ubg = self._bounds(problem, limits)
+        w = self.start_vector(start, problem, 0.0)
+        g = np.asarray(self._jacobian(w, params)[0]).ravel()
         tolerance = self.options.limit_tolerance
-        return [row for row in self.opt.rows if row.kind not in ("stroke", "tension", "retraction")
-                and (g[row.row] > ubg[row.row] + tolerance or g[row.row] < lbg[row.row] - tolerance)]
+        broken = [row for row in self.opt.rows if row.kind not in ("stroke", "tension", "retraction", "tendon_tension")
+                  and (g[row.row] > ubg[row.row] + tolerance or g[row.row] < lbg[row.row] - tolerance)]
+        # displacement-controlled tendons: a tension (an unknown of the statics) above its limit
+        return broken + [row for row in self.opt.limit_rows("tendon_tension") if w[row.row] > ubx[row.row] + tolerance]
 
     def _relaxations(self, problem: Problem) -> list[float]:
         """Looser friction relaxations [m] to solve first, loosest first (none without friction)."""
@@ -588,7 +596,7 @@ class StaticsOptimiser:
             j = row.actuator
             physical, limit = reference[j] + row.scale * value, reference[j] + row.scale * bound
             cost = -lam / row.scale
-        elif row.kind in ("tension", "retraction"):
+        elif row.kind in ("tension", "retraction", "tendon_tension"):
             physical, limit, cost = row.scale * value, row.scale * bound, -lam / row.scale
         elif row.kind in ("deflection", "target_distance"):
             physical, limit = float(np.sqrt(max(value, 0.0) * row.scale)), float(np.sqrt(max(bound, 0.0) * row.scale))

@@ -57,6 +57,11 @@ class ActuationBounds:
         Limits of each tendon's tension [N] (tension control) or retraction [m]
         (displacement control), shape (tendon_count,); None for no limit. A
         tension is never below zero whatever the lower limit.
+    tension_upper : numpy.ndarray or None
+        Displacement control: the largest tension of each tendon [N], shape
+        (tendon_count,), a hard limit on an output of the statics (tension
+        control bounds the tensions by ``tendon_upper``); None for no limit.
+        A tension is never negative either way (the slack law holds it so).
     """
 
     length_lower: np.ndarray
@@ -65,9 +70,11 @@ class ActuationBounds:
     force_upper: np.ndarray | None = None
     tendon_lower: np.ndarray | None = None
     tendon_upper: np.ndarray | None = None
+    tension_upper: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        for name in ("length_lower", "length_upper", "force_lower", "force_upper", "tendon_lower", "tendon_upper"):
+        for name in ("length_lower", "length_upper", "force_lower", "force_upper", "tendon_lower", "tendon_upper",
+                     "tension_upper"):
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, np.asarray(value, dtype=float).reshape(-1))
@@ -79,6 +86,8 @@ class ActuationBounds:
         if (self.tendon_lower is not None and self.tendon_upper is not None
                 and np.any(self.tendon_lower > self.tendon_upper)):
             raise ProblemError("bounds.tendon", "lower limits must not exceed upper limits")
+        if self.tension_upper is not None and np.any(~(self.tension_upper >= 0)):
+            raise ProblemError("bounds.tension_upper", "tension limits must be at least zero")
 
     @classmethod
     def stroke(cls, problem: Problem, stroke: float, force_limit: float | None = None) -> "ActuationBounds":
