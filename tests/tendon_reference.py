@@ -334,8 +334,11 @@ def till_robot() -> TendonRobot:
                        np.array([15.0, 0.0, 0.0, 0.0]), density=8000.0, gravity=np.array([9.81, 0.0, 0.0]))
 
 
-# tip force of the loaded benchmark case [N], world frame
+# tip forces of the loaded benchmark cases [N], world frame: 1.1 N (the per-disk model, bent past
+# 90 degrees) and 0.11 N (the continuous model, whose simple shooting from the base needs minutes
+# at the larger load)
 SUITE_TIP_FORCE = (1.0, -0.5, 0.0)
+SUITE_TIP_FORCE_CONTINUOUS = (0.1, -0.05, 0.0)
 
 # name: (how to solve it, the rodbot problem file, its --set overrides)
 CASES = {
@@ -349,8 +352,8 @@ CASES = {
         lambda: SubsegmentModel(benchmark_suite_robot(SUITE_TIP_FORCE), disk_plane=True).solve(),
         "tdcr_two_segment.toml", ["loads=[{disk='tip', force=[1.0, -0.5, 0.0]}]"]),
     "suite_continuous_tip_force": (
-        lambda: ContinuousModel(benchmark_suite_robot(SUITE_TIP_FORCE)).solve(),
-        "tdcr_two_segment.toml", ["model.tendons=continuous", "loads=[{disk='tip', force=[1.0, -0.5, 0.0]}]"]),
+        lambda: ContinuousModel(benchmark_suite_robot(SUITE_TIP_FORCE_CONTINUOUS)).solve(ramp=4),
+        "tdcr_two_segment.toml", ["model.tendons=continuous", "loads=[{disk='tip', force=[0.1, -0.05, 0.0]}]"]),
     "till": (lambda: ContinuousModel(till_robot()).solve(), "tendon_robot_till.toml", []),
 }
 

@@ -209,6 +209,9 @@ def test_single_segment_tendon_robot_with_gravity_file() -> None:
     ("actuation.tendon_retractions=[0, 0, 0, 0, 0, 0]", "actuation.tendon_retractions"),
     ("model.tendons=rigid", "model.tendons"),
     ("modules[0].tendons.end_disk='tip'", "modules[0].tendons.end_disk"),
+    ("model.tendon_disk_force=projected", "model.tendon_disk_force"),
+    # the file's disk-plane tendon force drops what friction along the tendon would hold
+    ("friction={coefficient=0.1}", "model.tendon_disk_force"),
 ])
 def test_bad_tendon_inputs_name_their_field(override: str, field: str) -> None:
     with pytest.raises(ProblemError) as error:
