@@ -42,6 +42,7 @@ robot's tip moves by less than 1e-12 m from 20 steps (fourth order).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -334,11 +335,10 @@ def till_robot() -> TendonRobot:
                        np.array([15.0, 0.0, 0.0, 0.0]), density=8000.0, gravity=np.array([9.81, 0.0, 0.0]))
 
 
-# tip forces of the loaded benchmark cases [N], world frame: 1.1 N (the per-disk model, bent past
-# 90 degrees) and 0.11 N (the continuous model, whose simple shooting from the base needs minutes
-# at the larger load)
+# tip force of the loaded benchmark case [N], world frame: the per-disk model, bent past 90 degrees.
+# (The continuous model's simple shooting from the base did not converge within 15 minutes under
+# a tip load of 0.11 N; its loaded case is Till's robot under its own weight.)
 SUITE_TIP_FORCE = (1.0, -0.5, 0.0)
-SUITE_TIP_FORCE_CONTINUOUS = (0.1, -0.05, 0.0)
 
 # name: (how to solve it, the rodbot problem file, its --set overrides)
 CASES = {
@@ -351,26 +351,24 @@ CASES = {
     "suite_per_disk_tip_force": (
         lambda: SubsegmentModel(benchmark_suite_robot(SUITE_TIP_FORCE), disk_plane=True).solve(),
         "tdcr_two_segment.toml", ["loads=[{disk='tip', force=[1.0, -0.5, 0.0]}]"]),
-    "suite_continuous_tip_force": (
-        lambda: ContinuousModel(benchmark_suite_robot(SUITE_TIP_FORCE_CONTINUOUS)).solve(ramp=4),
-        "tdcr_two_segment.toml", ["model.tendons=continuous", "loads=[{disk='tip', force=[0.1, -0.05, 0.0]}]"]),
     "till": (lambda: ContinuousModel(till_robot()).solve(), "tendon_robot_till.toml", []),
 }
 
 
-def main() -> None:
-    """Write tests/golden/tendon_reference.json: every case's tip position [m] and rotation."""
+def main(names: list[str], path: str) -> None:
+    """Write the tip position [m] and rotation of the cases `names` (default all) into the JSON file `path`."""
     import json
-    from pathlib import Path
 
-    out = {}
-    for name, (solve, _, _) in CASES.items():
-        position, rotation = solve()
+    target = Path(path)
+    out = json.loads(target.read_text()) if target.exists() else {}
+    for name in names or list(CASES):
+        position, rotation = CASES[name][0]()
         out[name] = {"tip_position": position.tolist(), "tip_rotation": rotation.tolist()}
         print(name, position)
-    path = Path(__file__).resolve().parent / "golden" / "tendon_reference.json"
-    path.write_text(json.dumps(out, indent=1) + "\n")
+    target.write_text(json.dumps({name: out[name] for name in CASES if name in out}, indent=1) + "\n")
 
 
-if __name__ == "__main__":
-    main()
+if __name__ == "__main__":  # python -m tests.tendon_reference [CASE ...]
+    import sys
+
+    main(sys.argv[1:], str(Path(__file__).resolve().parent / "golden" / "tendon_reference.json"))
