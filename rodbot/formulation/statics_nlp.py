@@ -25,6 +25,7 @@ import casadi as ca
 import numpy as np
 
 from rodbot.formulation.collocation import CollocationScheme, gauss_legendre
+from rodbot.formulation.dense_evaluation import DenseEvaluator
 from rodbot.formulation.symbols import ParameterRegistry, VariableRegistry
 from rodbot.model.quaternion import (quaternion_axis, quaternion_conjugate, quaternion_product,
                                      quaternion_to_matrix, twist_quaternion)
@@ -76,6 +77,10 @@ def fischer_burmeister(a: ca.SX, b: ca.SX, relaxation: ca.SX) -> ca.SX:
     """Smoothed Fischer-Burmeister function: zero iff a > 0, b > 0 and a b = relaxation."""
     return a + b - ca.sqrt(a**2 + b**2 + 2 * relaxation)
 
+
+# parameter blocks whose Jacobians (StaticsNLP.block_jacobian) are built with the NLP and cached:
+# what sensitivities, IK and stability differentiate by
+PREBUILT_BLOCKS = ("rod_lengths", "disk_wrenches", "tendon_tensions", "tendon_retractions")
 
 # (stage, fraction done in [0, 1]) -> None
 BuildProgress = Callable[[str, float], None]
@@ -207,18 +212,34 @@ class StaticsNLP:
 
     # build-time intermediates, left out when the NLP is pickled (the build cache): once x, p, g
     # and the functions exist, nothing reads them
-    _BUILD_ONLY = ("_equations", "_element_nodes", "_segment_force", "_segment_length", "_crossing_force",
+    _BUILD_ONLY = ("_block_evaluators", "_outputs_evaluator", "_force_evaluator", "_equations", "_element_nodes", "_segment_force", "_segment_length", "_crossing_force",
                    "_crossing_moment", "_disk_positions", "_disk_quaternions", "_disk_force", "_disk_moment",
                    "_friction_outputs", "_tendon_tension", "_tendon_length", "_progress")
+
+    # large functions a solve may not need, stored serialised and read back on first use (the cache's
+    # load time is CasADi deserialising about a microsecond per instruction)
+    _DEFERRED = ("parameter_jacobian",)
 
     def __getstate__(self) -> dict:
         """The NLP without its build-time intermediates (for :mod:`rodbot.formulation.build_cache`).
 
         The equations :attr:`g` travel as :attr:`residual_function` only (the
         solver's residual, stored once); they are expanded again on first use.
+        The functions of ``_DEFERRED`` travel as CasADi's serialised text,
+        deserialised when first used.
         """
         self.residual_function  # noqa: B018
-        return {k: v for k, v in self.__dict__.items() if k not in self._BUILD_ONLY and k != "g"}
+        state = {k: v for k, v in self.__dict__.items()
+                 if k not in self._BUILD_ONLY and k != "g" and k not in self._DEFERRED}
+        deferred = dict(self.__dict__.get("_deferred", {}))
+        deferred.update({name: self.__dict__[name].serialize() for name in self._DEFERRED if name in self.__dict__})
+        state["_deferred"] = deferred
+        return state
+
+    def _stored(self, name: str) -> ca.Function | None:
+        """The deferred function `name` of an NLP read back from the build cache, or None if it has none."""
+        text = self.__dict__.get("_deferred", {}).pop(name, None)
+        return None if text is None else ca.Function.deserialize(text)
 
     def __getattr__(self, name: str) -> ca.SX:
         """:attr:`g` of an NLP read back without it: the residual function applied to :attr:`x` and :attr:`p`."""
@@ -660,10 +681,15 @@ class StaticsNLP:
         return {name: block.index for name, block in self.parameters.blocks.items()}
 
     def equation_rows(self, *kinds: EquationKind) -> np.ndarray:
-        """Rows of :attr:`g` of every equation block of the given kinds, in order."""
-        wanted = set(kinds)
-        return np.array([row for block in self.equations if block.kind in wanted
-                         for row in range(block.rows.start, block.rows.stop)], dtype=int)
+        """Rows of :attr:`g` of every equation block of the given kinds, in order (read-only; kept per kinds)."""
+        cached = self.__dict__.setdefault("_equation_rows_of", {})
+        if kinds not in cached:
+            wanted = set(kinds)
+            rows = np.array([row for block in self.equations if block.kind in wanted
+                             for row in range(block.rows.start, block.rows.stop)], dtype=int)
+            rows.setflags(write=False)
+            cached[kinds] = rows
+        return cached[kinds]
 
     @property
     def variable_count(self) -> int:
@@ -686,7 +712,53 @@ class StaticsNLP:
     @cached_property
     def parameter_jacobian(self) -> ca.Function:
         """(x, p) -> dg/dp, the scaled equations' derivative by the parameters (built on first use)."""
-        return ca.Function("jac_g_p", [self.x, self.p], [ca.jacobian(self.g, self.p)])
+        return self._stored("parameter_jacobian") or ca.Function("jac_g_p", [self.x, self.p],
+                                                                 [ca.jacobian(self.g, self.p)])
+
+    def block_jacobian(self, block: str) -> ca.Function:
+        """(x, p) -> dg/d(parameter block `block`), shape (n_x, block size), columns in ``p``'s order.
+
+        Small where the block enters few equations (rod lengths: the last
+        segment of each sliding rod; disk wrenches: the disk balances, linearly),
+        so sensitivities and stability need not evaluate the whole
+        :attr:`parameter_jacobian`. Built on first use and kept (the build
+        cache stores those of :data:`PREBUILT_BLOCKS`).
+        """
+        functions = self.__dict__.setdefault("_block_jacobians", {})
+        if block not in functions:
+            symbol = ca.vec(self.parameters.symbols[block])
+            functions[block] = ca.Function(f"jac_g_{block}", [self.x, self.p], [ca.jacobian(self.g, symbol)])
+        return functions[block]
+
+    def parameter_derivative(self, x: np.ndarray, p: np.ndarray, columns: np.ndarray) -> np.ndarray:
+        """dg/dp at scaled `x` and parameters `p` for the entries `columns` of p, dense, shape (n_x, len(columns)).
+
+        Evaluated block by block (:meth:`block_jacobian`) straight into numpy
+        (:class:`~rodbot.formulation.dense_evaluation.DenseEvaluator`).
+        """
+        columns = np.asarray(columns, dtype=int).ravel()
+        out = np.zeros((self.variable_count, columns.size))
+        evaluators = self.__dict__.setdefault("_block_evaluators", {})
+        for name, block in self.parameters.blocks.items():
+            index = block.index
+            wanted = np.flatnonzero((columns >= index.start) & (columns < index.stop))
+            if wanted.size == 0:
+                continue
+            if name not in evaluators:
+                evaluators[name] = DenseEvaluator(self.block_jacobian(name))
+            out[:, wanted] = evaluators[name](x, p)[0][:, columns[wanted] - index.start]
+        return out
+
+    def actuation_force_values(self, x: np.ndarray, p: np.ndarray) -> list[np.ndarray]:
+        """:attr:`actuation_force_jacobians` at scaled `x` and parameters `p`, as dense numpy arrays.
+
+        Returns [F (rods, 1) [N], dF/dx (rods, n_x), dF/dp (rods, n_p)], evaluated
+        without DM conversions (:class:`~rodbot.formulation.dense_evaluation.DenseEvaluator`).
+        """
+        evaluator = self.__dict__.get("_force_evaluator")
+        if evaluator is None:
+            evaluator = self.__dict__["_force_evaluator"] = DenseEvaluator(self.actuation_force_jacobians)
+        return evaluator(x, p)
 
     @cached_property
     def actuation_force_jacobians(self) -> ca.Function:

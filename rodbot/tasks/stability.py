@@ -48,7 +48,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from rodbot.description.problem import Problem
@@ -57,7 +56,7 @@ from rodbot.model.rod import MOMENT, QUATERNION
 from rodbot.results.result import StaticsResult
 from rodbot.results.stability import StabilityReport
 from rodbot.tasks.forward import ForwardSolver
-from rodbot.tasks.sensitivity import equilibrium_factorisation, rotation_increment
+from rodbot.tasks.sensitivity import equilibrium_factorisation, rotation_increment, rotation_increments
 
 
 @dataclass(frozen=True)
@@ -100,7 +99,8 @@ def _probes(nlp: StaticsNLP) -> _Probes:
 
 def _conjugate_displacements(nlp: StaticsNLP, probes: _Probes, x: np.ndarray, dx: np.ndarray) -> np.ndarray:
     """Rotations at the probe nodes, then translation and rotation of every disk (dimensionless)."""
-    rows = [rotation_increment(x[q], dx[q]) for q in probes.rotation_nodes]
+    nodes = np.array([np.arange(q.start, q.stop) for q in probes.rotation_nodes], dtype=int).reshape(-1, 4)
+    rows = [rotation_increments(x[nodes], dx[nodes]).reshape(-1, dx.shape[1])]
     for p_slice, q_slice in probes.disks:
         rows.append(dx[p_slice])  # scaled x: positions are already in robot lengths
         rows.append(rotation_increment(x[q_slice] * nlp.x_scale[q_slice], dx[q_slice]))
@@ -122,15 +122,15 @@ def flexibility(solver: ForwardSolver, result: StaticsResult, problem: Problem |
     n = nlp.variable_count
     params = solver.parameter_values(problem)
     probes = _probes(nlp)
-    moments = sp.csc_matrix((probes.equation_weights, (probes.equation_rows, np.arange(probes.equation_rows.size))),
-                            shape=(n, probes.equation_rows.size))
-    slices = nlp.parameter_slices()
-    wrench_columns = slices["disk_wrenches"].start + 6 + np.arange(6 * (nlp.topology.disk_count - 1))
-    jac_p = nlp.parameter_jacobian(result.solution, params)
+    count = probes.equation_rows.size
+    # dg/dQ: a moment probe enters one collocation equation; then the disk probes
+    rhs = np.zeros((n, count + 6 * (nlp.topology.disk_count - 1)))
+    rhs[probes.equation_rows, np.arange(count)] = probes.equation_weights
+    # dg/dW of the disks >= 1 (the base's wrench, columns 0-5, acts on the fixed world frame)
+    wrench_columns = nlp.parameter_slices()["disk_wrenches"].start + 6 + np.arange(6 * (nlp.topology.disk_count - 1))
     wrench_scale = np.tile(np.r_[np.full(3, nlp.scales.force), np.full(3, nlp.scales.moment)],
                            nlp.topology.disk_count - 1)
-    disks = sp.csc_matrix(jac_p[:, list(map(int, wrench_columns))].sparse()) @ sp.diags(wrench_scale)
-    rhs = sp.hstack([moments, disks]).toarray()
+    rhs[:, count:] = nlp.parameter_derivative(result.solution, params, wrench_columns) * wrench_scale
     dx = -equilibrium_factorisation(solver, result.solution, params).solve(rhs)
     return _conjugate_displacements(nlp, probes, result.solution, dx)
 
