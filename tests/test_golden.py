@@ -52,7 +52,8 @@ TENDON_PROBLEMS = ("tdcr_two_segment", "tendon_single_gravity", "tendon_robot_ti
 
 def test_every_bundled_problem_has_a_golden_file() -> None:
     assert sorted(p.stem for p in PROBLEMS.glob("*.toml")) == sorted(PROBLEM_NAMES + TENDON_PROBLEMS)
-    assert sorted(p.stem for p in GOLDEN.glob("*.json")) == sorted(PROBLEM_NAMES)
+    # tendon_reference.json holds the tendon oracle's tips (tests/tendon_reference.py), not a problem's
+    assert sorted(p.stem for p in GOLDEN.glob("*.json") if p.stem != "tendon_reference") == sorted(PROBLEM_NAMES)
 
 
 @pytest.mark.parametrize("name", PROBLEM_NAMES)

@@ -200,15 +200,16 @@ def test_a_case_starts_warm_from_its_neighbour_only_where_the_actuation_stays() 
 
 
 def test_rows_of_a_tendon_robot_carry_its_tendon_tensions(tmp_path: Path) -> None:
-    # tendon 1 of the two-segment TDCR with friction: a negative demand leaves it slack; tendon 5 stays at 1 N
+    # tendon 1 of the two-segment TDCR with friction: a negative demand leaves it slack; tendon 5 stays at 2 N
     sweep = Sweep.grid(PROBLEMS / "tdcr_two_segment.toml", ["actuation.tendon_tensions[0]=-1,2"],
-                       ("modules[0].disks=3", "modules[1].disks=3", "friction={coefficient=0.1}"))
+                       ("modules[0].disks=3", "modules[1].disks=3", "friction={coefficient=0.1}",
+                        "model.tendon_disk_force=resultant"))
     result = run_sweep(sweep, tmp_path / "t.parquet", options=SERIAL)
     assert result.complete and not result.failures
     names = load_problem(PROBLEMS / "tdcr_two_segment.toml").robot.tendon_names()
     assert result.rod_names == tuple(names)
     np.testing.assert_allclose([row.base_forces for row in result.rows],
-                               [[0.0, 0, 0, 0, 1, 0], [2.0, 0, 0, 0, 1, 0]], atol=1e-9)
+                               [[0.0, 0, 0, 0, 2, 0], [2.0, 0, 0, 0, 2, 0]], atol=1e-9)
     again = read_sweep(tmp_path / "t.parquet")
     assert again.columns()["tendon_1_1_base_force"] == pytest.approx([0.0, 2.0], abs=1e-9)
 
