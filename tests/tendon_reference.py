@@ -36,7 +36,7 @@ world frame, m' = -p' x n), all finite-difference perturbations at once, and
 the disk balances are solved by Newton's method from a load ramp. The
 continuous model is shot from the base force and moment with scipy's DOP853 at
 rtol 1e-12. With the default 40 RK4 steps per subsegment the two-segment
-robot's tip moves by less than 1e-11 m from 20 steps (fourth order).
+robot's tip moves by 5.7e-10 m from 20 steps: 40 steps are within about 4e-11 m (fourth order).
 """
 
 from __future__ import annotations

@@ -59,8 +59,10 @@ def test_stored_reference_tips_are_the_oracles(name: str) -> None:
 
 @pytest.mark.slow  # oracle self-checks: RK4 step halving, and the continuous model's tendon block
 def test_reference_integration_is_converged_and_its_linear_system_matters() -> None:
+    # observed: 20 RK4 steps per subsegment put the tip 5.7e-10 m from 40 steps, so 40 are within
+    # about 4e-11 m (fourth order), far below the 1e-8 m asked of rodbot
     coarse = SubsegmentModel(benchmark_suite_robot(), disk_plane=True, steps=20).solve()[0]
-    assert np.linalg.norm(coarse - GOLDEN["suite_per_disk"]["tip_position"]) < 1e-11
+    assert np.linalg.norm(coarse - GOLDEN["suite_per_disk"]["tip_position"]) < 1e-9
     # Till's MATLAB script adds K_se, not the tendon's A_i, to the top-left block for every tendon
     # (his C++ version adds A_i, as the paper): that divides the backbone's weight's effect on n'
     # by five and moves the tip by 9 mm. rodbot and this oracle follow the paper.
