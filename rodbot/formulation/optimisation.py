@@ -335,14 +335,11 @@ class OptimisationNLP:
                 rows.append(promoted(force) / force_scale)
         # ---- material: the largest normal stress at every node ----
         arc_expressions, stress_expressions = [], []
-        for node, (r, flexural_squared, axial, arc, scale) in enumerate(self._stresses()):
-            allowable = self.p_allowable[r]
+        for node, (r, flexural_squared, axial, arc, scale) in enumerate(stress_nodes(nlp)):
             name = nlp.topology.rods[r].name
-            for sign in (1, -1):
-                self.rows.append(LimitRow("stress", name, offset + len(rows), scale, r, sign, node))
-                rows.append(promoted(flexural_squared - (allowable - sign * axial) ** 2) / scale**2)
-                self.rows.append(LimitRow("stress", name, offset + len(rows), scale, r, sign, node, axial=True))
-                rows.append(promoted(sign * axial - allowable) / scale)
+            for sign, is_axial, expression in stress_rows(flexural_squared, axial, self.p_allowable[r], scale):
+                self.rows.append(LimitRow("stress", name, offset + len(rows), scale, r, sign, node, axial=is_axial))
+                rows.append(promoted(expression))
             arc_expressions.append(arc)
             flexural = ca.sqrt(flexural_squared)
             stress_expressions += [flexural + axial, flexural - axial]
@@ -358,7 +355,7 @@ class OptimisationNLP:
         relative = quaternion_product(quaternion_conjugate(target_q), tip_quaternion)
         pose = (ca.sumsqr(tip_position - target) + orientation_weight**2 * 4 * ca.sumsqr(relative[1:])) / (
             2 * POSE_SCALE**2)
-        energy = promoted(self._energy()) / nlp.scales.moment
+        energy = promoted(elastic_energy(nlp)) / nlp.scales.moment
         actuation = 0.5 * (ca.sumsqr((lengths - reference_lengths) / LENGTH_SCALE)
                            + ca.sumsqr((tendon_values - reference_tendons) / self.tendon_scale))
         self.f = (weights[0] * pose - weights[1] * load_value + weights[2] * energy
@@ -374,69 +371,6 @@ class OptimisationNLP:
         nlp = self.nlp
         p_slice, q_slice = nlp.disk_pose_slices(nlp.topology.disk_count - 1)
         return (nlp.x[p_slice] * ca.DM(nlp.x_scale[p_slice]), nlp.x[q_slice] * ca.DM(nlp.x_scale[q_slice]))
-
-    def _node_states(self) -> list[_ElementNodes]:
-        """Every element's nodes: its start, its collocation points and its end."""
-        nlp = self.nlp
-        scheme = nlp.scheme
-        d = scheme.degree
-        nodes, segment_force, segment_length = nlp.outputs(nlp.x, nlp.p)[:3]
-        gravity = nlp.parameters.symbols["gravity"]
-        starts: dict[tuple[int, int], ca.SX] = {}
-        for r, rod in enumerate(nlp.topology.rods):
-            arc = ca.SX(0)
-            for k in range(rod.segment_count):
-                starts[(r, k)] = arc
-                arc = arc + segment_length[nlp.segment_slot(r, k)]
-        result = []
-        for i, element in enumerate(nlp.elements):
-            rod = nlp.topology.rods[element.rod]
-            columns = nodes[:, i * (d + 1):(i + 1) * (d + 1)]
-            h = 1.0 / element.elements
-            tau = (element.element + np.concatenate([scheme.nodes, [1.0]])) * h
-            slot = nlp.segment_slot(element.rod, element.segment)
-            length = segment_length[slot]
-            weight = rod.section.mass_per_length * gravity
-            result.append(_ElementNodes(
-                element.rod, ca.horzcat(columns, columns @ ca.DM(scheme.end_weights)),
-                ca.horzcat(*[segment_force[:, slot] - weight * length * t for t in tau]),
-                starts[(element.rod, element.segment)] + length * ca.DM(tau).T, h * length))
-        return result
-
-    def _stresses(self) -> list[tuple[int, ca.SX, ca.SX, ca.SX, float]]:
-        """Per node: rod, (|m_b| r / I)^2 and N / A [Pa^2, Pa], its arc length [m] and the rows' scale [Pa]."""
-        nlp = self.nlp
-        out = []
-        for nodes in self._node_states():
-            section = nlp.topology.rods[nodes.rod].section
-            allowable = section.material.allowable_normal_stress
-            scale = allowable if allowable is not None else section.material.youngs_modulus / 100
-            radius = section.diameter / 2
-            for j in range(nodes.states.shape[1]):
-                state = nodes.states[:, j]
-                normal = quaternion_axis(state[QUATERNION], 2)
-                moment = state[MOMENT]
-                bending_squared = ca.sumsqr(moment - ca.dot(moment, normal) * normal)
-                axial = ca.dot(nodes.forces[:, j], normal) / section.area
-                flexural_squared = bending_squared * (radius / section.second_moment) ** 2
-                out.append((nodes.rod, flexural_squared, axial, nodes.arcs[j], scale))
-        return out
-
-    def _energy(self) -> ca.SX:
-        """Elastic energy of every rod [J]: Gauss quadrature of the strain energy per length."""
-        nlp = self.nlp
-        _, gauss = np.polynomial.legendre.leggauss(nlp.scheme.degree)
-        energy = ca.SX(0)
-        for nodes in self._node_states():
-            rod = nlp.topology.rods[nodes.rod]
-            for j in range(1, nlp.scheme.degree + 1):
-                rotation = quaternion_to_matrix(nodes.states[QUATERNION, j])
-                local_m = rotation.T @ nodes.states[MOMENT, j]
-                local_n = rotation.T @ nodes.forces[:, j]
-                density = 0.5 * (ca.dot(local_m, ca.DM(rod.compliance_bt) * local_m)
-                                 + ca.dot(local_n, ca.DM(rod.compliance_se) * local_n))
-                energy = energy + 0.5 * gauss[j - 1] * nodes.length * density
-        return energy
 
     # ------------------------------------------------------------------ values
     @property
@@ -455,3 +389,128 @@ def tendon_actuation_block(nlp: StaticsNLP) -> tuple[str, float]:
         return "tendon_tensions", TENSION_SCALE
     return "tendon_retractions", LENGTH_SCALE
 
+
+def node_states(nlp: StaticsNLP) -> list[_ElementNodes]:
+    """Every element's nodes: its start, its collocation points and its end."""
+    scheme = nlp.scheme
+    d = scheme.degree
+    nodes, segment_force, segment_length = nlp.outputs(nlp.x, nlp.p)[:3]
+    gravity = nlp.parameters.symbols["gravity"]
+    starts: dict[tuple[int, int], ca.SX] = {}
+    for r, rod in enumerate(nlp.topology.rods):
+        arc = ca.SX(0)
+        for k in range(rod.segment_count):
+            starts[(r, k)] = arc
+            arc = arc + segment_length[nlp.segment_slot(r, k)]
+    result = []
+    for i, element in enumerate(nlp.elements):
+        rod = nlp.topology.rods[element.rod]
+        columns = nodes[:, i * (d + 1):(i + 1) * (d + 1)]
+        h = 1.0 / element.elements
+        tau = (element.element + np.concatenate([scheme.nodes, [1.0]])) * h
+        slot = nlp.segment_slot(element.rod, element.segment)
+        length = segment_length[slot]
+        weight = rod.section.mass_per_length * gravity
+        result.append(_ElementNodes(
+            element.rod, ca.horzcat(columns, columns @ ca.DM(scheme.end_weights)),
+            ca.horzcat(*[segment_force[:, slot] - weight * length * t for t in tau]),
+            starts[(element.rod, element.segment)] + length * ca.DM(tau).T, h * length))
+    return result
+
+
+def stress_nodes(nlp: StaticsNLP) -> list[tuple[int, ca.SX, ca.SX, ca.SX, float]]:
+    """Per node: rod, (|m_b| r / I)^2 and N / A [Pa^2, Pa], its arc length [m] and the rows' scale [Pa]."""
+    out = []
+    for nodes in node_states(nlp):
+        section = nlp.topology.rods[nodes.rod].section
+        allowable = section.material.allowable_normal_stress
+        scale = allowable if allowable is not None else section.material.youngs_modulus / 100
+        radius = section.diameter / 2
+        for j in range(nodes.states.shape[1]):
+            state = nodes.states[:, j]
+            normal = quaternion_axis(state[QUATERNION], 2)
+            moment = state[MOMENT]
+            bending_squared = ca.sumsqr(moment - ca.dot(moment, normal) * normal)
+            axial = ca.dot(nodes.forces[:, j], normal) / section.area
+            flexural_squared = bending_squared * (radius / section.second_moment) ** 2
+            out.append((nodes.rod, flexural_squared, axial, nodes.arcs[j], scale))
+    return out
+
+
+def stress_rows(flexural_squared: ca.SX, axial: ca.SX, allowable: ca.SX | float,
+                scale: float) -> list[tuple[int, bool, ca.SX]]:
+    """The four smooth rows (each <= 0) of one node's material limit: (sign of N, axial row, row).
+
+    For each sign of ``N``: ``((r/I)^2 |m_b|^2 - (sigma -+ N/A)^2) / S^2`` and ``(+-N/A - sigma) / S``
+    (the module docstring), with `flexural_squared` [Pa^2], `axial` = N/A [Pa], `allowable` sigma
+    [Pa] and `scale` S [Pa].
+    """
+    out = []
+    for sign in (1, -1):
+        out.append((sign, False, (flexural_squared - (allowable - sign * axial) ** 2) / scale**2))
+        out.append((sign, True, (sign * axial - allowable) / scale))
+    return out
+
+
+@dataclass(frozen=True)
+class MaterialRows:
+    """The material-limit rows of the statics NLP's own unknowns and parameters (reduced-space IK).
+
+    The same rows as :class:`OptimisationNLP`'s ``stress`` rows, for the rods whose material has an
+    allowable stress, with the allowable values as constants: ``function(x, p)`` gives the rows
+    (m, 1) (each <= 0 when the limit holds, scaled by the material's allowable), their Jacobian by
+    the scaled state x (m, n_x) and by the rod lengths (m, rod_count) [1/m].
+
+    Attributes
+    ----------
+    function : casadi.Function
+    rods : numpy.ndarray
+        Index in ``nlp.topology.rods`` of each row's rod, shape (m,).
+    arcs : casadi.Function
+        (x, p) -> the arc length [m] of each row's node along its rod, shape (m, 1).
+    """
+
+    function: ca.Function
+    rods: np.ndarray
+    arcs: ca.Function
+
+    @property
+    def count(self) -> int:
+        """Number of rows."""
+        return int(self.rods.size)
+
+
+def material_rows(nlp: StaticsNLP) -> MaterialRows | None:
+    """The material-limit rows of `nlp` (None if no rod's material has an allowable stress)."""
+    rows, rods, arcs = [], [], []
+    for r, flexural_squared, axial, arc, scale in stress_nodes(nlp):
+        allowable = nlp.topology.rods[r].section.material.allowable_normal_stress
+        if allowable is None:
+            continue
+        for _, _, expression in stress_rows(flexural_squared, axial, allowable, scale):
+            rows.append(expression)
+            rods.append(r)
+            arcs.append(arc)
+    if not rows:
+        return None
+    values = ca.vertcat(*rows)
+    lengths = nlp.parameters.symbols["rod_lengths"]
+    function = ca.Function("material_rows", [nlp.x, nlp.p],
+                           [values, ca.jacobian(values, nlp.x), ca.jacobian(values, lengths)])
+    return MaterialRows(function, np.array(rods), ca.Function("material_arcs", [nlp.x, nlp.p], [ca.vertcat(*arcs)]))
+
+
+def elastic_energy(nlp: StaticsNLP) -> ca.SX:
+    """Elastic energy of every rod [J]: Gauss quadrature of the strain energy per length."""
+    _, gauss = np.polynomial.legendre.leggauss(nlp.scheme.degree)
+    energy = ca.SX(0)
+    for nodes in node_states(nlp):
+        rod = nlp.topology.rods[nodes.rod]
+        for j in range(1, nlp.scheme.degree + 1):
+            rotation = quaternion_to_matrix(nodes.states[QUATERNION, j])
+            local_m = rotation.T @ nodes.states[MOMENT, j]
+            local_n = rotation.T @ nodes.forces[:, j]
+            density = 0.5 * (ca.dot(local_m, ca.DM(rod.compliance_bt) * local_m)
+                             + ca.dot(local_n, ca.DM(rod.compliance_se) * local_n))
+            energy = energy + 0.5 * gauss[j - 1] * nodes.length * density
+    return energy

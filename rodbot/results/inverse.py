@@ -14,8 +14,8 @@ from rodbot.results.stability import StabilityReport
 
 IKMethod = Literal["nlp", "reduced_space"]
 
-# Levenberg-Marquardt damping of the scaled step at a cold start (and its largest value carried along)
-INITIAL_DAMPING = 1e-6
+# trust region of the reduced-space IK's first rod-length step [m] (max norm), and the largest one carried along
+INITIAL_TRUST_RADIUS = 5e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -41,16 +41,15 @@ class IKResult(JsonResult):
     statics : StaticsResult
         The equilibrium at those rod lengths.
     iterations : int
-        Gauss-Newton iterations.
+        SQP iterations (reduced space) or Ipopt iterations (in the NLP).
     solve_time : float
         [s]
     parameters : numpy.ndarray
         NLP parameter vector of `statics` (rod lengths, loads, gravity), so that
         a warm start from this result with an unchanged problem skips its re-solve.
-    damping : float
-        Levenberg-Marquardt damping at the end (reduced space); a warm start from this result
-        continues from it (after a few successful steps it is small, and the
-        next point of a trajectory converges at the Gauss-Newton rate).
+    trust_radius : float
+        Trust region of the rod-length step at the end [m] (reduced space); a warm start from
+        this result starts from it (at most ``INITIAL_TRUST_RADIUS``).
     method : {"nlp", "reduced_space"}
         IK inside the statics NLP (Ipopt, exact Hessian), or reduced-space Gauss-Newton.
     limits : tuple of ActiveLimit
@@ -78,7 +77,7 @@ class IKResult(JsonResult):
     iterations: int
     solve_time: float
     parameters: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
-    damping: float = INITIAL_DAMPING
+    trust_radius: float = INITIAL_TRUST_RADIUS
     method: IKMethod = "reduced_space"
     limits: tuple[ActiveLimit, ...] = ()
     limit_violation: float = float("nan")

@@ -395,15 +395,21 @@ class ForwardSolver:
         """
         return self._newton.factorise(state, params, reuse_within)
 
-    def converge(self, problem: Problem, state: np.ndarray) -> tuple[np.ndarray, bool]:
+    def converge(self, problem: Problem, state: np.ndarray, newton_only: bool = False) -> tuple[np.ndarray, bool]:
         """Solve `problem` from the scaled state `state` without building a result (inner loops such as IK).
 
         Chord Newton with the stored factorisation first, then Ipopt; no
-        continuation. Returns the scaled solution, shape (nlp.variable_count,),
+        continuation. With `newton_only` (and no friction), chord Newton alone: a
+        trial step of an outer iteration that can shrink its step instead of
+        waiting for Ipopt. Returns the scaled solution, shape (nlp.variable_count,),
         and whether it converged.
         """
         params = self.parameter_values(problem)
-        attempt = self._converge(np.asarray(state, dtype=float), params, self.options.warm_newton)
+        x0 = np.asarray(state, dtype=float)
+        if newton_only and not self.nlp.friction_crossings:
+            attempt = self._newton_attempt(friction_start(self.nlp, x0, params), params)
+        else:
+            attempt = self._converge(x0, params, self.options.warm_newton)
         return attempt.x, attempt.success
 
     @property

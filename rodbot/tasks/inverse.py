@@ -20,46 +20,36 @@ The solve starts from the forward equilibrium at the starting rod lengths
 An unreachable target ends at the closest pose that respects every limit,
 with ``reached = False``.
 
-``"reduced_space"``: damped Gauss-Newton on the rod lengths. Each iteration
-solves the forward statics at the current rod lengths (warm, so usually a
-few chord-Newton steps), takes the tip Jacobian and the rods' force
-sensitivities from the same equations by the implicit function theorem
-(:mod:`rodbot.tasks.sensitivity`), and solves a small bounded least-squares
-problem for the step:
-
-    min |W (e - J dL)|^2 + mu |dL / s_L|^2
-    s.t. length_lower <= L + dL <= length_upper,
-         force_lower <= F + dF/dL dL <= force_upper
-
-with e the tip error (position, and orientation weighted by
-``orientation_weight`` metres per radian), s_L = 1 mm and mu a
-Levenberg-Marquardt damping that grows when a step does not reduce the error.
-Redundancy is resolved by minimum-norm steps from the starting rod lengths.
-Strokes hold exactly; force limits are linearised per step, so they hold only
-approximately, and material limits are not imposed: use it on smooth
-trajectories without active force limits.
+``"reduced_space"``: SQP on the rod lengths alone (:mod:`rodbot.tasks.reduced_space`).
+Each iteration solves the forward statics at the current rod lengths (warm,
+chord Newton), takes the tip Jacobian and the sensitivities of the rods' base
+forces and of the material rows from the same equations by the implicit
+function theorem, and solves a small QP for the step (Gauss-Newton model of
+the same objective, the linearised limits as constraints, a trust region).
+The linearised limits are iterated until the true ones hold: strokes exactly,
+force and material limits to 1e-7 of their scale at the end, checked at the
+final equilibrium (a violation is reported as a failure). Per iteration it
+costs about one warm forward solve, so along smooth trajectories it is the
+faster method (docs/benchmarks.md).
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import replace
-from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize
 from scipy.spatial.transform import Rotation
 
 from rodbot.description.errors import ProblemError
 from rodbot.description.problem import Problem
-from rodbot.model.quaternion import rotations
 from rodbot.formulation.optimisation import POSE_SCALE
-from rodbot.results.inverse import INITIAL_DAMPING, IKMethod, IKResult
-from rodbot.results.optimisation import OptimisationResult
+from rodbot.results.inverse import INITIAL_TRUST_RADIUS, IKMethod, IKResult
+from rodbot.results.optimisation import ActiveLimit, OptimisationResult
 from rodbot.results.result import StaticsResult
 from rodbot.tasks.forward import ForwardSolver, SolverOptions
 from rodbot.tasks.optimise import Limits, Objective, OptimiserOptions, StaticsOptimiser
-from rodbot.tasks.sensitivity import state_derivative_at, tip_twist
+from rodbot.tasks.reduced_space import ReducedOutcome, ReducedSpaceIK
 from rodbot.tasks.targets import ActuationBounds, IKTarget
 
 LENGTH_SCALE = 1e-3  # m
@@ -69,8 +59,6 @@ TARGET_STEP = 0.2
 TARGET_STEPS = 4
 # default largest tendon tension of IK on a tension-controlled tendon robot [N] (an assumed actuator rating)
 DEFAULT_TENSION_LIMIT = 20.0
-# Levenberg-Marquardt damping of the scaled step: cold start, and the least it falls to
-SMALLEST_DAMPING = 1e-9
 
 
 class InverseSolver:
@@ -127,10 +115,19 @@ class InverseSolver:
         self.position_tolerance = position_tolerance
         self.orientation_tolerance = orientation_tolerance
         self.names = [rod.name for rod in self.forward.topology.rods if rod.kind == "actuation"]
-        self.forward.nlp.actuation_force_jacobians  # built now, not in the first solve
+        self._reduced: ReducedSpaceIK | None = None
+        if method == "reduced_space":
+            self.reduced
         if method == "nlp":
             self.optimiser
         self.build_time = time.perf_counter() - start
+
+    @property
+    def reduced(self) -> ReducedSpaceIK:
+        """The reduced-space SQP (built on first use: the material rows, if any rod has an allowable stress)."""
+        if self._reduced is None:
+            self._reduced = ReducedSpaceIK(self.forward)
+        return self._reduced
 
     @property
     def optimiser(self) -> StaticsOptimiser:
@@ -193,43 +190,11 @@ class InverseSolver:
             return self._result(problem, target, bounds, iterate.rod_lengths, iterate, False, 0, start,
                                 f"forward solve at the starting rod lengths failed: {iterate.message}")
         lengths, state = iterate
-        error = self._error(target, *self._tip_pose(state))
-        # Levenberg-Marquardt damping: a trajectory continues from the previous point's
-        damping = warm_start.damping if warm_start is not None else INITIAL_DAMPING
-        iteration, stalled, fresh_failures = 0, False, 0
-        for iteration in range(1, max_iterations + 1):
-            if self._reached(target, *self._tip_pose(state)):
-                break
-            # the stored LU of the last forward solve if it is close (exact again after a failed step)
-            reuse = self.reuse_within if fresh_failures == 0 else 0.0
-            jacobian, forces, force_jacobian = self._linearisation(problem, target, lengths, state, reuse)
-            step = self._step(error, jacobian, lengths, forces, force_jacobian, bounds, damping)
-            trial_lengths = np.clip(lengths + step, bounds.length_lower, bounds.length_upper)
-            # from the linearised state: chord Newton's first step is the IFT predictor
-            trial_state, converged = self.forward.converge(problem.with_rod_lengths(trial_lengths), state)
-            trial_error = self._error(target, *self._tip_pose(trial_state)) if converged else np.full_like(
-                error, np.inf)
-            if converged and np.linalg.norm(trial_error) < np.linalg.norm(error):
-                gain = float(np.linalg.norm(error)) - float(np.linalg.norm(trial_error))
-                lengths, state, error = trial_lengths, trial_state, trial_error
-                damping, fresh_failures = max(damping / 10.0, SMALLEST_DAMPING), 0
-                if gain <= 1e-12 * max(1.0, float(np.linalg.norm(error))) or np.abs(step).max() < 1e-12:
-                    stalled = True
-                    break
-            else:
-                # an approximate Jacobian may have caused it: the next one is exact, then damp
-                fresh_failures += 1
-                damping *= 10.0 if reuse == 0.0 else 1.0
-                if damping > 1e6:
-                    stalled = True
-                    break
-        # the one full result of this solve: the state is converged, so this only unpacks it
-        statics = self.forward.solve_from_state(problem.with_rod_lengths(lengths), state)
-        reached = statics.success and self._reached(target, statics.tip_position, statics.tip_rotation)
-        converged = reached or stalled
-        why = "target reached" if reached else ("closest pose found: no step within the bounds reduces the error"
-                                                if stalled else "iteration limit reached")
-        return self._result(problem, target, bounds, lengths, statics, converged, iteration, start, why, damping)
+        radius = min(warm_start.trust_radius, INITIAL_TRUST_RADIUS) if warm_start is not None else INITIAL_TRUST_RADIUS
+        outcome = self.reduced.solve(problem, target, bounds, lengths, state, self.position_tolerance,
+                                     self.orientation_tolerance, self.regularisation, max_iterations,
+                                     self.reuse_within, radius)
+        return self._reduced_result(problem, target, bounds, outcome, start)
 
     # ------------------------------------------------------------------ in the NLP
     def _solve_nlp(self, target: IKTarget, bounds: ActuationBounds, problem: Problem, warm_start: IKResult | None,
@@ -334,20 +299,6 @@ class InverseSolver:
             statics = self.forward.solve(clipped)
         return (lengths, statics.solution) if statics.success else statics
 
-    def _tip_pose(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Tip position (3,) [m] and rotation (3, 3) of a scaled NLP state."""
-        nlp = self.forward.nlp
-        p_slice, q_slice = nlp.disk_pose_slices(nlp.topology.disk_count - 1)
-        return state[p_slice] * nlp.x_scale[p_slice], rotations(state[q_slice] * nlp.x_scale[q_slice])[:, :, 0]
-
-    def _error(self, target: IKTarget, position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-        """Weighted tip error [m]: position, then orientation times its weight (rotation vector)."""
-        offset = target.position - position
-        if target.rotation is None:
-            return offset
-        turn = Rotation.from_matrix(target.rotation @ rotation.T).as_rotvec()
-        return np.concatenate([offset, target.orientation_weight * turn])
-
     def _reached(self, target: IKTarget, position: np.ndarray, rotation: np.ndarray) -> bool:
         distance, angle = self._errors(target, position, rotation)
         return distance <= self.position_tolerance and angle <= self.orientation_tolerance
@@ -358,81 +309,56 @@ class InverseSolver:
             return distance, 0.0
         return distance, float(np.linalg.norm(Rotation.from_matrix(target.rotation @ rotation.T).as_rotvec()))
 
-    def _linearisation(self, problem: Problem, target: IKTarget, lengths: np.ndarray, state: np.ndarray,
-                       reuse_within: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Weighted tip Jacobian (rows, rods), rod base forces (rods,) [N] and their Jacobian (rods, rods).
-
-        dg/dx comes from the forward solver's stored factorisation if that was
-        made within `reuse_within` (scaled max norm) of `state`, else it is
-        factorised at `state`.
-        """
-        nlp = self.forward.nlp
-        slices = nlp.parameter_slices()
-        columns = np.arange(slices["rod_lengths"].start, slices["rod_lengths"].stop)
-        params = self.forward.parameter_values(problem.with_rod_lengths(lengths))
-        dx = state_derivative_at(self.forward, state, params, columns, reuse_within)
-        twist = tip_twist(nlp, state, dx)
-        rows = 3 if target.rotation is None else 6
-        jacobian = twist[:rows].copy()
-        if rows == 6:
-            jacobian[3:] *= target.orientation_weight
-        forces, d_forces_dx, d_forces_dp = nlp.actuation_force_jacobians(state, params)
-        force_jacobian = np.asarray(d_forces_dx) @ dx + np.asarray(d_forces_dp)[:, columns]
-        return jacobian, np.asarray(forces).ravel(), force_jacobian
-
-    def _step(self, error: np.ndarray, jacobian: np.ndarray, lengths: np.ndarray, forces: np.ndarray,
-              force_jacobian: np.ndarray, bounds: ActuationBounds, damping: float) -> np.ndarray:
-        """Damped Gauss-Newton step in units of LENGTH_SCALE, within linearised limits."""
-        a = jacobian * LENGTH_SCALE
-        hessian = a.T @ a + damping * np.eye(a.shape[1])
-        gradient = -a.T @ error
-
-        def objective(y: np.ndarray) -> tuple[float, np.ndarray]:
-            return 0.5 * y @ hessian @ y + gradient @ y, hessian @ y + gradient
-
-        box = list(zip((bounds.length_lower - lengths) / LENGTH_SCALE, (bounds.length_upper - lengths) / LENGTH_SCALE))
-        constraints: list[dict[str, Any]] = []
-        scaled = force_jacobian * LENGTH_SCALE
-        if bounds.force_upper is not None:
-            constraints.append({"type": "ineq", "fun": lambda y: bounds.force_upper - forces - scaled @ y,
-                                "jac": lambda y: -scaled})
-        if bounds.force_lower is not None:
-            constraints.append({"type": "ineq", "fun": lambda y: forces + scaled @ y - bounds.force_lower,
-                                "jac": lambda y: scaled})
-        unconstrained = np.linalg.solve(hessian, -gradient)
-        feasible = all(lo - 1e-12 <= v <= hi + 1e-12 for v, (lo, hi) in zip(unconstrained, box)) and all(
-            np.all(c["fun"](unconstrained) >= -1e-9) for c in constraints)
-        if feasible:
-            return unconstrained * LENGTH_SCALE
-        solution = minimize(objective, np.zeros(a.shape[1]), jac=True, method="SLSQP", bounds=box,
-                            constraints=constraints, options={"ftol": 1e-14, "maxiter": 200})
-        return solution.x * LENGTH_SCALE
-
-    def _active(self, lengths: np.ndarray, statics: StaticsResult, bounds: ActuationBounds) -> tuple[str, ...]:
-        forces = np.array([rod.base_axial_force for rod in statics.actuation_rods])
-        active = []
-        for j, name in enumerate(self.names):
-            if lengths[j] <= bounds.length_lower[j] + 1e-9:
-                active.append(f"{name}.length.lower")
-            if lengths[j] >= bounds.length_upper[j] - 1e-9:
-                active.append(f"{name}.length.upper")
-            if bounds.force_lower is not None and forces[j] <= bounds.force_lower[j] + 1e-6:
-                active.append(f"{name}.force.lower")
-            if bounds.force_upper is not None and forces[j] >= bounds.force_upper[j] - 1e-6:
-                active.append(f"{name}.force.upper")
-        return tuple(active)
-
     def _result(self, problem: Problem, target: IKTarget, bounds: ActuationBounds, lengths: np.ndarray,
-                statics: StaticsResult, converged: bool, iterations: int, start: float, why: str,
-                damping: float = INITIAL_DAMPING) -> IKResult:
+                statics: StaticsResult, converged: bool, iterations: int, start: float, why: str) -> IKResult:
+        """The result of a reduced-space solve that could not start (a failed forward solve)."""
         position, rotation = (self._errors(target, statics.tip_position, statics.tip_rotation) if statics.success
                               else (float("nan"), float("nan")))
         reached = bool(statics.success and self._reached(target, statics.tip_position, statics.tip_rotation))
         message = f"{why}; tip {1e3 * position:.4g} mm and {rotation:.3g} rad from the target"
         return IKResult(reached, bool(converged and statics.success), message, position, rotation, lengths.copy(),
-                        self._active(lengths, statics, bounds) if statics.success else (), statics, iterations,
-                        time.perf_counter() - start, self.forward.parameter_values(problem.with_rod_lengths(lengths)),
-                        min(damping, INITIAL_DAMPING))
+                        (), statics, iterations, time.perf_counter() - start,
+                        self.forward.parameter_values(problem.with_rod_lengths(lengths)))
+
+    def _reduced_result(self, problem: Problem, target: IKTarget, bounds: ActuationBounds, outcome: ReducedOutcome,
+                        start: float) -> IKResult:
+        """The result of a reduced-space search: its equilibrium unpacked once, its active limits named."""
+        solved = problem.with_rod_lengths(outcome.lengths)
+        statics = self.forward.solve_from_state(solved, outcome.state)
+        distance, angle = self._errors(target, statics.tip_position, statics.tip_rotation)
+        reached = bool(statics.success and outcome.converged
+                       and self._reached(target, statics.tip_position, statics.tip_rotation))
+        if not (outcome.converged and statics.success):
+            why = f"NOT converged: {outcome.message}"
+        elif reached:
+            why = "target reached"
+        else:
+            why = f"target not reachable within the limits: {outcome.message}"
+        message = f"{why}; tip {1e3 * distance:.4g} mm and {angle:.3g} rad from the target"
+        rods = self.forward.topology.rods
+        force_scale = self.forward.nlp.scales.force
+        limits: list[ActiveLimit] = []
+        names: list[str] = []
+        arcs = (np.asarray(self.reduced.material.arcs(outcome.state, self.forward.parameter_values(solved))).ravel()
+                if self.reduced.material is not None and outcome.active else np.zeros(0))
+        material = self.reduced.material
+        for kind, index, side, value, bound in outcome.active:
+            if kind == "stress":  # index: the material row; at the limit (within 1e-6 of the allowable)
+                assert material is not None
+                rod = rods[int(material.rods[index])]
+                allowable = float(rod.section.material.allowable_normal_stress or float("nan"))
+                limits.append(ActiveLimit("stress", rod.name, "upper", allowable, allowable, float(arcs[index]),
+                                          float("nan"), float("nan")))
+            else:
+                scale = 1.0 if kind == "stroke" else force_scale
+                limits.append(ActiveLimit(kind, self.names[index], side, value * scale,  # type: ignore[arg-type]
+                                          bound * scale, float("nan"), float("nan"), float("nan")))
+            names.append(f"{limits[-1].rod}.{'length' if kind == 'stroke' else kind}.{side}")
+        return IKResult(reached, bool(outcome.converged and statics.success), message, distance, angle,
+                        outcome.lengths.copy(), tuple(dict.fromkeys(names)), statics, outcome.iterations,
+                        time.perf_counter() - start, self.forward.parameter_values(solved),
+                        outcome.radius, method="reduced_space", limits=tuple(limits),
+                        limit_violation=outcome.violation)
 
 
 def _clipped(problem: Problem, bounds: ActuationBounds) -> Problem:

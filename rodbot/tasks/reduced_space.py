@@ -1,0 +1,428 @@
+"""Inverse kinematics in the reduced space: SQP on the rod lengths over forward solves, limits exact.
+
+The unknowns are the rod lengths L alone; every iterate is a solved forward
+equilibrium x(L). The objective is the in-NLP IK's (:mod:`rodbot.tasks.inverse`):
+
+    phi(L) = (|e(L) / 1 mm|^2 + mu |(L - L_0) / 1 mm|^2) / (2 phi_s)
+
+with e the weighted tip error (position, and orientation times its weight),
+``mu`` the regulariser, L_0 the starting rod lengths and ``phi_s`` the pose
+term at the start (when above 1). The limits are rows r(L) within bounds:
+the strokes (bounds on L), each actuation rod's base force (in units of the
+NLP's force scale, as the in-NLP IK measures them) and the material rows of
+every node of every rod with an allowable stress (the in-NLP IK's own rows,
+:func:`rodbot.formulation.optimisation.material_rows`).
+
+Each iteration linearises the tip and every row by the implicit function
+theorem at the current equilibrium (one factorisation of dg/dx, shared with
+the next forward solve; :mod:`rodbot.tasks.sensitivity`) and solves a small
+QP for the step y = dL / 1 mm (Gauss-Newton model of phi, the linearised
+rows as constraints, an L1 slack on them so that it is always feasible,
+a box trust region):
+
+    min (|E - A y|^2 + mu |l + y|^2) / (2 phi_s) + rho t
+    s.t. lower - t <= r + G y <= upper, t >= 0,
+         max(L_lower - L, -Delta) <= y <= min(L_upper - L, Delta).
+
+The trial point is solved by chord Newton alone (a failure shrinks the trust
+region instead of waiting for Ipopt). It is accepted if it lowers the exact
+penalty merit ``phi + rho v`` (v the largest limit violation, relative to the
+rows' scales) by a fraction of what the QP predicts; a rejected step is tried
+once more with a second-order correction of the rows (their values at the
+trial point, so that the curvature of the limits along the step does not
+block the last steps). So the linearised limits are iterated until the true
+ones hold: the search ends only with v below ``FEASIBLE`` (1e-7), and a
+violation at the end is reported as a failure, never as an answer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.linalg import cho_factor, cho_solve, solve_triangular
+from scipy.optimize import linprog, nnls
+from scipy.spatial.transform import Rotation
+
+from rodbot.description.problem import Problem
+from rodbot.formulation.optimisation import material_rows
+from rodbot.results.inverse import INITIAL_TRUST_RADIUS
+from rodbot.model.quaternion import rotations
+from rodbot.tasks.forward import ForwardSolver
+from rodbot.tasks.sensitivity import state_derivative_at, tip_twist
+from rodbot.tasks.targets import ActuationBounds, IKTarget
+
+LENGTH_SCALE = 1e-3  # m: unit of the step and of the tip error in the objective
+FEASIBLE = 1e-7  # largest violation (of the rows' scales) an accepted step may keep or create
+PENALTY = 1e4  # of the QP's slack, per unit of scaled violation (phi is of order one)
+LARGEST_RADIUS = 5e-2  # m
+SMALLEST_RADIUS = 1e-10  # m: below it the search has stalled
+STATIONARY_STEP = 1e-9  # m: a QP step shorter than this, inside the trust region, is a stationary point
+
+
+@dataclass(frozen=True)
+class _Rows:
+    """Limit rows at an equilibrium: values, bounds and what they are, in their scaled units.
+
+    ``values`` (m,), ``lower``/``upper`` (m,), ``scale`` (m,) physical value of one unit,
+    ``kind`` and ``rod`` per row, ``partial_x`` (blocks of (m_k, n_x), dense or sparse) and
+    ``partial_lengths`` (blocks of (m_k, rods)) [1/m] of the scaled values.
+    """
+
+    values: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    scale: np.ndarray
+    kind: list[str]
+    rod: list[int]
+    partial_x: list
+    partial_lengths: list
+
+    def violation(self) -> float:
+        return float(max(np.max(self.lower - self.values, initial=0.0), np.max(self.values - self.upper, initial=0.0)))
+
+
+@dataclass(frozen=True)
+class ReducedOutcome:
+    """End of a reduced-space search.
+
+    Attributes
+    ----------
+    lengths : numpy.ndarray
+        Rod lengths [m], shape (rod_count,).
+    state : numpy.ndarray
+        Solved scaled NLP state at `lengths`.
+    converged : bool
+        The search ended at the target or at a stationary point (closest pose), with every limit holding.
+    iterations : int
+    violation : float
+        Largest limit violation at the end, relative to the rows' scales (strokes hold exactly).
+    message : str
+        Why it stopped.
+    active : tuple of (str, int, str, float, float)
+        Active rows: kind ("stroke", "force", "stress"), index (the actuation index for strokes
+        and forces, the row of :class:`MaterialRows` for stresses), side, value and bound (m for
+        strokes, scaled units for the rows).
+    radius : float
+        Trust region at the end [m] (a warm start continues from it).
+    """
+
+    lengths: np.ndarray
+    state: np.ndarray
+    converged: bool
+    iterations: int
+    violation: float
+    message: str
+    active: tuple[tuple[str, int, str, float, float], ...]
+    radius: float
+
+
+class ReducedSpaceIK:
+    """SQP in the space of rod lengths over the forward statics of one robot (see the module docstring).
+
+    Parameters
+    ----------
+    forward : ForwardSolver
+        The forward solver whose NLP and factorisations are used.
+    material : bool
+        Impose the materials' allowable stresses (builds the material rows once, if any rod has one).
+    """
+
+    def __init__(self, forward: ForwardSolver, material: bool = True) -> None:
+        self.forward = forward
+        nlp = forward.nlp
+        nlp.actuation_force_jacobians  # built now, not in the first solve
+        self.material = material_rows(nlp) if material else None
+        slices = nlp.parameter_slices()
+        self.columns = np.arange(slices["rod_lengths"].start, slices["rod_lengths"].stop)
+
+    # ------------------------------------------------------------------ tip
+    def tip_pose(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Tip position (3,) [m] and rotation (3, 3) of a scaled NLP state."""
+        nlp = self.forward.nlp
+        p_slice, q_slice = nlp.disk_pose_slices(nlp.topology.disk_count - 1)
+        return state[p_slice] * nlp.x_scale[p_slice], rotations(state[q_slice] * nlp.x_scale[q_slice])[:, :, 0]
+
+    def error(self, target: IKTarget, state: np.ndarray) -> np.ndarray:
+        """Weighted tip error [m] of a scaled state: position, then orientation times its weight (rotation vector)."""
+        position, rotation = self.tip_pose(state)
+        offset = target.position - position
+        if target.rotation is None:
+            return offset
+        turn = Rotation.from_matrix(target.rotation @ rotation.T).as_rotvec()
+        return np.concatenate([offset, target.orientation_weight * turn])
+
+    # ------------------------------------------------------------------ rows
+    def rows(self, state: np.ndarray, params: np.ndarray, bounds: ActuationBounds) -> _Rows:
+        """Force and material rows at a solved state, with their partial derivatives."""
+        nlp = self.forward.nlp
+        force_scale = nlp.scales.force
+        count = self.columns.size
+        forces, d_forces_dx, d_forces_dp = nlp.actuation_force_jacobians(state, params)
+        values = [np.asarray(forces).ravel() / force_scale]
+        lower = [np.full(count, -np.inf) if bounds.force_lower is None else bounds.force_lower / force_scale]
+        upper = [np.full(count, np.inf) if bounds.force_upper is None else bounds.force_upper / force_scale]
+        scale = [np.full(count, force_scale)]
+        partial_x = [np.asarray(ca_dense(d_forces_dx)) / force_scale]
+        partial_lengths = [np.asarray(ca_dense(d_forces_dp))[:, self.columns] / force_scale]
+        kind, rod = ["force"] * count, list(range(count))
+        if self.material is not None:
+            rows, d_dx, d_dl = self.material.function(state, params)
+            m = self.material.count
+            values.append(np.asarray(rows).ravel())
+            lower.append(np.full(m, -np.inf))
+            upper.append(np.zeros(m))
+            scale.append(np.ones(m))
+            partial_x.append(d_dx.sparse())
+            partial_lengths.append(np.asarray(ca_dense(d_dl)))
+            kind += ["stress"] * m
+            rod += list(map(int, self.material.rods))
+        return _Rows(np.concatenate(values), np.concatenate(lower), np.concatenate(upper), np.concatenate(scale),
+                     kind, rod, partial_x, partial_lengths)
+
+    # ------------------------------------------------------------------ search
+    def solve(self, problem: Problem, target: IKTarget, bounds: ActuationBounds, lengths: np.ndarray,
+              state: np.ndarray, position_tolerance: float, orientation_tolerance: float,
+              regularisation: float = 1e-8, max_iterations: int = 50, reuse_within: float = 1.0,
+              radius: float = INITIAL_TRUST_RADIUS) -> ReducedOutcome:
+        """Rod lengths minimising the tip error within every limit, from a solved `state` at `lengths`.
+
+        Parameters
+        ----------
+        problem : Problem
+            Loads and gravity (its rod lengths are replaced).
+        target : IKTarget
+        bounds : ActuationBounds
+        lengths : numpy.ndarray
+            Starting rod lengths [m], within the strokes; also L_0 of the regulariser.
+        state : numpy.ndarray
+            Solved scaled state at `lengths`.
+        position_tolerance, orientation_tolerance : float
+            The target counts as reached within these [m], [rad].
+        regularisation : float
+            ``mu``.
+        max_iterations : int
+        reuse_within : float
+            Linearise with the stored factorisation when it was made within this distance (max
+            norm, scaled state) of the current one (the next linearisation is exact after a
+            rejected step).
+        radius : float
+            Initial trust region [m].
+        """
+        reference = np.array(lengths, dtype=float)
+        lengths = reference.copy()
+        scale = max(1.0, 0.5 * float(np.sum((self.error(target, state) / LENGTH_SCALE) ** 2)))
+        params = self.forward.parameter_values(problem.with_rod_lengths(lengths))
+        rows = self.rows(state, params, bounds)
+        phi = self._objective(target, state, lengths, reference, regularisation, scale)
+        linear: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        exact_next, iteration, why, converged = False, 0, "iteration limit reached", False
+        for iteration in range(1, max_iterations + 1):
+            violation = rows.violation()
+            if violation <= FEASIBLE and self._reached(target, state, position_tolerance, orientation_tolerance):
+                why, converged = "target reached", True
+                break
+            if linear is None:
+                reuse = 0.0 if exact_next else reuse_within
+                linear = self._linearise(state, params, rows, reuse, target)
+            error, jacobian, row_jacobian = linear
+            step, inside, linear_violation = self._step(error, jacobian, rows, row_jacobian, lengths, reference,
+                                                        bounds, regularisation, scale, radius)
+            size = float(np.abs(step).max(initial=0.0))
+            merit = phi + PENALTY * violation
+            predicted = (self._predicted(error, jacobian, lengths, reference, step, regularisation, scale)
+                         + PENALTY * (violation - linear_violation))
+            if violation <= FEASIBLE and ((inside and size < STATIONARY_STEP) or predicted <= 1e-15 * merit):
+                why, converged = "closest pose found: no step within the limits reduces the error", True
+                break
+            trial = self._trial(problem, target, bounds, lengths, state, step, reference, regularisation, scale)
+            if trial is not None and trial[4] + PENALTY * trial[3].violation() > merit - 1e-4 * predicted:
+                # rejected: a second-order correction of the rows (their curvature along the step) first
+                shifted = replace(rows, values=trial[3].values - row_jacobian @ step)
+                corrected, _, _ = self._step(error, jacobian, shifted, row_jacobian, lengths, reference, bounds,
+                                             regularisation, scale, radius)
+                second = self._trial(problem, target, bounds, lengths, state, corrected, reference, regularisation,
+                                     scale)
+                accepted = second is not None and second[4] + PENALTY * second[3].violation() <= (
+                    merit - 1e-4 * predicted)
+                trial = second if accepted else None
+            if trial is not None:
+                trial_lengths, trial_state, trial_params, trial_rows, trial_phi = trial
+                trial_merit = trial_phi + PENALTY * trial_rows.violation()
+                ratio = (merit - trial_merit) / predicted if predicted > 0 else 1.0
+                lengths, state, params, rows, phi = trial_lengths, trial_state, trial_params, trial_rows, trial_phi
+                linear, exact_next = None, False
+                if ratio > 0.75 and size >= 0.9 * radius:
+                    radius = min(2.0 * radius, LARGEST_RADIUS)
+                elif ratio < 0.25:
+                    radius = max(0.5 * size, SMALLEST_RADIUS)
+                if merit - trial_merit <= 1e-14 * merit and rows.violation() <= FEASIBLE:
+                    why, converged = "closest pose found: the error no longer decreases", True
+                    break
+            else:
+                radius = 0.25 * size
+                if exact_next is False and reuse_within > 0:  # an approximate linearisation may be to blame
+                    linear, exact_next = None, True
+                if radius < SMALLEST_RADIUS:
+                    why = "stalled: the trust region collapsed"
+                    break
+        violation = rows.violation()
+        if converged and violation > FEASIBLE:
+            converged, why = False, f"a limit is violated by {violation:.3g} of its scale"
+        return ReducedOutcome(lengths, state, converged, iteration, violation, why,
+                              self._active(lengths, rows, bounds), radius)
+
+    # ------------------------------------------------------------------ pieces
+    def _trial(self, problem: Problem, target: IKTarget, bounds: ActuationBounds, lengths: np.ndarray,
+               state: np.ndarray, step: np.ndarray, reference: np.ndarray, regularisation: float,
+               scale: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, _Rows, float] | None:
+        """Rod lengths, state, parameters, rows and phi after `step` [m] (None if chord Newton fails)."""
+        lengths = np.clip(lengths + step, bounds.length_lower, bounds.length_upper)
+        trial = problem.with_rod_lengths(lengths)
+        # from the linearised state: chord Newton's first step is the IFT predictor
+        solved_state, solved = self.forward.converge(trial, state, newton_only=True)
+        if not solved:
+            return None
+        params = self.forward.parameter_values(trial)
+        return (lengths, solved_state, params, self.rows(solved_state, params, bounds),
+                self._objective(target, solved_state, lengths, reference, regularisation, scale))
+
+    def _reached(self, target: IKTarget, state: np.ndarray, position_tolerance: float,
+                 orientation_tolerance: float) -> bool:
+        position, rotation = self.tip_pose(state)
+        if np.linalg.norm(target.position - position) > position_tolerance:
+            return False
+        if target.rotation is None:
+            return True
+        return float(np.linalg.norm(Rotation.from_matrix(target.rotation @ rotation.T).as_rotvec())
+                     ) <= orientation_tolerance
+
+    def _objective(self, target: IKTarget, state: np.ndarray, lengths: np.ndarray, reference: np.ndarray,
+                   regularisation: float, scale: float) -> float:
+        error = self.error(target, state) / LENGTH_SCALE
+        moved = (lengths - reference) / LENGTH_SCALE
+        return 0.5 * (float(error @ error) + regularisation * float(moved @ moved)) / scale
+
+    def _predicted(self, error: np.ndarray, jacobian: np.ndarray, lengths: np.ndarray, reference: np.ndarray,
+                   step: np.ndarray, regularisation: float, scale: float) -> float:
+        """Decrease of phi that the Gauss-Newton model predicts for `step` [m]."""
+        e, y, moved = error / LENGTH_SCALE, step / LENGTH_SCALE, (lengths - reference) / LENGTH_SCALE
+        after = e - jacobian @ y
+        return 0.5 * (float(e @ e) - float(after @ after) + regularisation * (float(moved @ moved)
+                                                                             - float((moved + y) @ (moved + y)))) / scale
+
+    def _linearise(self, state: np.ndarray, params: np.ndarray, rows: _Rows, reuse_within: float,
+                   target: IKTarget) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Weighted tip error [m], its Jacobian by the rod lengths [m/m] and the rows' Jacobian [1/m]."""
+        nlp = self.forward.nlp
+        dx = state_derivative_at(self.forward, state, params, self.columns, reuse_within)
+        twist = tip_twist(nlp, state, dx)
+        count = 3 if target.rotation is None else 6
+        jacobian = twist[:count].copy()
+        if count == 6:
+            jacobian[3:] *= target.orientation_weight
+        row_jacobian = np.vstack([np.asarray(px @ dx) + pl for px, pl in zip(rows.partial_x, rows.partial_lengths)])
+        return self.error(target, state), jacobian, row_jacobian
+
+    def _step(self, error: np.ndarray, jacobian: np.ndarray, rows: _Rows, row_jacobian: np.ndarray,
+              lengths: np.ndarray, reference: np.ndarray, bounds: ActuationBounds, regularisation: float,
+              scale: float, radius: float) -> tuple[np.ndarray, bool, float]:
+        """The QP step [m], whether it lies strictly inside the trust region, and the rows' linearised violation."""
+        count = lengths.size
+        a = jacobian  # (mm of error) per (mm of rod length)
+        e = error / LENGTH_SCALE
+        moved = (lengths - reference) / LENGTH_SCALE
+        hessian = (a.T @ a + regularisation * np.eye(count)) / scale
+        gradient = (-a.T @ e + regularisation * moved) / scale
+        low = np.maximum(bounds.length_lower - lengths, -radius) / LENGTH_SCALE
+        high = np.minimum(bounds.length_upper - lengths, radius) / LENGTH_SCALE
+        slope = row_jacobian * LENGTH_SCALE  # per mm
+        # the rows that the trust region lets reach a bound (and those already beyond one)
+        reach = np.abs(slope) @ np.maximum(np.abs(low), np.abs(high))
+        near = (rows.values + reach >= rows.upper) | (rows.values - reach <= rows.lower)
+        values, lower, upper, slope = rows.values[near], rows.lower[near], rows.upper[near], slope[near]
+        full = row_jacobian * LENGTH_SCALE
+
+        def out(y: np.ndarray) -> tuple[np.ndarray, bool, float]:
+            linear = rows.values + full @ y
+            violation = float(max(np.max(rows.lower - linear, initial=0.0), np.max(linear - rows.upper, initial=0.0)))
+            # a step onto a bound lands there up to rounding, which the merit must not count
+            violation = violation if violation > 1e-2 * FEASIBLE else 0.0
+            return y * LENGTH_SCALE, bool(np.all(np.abs(y) < 0.99 * radius / LENGTH_SCALE)), violation
+
+        unconstrained = np.linalg.solve(hessian, -gradient)
+        if (np.all(unconstrained >= low) and np.all(unconstrained <= high)
+                and np.all(values + slope @ unconstrained <= upper) and np.all(values + slope @ unconstrained >= lower)):
+            return out(unconstrained)
+        has_upper, has_lower = np.isfinite(upper), np.isfinite(lower)
+        # C y <= d: the rows' upper and lower bounds, then the box
+        matrix = np.vstack([slope[has_upper], -slope[has_lower], np.eye(count), -np.eye(count)])
+        bound = np.concatenate([upper[has_upper] - values[has_upper], values[has_lower] - lower[has_lower], high, -low])
+        rows_count = int(has_upper.sum() + has_lower.sum())
+        # the QP's Hessian gets a floor of 1e-6 of its mean eigenvalue: the regulariser alone leaves
+        # the redundant directions (a module's common pretension) with a condition number of 1e10
+        floor = 1e-6 * max(float(np.trace(hessian)) / count, 1e-12)
+        convex = hessian + floor * np.eye(count)
+        y = convex_qp(convex, gradient, matrix, bound)
+        if y is None or np.any(matrix @ y > bound + 1e-9 * (1 + np.abs(bound))):
+            # the linearised rows cannot all hold within the box: the least violation first
+            relax = least_violation(matrix, bound, rows_count)
+            bound[:rows_count] += relax * (1 + 1e-9) + 1e-12
+            y = convex_qp(convex, gradient, matrix, bound)
+        if y is None:
+            return out(np.zeros(count))
+        return out(np.clip(y, low, high))
+
+    def _active(self, lengths: np.ndarray, rows: _Rows, bounds: ActuationBounds
+                ) -> tuple[tuple[str, int, str, float, float], ...]:
+        out: list[tuple[str, int, str, float, float]] = []
+        for j in range(lengths.size):
+            if lengths[j] <= bounds.length_lower[j] + 1e-12:
+                out.append(("stroke", j, "lower", float(lengths[j]), float(bounds.length_lower[j])))
+            if lengths[j] >= bounds.length_upper[j] - 1e-12:
+                out.append(("stroke", j, "upper", float(lengths[j]), float(bounds.length_upper[j])))
+        count = lengths.size
+        for i, value in enumerate(rows.values):
+            for side, bound in (("lower", rows.lower[i]), ("upper", rows.upper[i])):
+                if np.isfinite(bound) and abs(value - bound) <= 1e-6:
+                    # forces by actuation index; material rows by their row in MaterialRows
+                    index = rows.rod[i] if rows.kind[i] == "force" else i - count
+                    out.append((rows.kind[i], index, side, float(value), float(bound)))
+        return tuple(out)
+
+
+def ca_dense(matrix: object) -> np.ndarray:
+    """A CasADi DM as a dense numpy array."""
+    return np.asarray(matrix.full() if hasattr(matrix, "full") else matrix)
+
+
+def convex_qp(hessian: np.ndarray, gradient: np.ndarray, matrix: np.ndarray, bound: np.ndarray) -> np.ndarray | None:
+    """min y^T H y / 2 + g^T y subject to C y <= d, for a positive definite H (None if infeasible).
+
+    As a least-distance problem solved by non-negative least squares (Lawson and Hanson,
+    "Solving least squares problems", ch. 23): with H = R^T R and z = R y + R^-T g, minimise |z|
+    subject to -C R^-1 z >= -(d + C H^-1 g). Exact up to rounding for the few unknowns here.
+    """
+    factor = np.linalg.cholesky(hessian).T  # upper: H = R^T R
+    shift = solve_triangular(factor, gradient, trans="T")  # R^-T g
+    g_matrix = -solve_triangular(factor, matrix.T, trans="T").T  # -C R^-1
+    h = -(bound + matrix @ cho_solve(cho_factor(hessian), gradient))
+    n = gradient.size
+    e = np.vstack([g_matrix.T, h[None, :]])
+    f = np.zeros(n + 1)
+    f[n] = 1.0
+    u, _ = nnls(e, f, maxiter=50 * max(1, e.shape[1]))
+    r = e @ u - f
+    if abs(r[n]) < 1e-14:
+        return None
+    z = -r[:n] / r[n]
+    return np.asarray(solve_triangular(factor, z - shift))
+
+
+def least_violation(matrix: np.ndarray, bound: np.ndarray, rows: int) -> float:
+    """Least t >= 0 such that C y <= d + t on the first `rows` rows (the rest, the box, held): an LP."""
+    n = matrix.shape[1]
+    relax = np.concatenate([np.ones(rows), np.zeros(matrix.shape[0] - rows)])
+    solution = linprog(np.append(np.zeros(n), 1.0), A_ub=np.column_stack([matrix, -relax]), b_ub=bound,
+                       bounds=[(None, None)] * n + [(0.0, None)], method="highs")
+    return float(solution.x[n]) if solution.success else 0.0
