@@ -458,12 +458,13 @@ class MaterialRows:
 
     The same rows as :class:`OptimisationNLP`'s ``stress`` rows, for the rods whose material has an
     allowable stress, with the allowable values as constants: ``function(x, p)`` gives the rows
-    (m, 1) (each <= 0 when the limit holds, scaled by the material's allowable), their Jacobian by
-    the scaled state x (m, n_x) and by the rod lengths (m, rod_count) [1/m].
+    (m, 1) (each <= 0 when the limit holds, scaled by the material's allowable), ``jacobian(x, p)``
+    their Jacobian by the scaled state x (m, n_x) and by the rod lengths (m, rod_count) [1/m].
 
     Attributes
     ----------
     function : casadi.Function
+    jacobian : casadi.Function
     rods : numpy.ndarray
         Index in ``nlp.topology.rods`` of each row's rod, shape (m,).
     arcs : casadi.Function
@@ -471,6 +472,7 @@ class MaterialRows:
     """
 
     function: ca.Function
+    jacobian: ca.Function
     rods: np.ndarray
     arcs: ca.Function
 
@@ -495,9 +497,10 @@ def material_rows(nlp: StaticsNLP) -> MaterialRows | None:
         return None
     values = ca.vertcat(*rows)
     lengths = nlp.parameters.symbols["rod_lengths"]
-    function = ca.Function("material_rows", [nlp.x, nlp.p],
-                           [values, ca.jacobian(values, nlp.x), ca.jacobian(values, lengths)])
-    return MaterialRows(function, np.array(rods), ca.Function("material_arcs", [nlp.x, nlp.p], [ca.vertcat(*arcs)]))
+    return MaterialRows(ca.Function("material_rows", [nlp.x, nlp.p], [values]),
+                        ca.Function("material_rows_jacobian", [nlp.x, nlp.p],
+                                    [ca.jacobian(values, nlp.x), ca.jacobian(values, lengths)]),
+                        np.array(rods), ca.Function("material_arcs", [nlp.x, nlp.p], [ca.vertcat(*arcs)]))
 
 
 def elastic_energy(nlp: StaticsNLP) -> ca.SX:

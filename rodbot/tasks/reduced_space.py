@@ -40,6 +40,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.linalg import cho_factor, cho_solve, solve_triangular
 from scipy.optimize import linprog, nnls
 from scipy.spatial.transform import Rotation
@@ -57,6 +58,9 @@ FEASIBLE = 1e-7  # largest violation (of the rows' scales) an accepted step may 
 PENALTY = 1e4  # of the QP's slack, per unit of scaled violation (phi is of order one)
 LARGEST_RADIUS = 5e-2  # m
 SMALLEST_RADIUS = 1e-10  # m: below it the search has stalled
+# material rows are linearised only when one of them is above this (a row is about
+# (stress^2 - allowable^2) / allowable^2: -0.3 is a stress above 84 % of the allowable)
+NEAR_MATERIAL = -0.3
 STATIONARY_STEP = 1e-9  # m: a QP step shorter than this, inside the trust region, is a stationary point
 
 
@@ -163,18 +167,23 @@ class ReducedSpaceIK:
         lower = [np.full(count, -np.inf) if bounds.force_lower is None else bounds.force_lower / force_scale]
         upper = [np.full(count, np.inf) if bounds.force_upper is None else bounds.force_upper / force_scale]
         scale = [np.full(count, force_scale)]
-        partial_x = [np.asarray(ca_dense(d_forces_dx)) / force_scale]
+        partial_x = [d_forces_dx.sparse() / force_scale]
         partial_lengths = [np.asarray(ca_dense(d_forces_dp))[:, self.columns] / force_scale]
         kind, rod = ["force"] * count, list(range(count))
         if self.material is not None:
-            rows, d_dx, d_dl = self.material.function(state, params)
             m = self.material.count
-            values.append(np.asarray(rows).ravel())
+            material = np.asarray(self.material.function(state, params)).ravel()
+            values.append(material)
             lower.append(np.full(m, -np.inf))
             upper.append(np.zeros(m))
             scale.append(np.ones(m))
-            partial_x.append(d_dx.sparse())
-            partial_lengths.append(np.asarray(ca_dense(d_dl)))
+            if material.max() > NEAR_MATERIAL:
+                d_dx, d_dl = self.material.jacobian(state, params)
+                partial_x.append(d_dx.sparse())
+                partial_lengths.append(np.asarray(ca_dense(d_dl)))
+            else:  # every node far below its allowable: left out of the step (the merit still sees them)
+                partial_x.append(sp.csr_matrix((m, nlp.variable_count)))
+                partial_lengths.append(np.zeros((m, count)))
             kind += ["stress"] * m
             rod += list(map(int, self.material.rods))
         return _Rows(np.concatenate(values), np.concatenate(lower), np.concatenate(upper), np.concatenate(scale),
@@ -382,12 +391,12 @@ class ReducedSpaceIK:
             if lengths[j] >= bounds.length_upper[j] - 1e-12:
                 out.append(("stroke", j, "upper", float(lengths[j]), float(bounds.length_upper[j])))
         count = lengths.size
-        for i, value in enumerate(rows.values):
-            for side, bound in (("lower", rows.lower[i]), ("upper", rows.upper[i])):
-                if np.isfinite(bound) and abs(value - bound) <= 1e-6:
-                    # forces by actuation index; material rows by their row in MaterialRows
-                    index = rows.rod[i] if rows.kind[i] == "force" else i - count
-                    out.append((rows.kind[i], index, side, float(value), float(bound)))
+        for side, bound in (("lower", rows.lower), ("upper", rows.upper)):
+            finite = np.isfinite(bound)
+            for i in np.flatnonzero(finite & (np.abs(np.where(finite, rows.values - bound, np.inf)) <= 1e-6)):
+                # forces by actuation index; material rows by their row in MaterialRows
+                index = rows.rod[i] if rows.kind[i] == "force" else int(i) - count
+                out.append((rows.kind[i], index, side, float(rows.values[i]), float(bound[i])))
         return tuple(out)
 
 
