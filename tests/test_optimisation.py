@@ -122,6 +122,39 @@ def test_in_nlp_and_reduced_space_ik_agree_on_a_reachable_target(module_ik: Inve
     assert not nlp.limits
 
 
+# the reduced space's limits are exact too: a start beyond the force limits (the file's actuation at
+# half the unlimited peak), a far target with its strokes and 5 N, and the material limit's target
+@pytest.mark.parametrize("case", ["force", pytest.param("far", marks=pytest.mark.slow), "material"])
+def test_reduced_space_limits_hold_exactly_and_agree_with_the_nlp(module_ik: InverseSolver, case: str) -> None:
+    if case == "force":
+        pose = _pose_at(module_ik, [4.0, -3.0, -1.0])
+        target = pose.tip_position
+        limit = 0.5 * float(np.abs([rod.base_axial_force for rod in pose.actuation_rods]).max())
+        bounds = ActuationBounds.stroke(module_ik.problem, 0.01, force_limit=limit)
+    elif case == "far":
+        target, limit = np.array([0.3, 0.0, 0.05]), 5.0
+        bounds = ActuationBounds.stroke(module_ik.problem, 0.005, force_limit=limit)
+    else:
+        target, limit = _pose_at(module_ik, [-6.0, 3.0, 3.0]).tip_position, None
+        bounds = module_ik.default_bounds()
+    reduced = module_ik.solve(IKTarget(target), bounds=bounds, method="reduced_space")
+    assert reduced.success and not reduced.reached, reduced.message
+    assert np.all(reduced.rod_lengths >= bounds.length_lower) and np.all(reduced.rod_lengths <= bounds.length_upper)
+    if limit is not None:
+        assert np.all(np.abs(_forces(reduced)) <= limit * (1 + LIMIT_TOLERANCE))
+        assert any(active.kind == "force" for active in reduced.limits)
+        residual, _ = _reduced_kkt_residual(module_ik, reduced, target, bounds)
+        assert residual < 1e-4
+    else:
+        assert any(active.kind == "stress" for active in reduced.limits)
+        assert _largest_stress(reduced.statics) <= ALLOWABLE * (1 + 1e-3)
+    # three rods, three coordinates: one closest pose, which the NLP finds too
+    nlp = module_ik.solve(IKTarget(target), bounds=bounds)
+    assert nlp.success, nlp.message
+    np.testing.assert_allclose(reduced.rod_lengths, nlp.rod_lengths, atol=1e-6)
+    assert abs(reduced.position_error - nlp.position_error) < 1e-6
+
+
 def test_force_limits_hold_and_the_solution_is_first_order_optimal(module_ik: InverseSolver) -> None:
     pose = _pose_at(module_ik, [4.0, -3.0, -1.0])
     peak = float(np.abs([rod.base_axial_force for rod in pose.actuation_rods]).max())
@@ -222,7 +255,8 @@ def test_capacity_command_writes_the_capacity_and_its_criterion(tmp_path) -> Non
 
 
 @pytest.mark.slow  # the paper's robot with friction: builds the optimisation NLP, then several solves
-@pytest.mark.parametrize("options", [["--stroke", "0.005", "--force-limit", "30"], ["--force-limit", "0"]])
+@pytest.mark.parametrize("options", [["--stroke", "0.005", "--force-limit", "30"], ["--force-limit", "0"],
+                                     ["--stroke", "0.005", "--force-limit", "30", "--method", "reduced_space"]])
 def test_quoted_ik_cases_end_unreached_with_every_limit_holding(tmp_path, options) -> None:
     out = tmp_path / "ik.json"
     code = main(["ik", str(PROBLEMS / "paper_robot.toml"), "--target=0.5,0,0.1", *options, "--no-stability",

@@ -395,19 +395,20 @@ class ForwardSolver:
         """
         return self._newton.factorise(state, params, reuse_within)
 
-    def converge(self, problem: Problem, state: np.ndarray, newton_only: bool = False) -> tuple[np.ndarray, bool]:
+    def converge(self, problem: Problem, state: np.ndarray, newton_only: bool = False,
+                 max_iterations: int = 30) -> tuple[np.ndarray, bool]:
         """Solve `problem` from the scaled state `state` without building a result (inner loops such as IK).
 
         Chord Newton with the stored factorisation first, then Ipopt; no
         continuation. With `newton_only` (and no friction), chord Newton alone: a
         trial step of an outer iteration that can shrink its step instead of
-        waiting for Ipopt. Returns the scaled solution, shape (nlp.variable_count,),
-        and whether it converged.
+        waiting for Ipopt, at most `max_iterations` chord Newton steps. Returns the
+        scaled solution, shape (nlp.variable_count,), and whether it converged.
         """
         params = self.parameter_values(problem)
         x0 = np.asarray(state, dtype=float)
         if newton_only and not self.nlp.friction_crossings:
-            attempt = self._newton_attempt(friction_start(self.nlp, x0, params), params)
+            attempt = self._newton_attempt(friction_start(self.nlp, x0, params), params, max_iterations)
         else:
             attempt = self._converge(x0, params, self.options.warm_newton)
         return attempt.x, attempt.success
@@ -458,9 +459,9 @@ class ForwardSolver:
         return [with_relaxation(self.nlp, params, relaxation) for relaxation in [*RELAXATION_LEVELS, target]
                 if relaxation == target or relaxation > 10 * target]
 
-    def _newton_attempt(self, x0: np.ndarray, params: np.ndarray) -> "_Attempt":
+    def _newton_attempt(self, x0: np.ndarray, params: np.ndarray, max_iterations: int = 30) -> "_Attempt":
         """Chord Newton alone from `x0`."""
-        outcome = self._newton.solve(x0, params)
+        outcome = self._newton.solve(x0, params, max_iterations)
         message = f"warm start: chord Newton, {outcome.iterations} iterations, {outcome.factorisations} factorisations"
         if not outcome.converged:
             message += f" did not converge (residual {outcome.residual:.1e})"

@@ -61,6 +61,7 @@ SMALLEST_RADIUS = 1e-10  # m: below it the search has stalled
 # material rows are linearised only when one of them is above this (a row is about
 # (stress^2 - allowable^2) / allowable^2: -0.3 is a stress above 84 % of the allowable)
 NEAR_MATERIAL = -0.3
+TRIAL_NEWTON = 8  # chord Newton steps of a trial point: a step that needs more is too long
 STATIONARY_STEP = 1e-9  # m: a QP step shorter than this, inside the trust region, is a stationary point
 
 
@@ -225,7 +226,7 @@ class ReducedSpaceIK:
         rows = self.rows(state, params, bounds)
         phi = self._objective(target, state, lengths, reference, regularisation, scale)
         linear: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        exact_next, iteration, why, converged = False, 0, "iteration limit reached", False
+        exact_next, exact, iteration, why, converged = False, False, 0, "iteration limit reached", False
         for iteration in range(1, max_iterations + 1):
             violation = rows.violation()
             if violation <= FEASIBLE and self._reached(target, state, position_tolerance, orientation_tolerance):
@@ -234,6 +235,7 @@ class ReducedSpaceIK:
             if linear is None:
                 reuse = 0.0 if exact_next else reuse_within
                 linear = self._linearise(state, params, rows, reuse, target)
+                exact = reuse == 0.0
             error, jacobian, row_jacobian = linear
             step, inside, linear_violation = self._step(error, jacobian, rows, row_jacobian, lengths, reference,
                                                         bounds, regularisation, scale, radius)
@@ -242,6 +244,9 @@ class ReducedSpaceIK:
             predicted = (self._predicted(error, jacobian, lengths, reference, step, regularisation, scale)
                          + PENALTY * (violation - linear_violation))
             if violation <= FEASIBLE and ((inside and size < STATIONARY_STEP) or predicted <= 1e-15 * merit):
+                if not exact:  # a stored factorisation's Jacobian: stationary only if the exact one agrees
+                    linear, exact_next = None, True
+                    continue
                 why, converged = "closest pose found: no step within the limits reduces the error", True
                 break
             trial = self._trial(problem, target, bounds, lengths, state, step, reference, regularisation, scale)
@@ -289,7 +294,7 @@ class ReducedSpaceIK:
         lengths = np.clip(lengths + step, bounds.length_lower, bounds.length_upper)
         trial = problem.with_rod_lengths(lengths)
         # from the linearised state: chord Newton's first step is the IFT predictor
-        solved_state, solved = self.forward.converge(trial, state, newton_only=True)
+        solved_state, solved = self.forward.converge(trial, state, newton_only=True, max_iterations=TRIAL_NEWTON)
         if not solved:
             return None
         params = self.forward.parameter_values(trial)
