@@ -27,6 +27,7 @@ baselines (cold and warm forward solves) measured in the same process.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -43,12 +44,15 @@ METHODS = ("nlp", "reduced_space")
 
 
 def violation(result: IKResult, bounds: ActuationBounds) -> float:
-    """Largest violation of a stroke [m, relative to 1 mm] or force limit [relative to the limit]."""
+    """Largest violation of a stroke [m, relative to 1 mm] or force limit [relative to the limit], or
+    of any limit as the solver measured it (``limit_violation``, relative to the rows' scales)."""
     worst = max(float(np.max(bounds.length_lower - result.rod_lengths, initial=0.0)),
                 float(np.max(result.rod_lengths - bounds.length_upper, initial=0.0))) / 1e-3
     if bounds.force_upper is not None and result.statics.success:
         forces = np.array([rod.base_axial_force for rod in result.statics.actuation_rods])
         worst = max(worst, float(np.max((np.abs(forces) - bounds.force_upper) / bounds.force_upper, initial=0.0)))
+    if np.isfinite(result.limit_violation):
+        worst = max(worst, result.limit_violation)
     return worst
 
 
@@ -81,6 +85,7 @@ def main() -> None:
     # frictionless: with friction the statics depend on the path, and IK targets are poses, not paths
     problem = load_problem(PROBLEM, [f"modules[0].disks={args.disks}", f"modules[1].disks={args.disks}",
                                      "friction.enabled=false"])
+    print(f"load average at the start: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     start = time.perf_counter()
     solver = InverseSolver(problem, method="nlp")
     print(f"{args.disks} disks per module; build {time.perf_counter() - start:.1f} s (forward and optimisation NLPs)")
@@ -120,29 +125,30 @@ def main() -> None:
     # ---- a trajectory, warm ----
     known = solver.forward.solve(problem.with_rod_lengths(problem.rod_lengths + 1e-3 * np.array([1, -1, 0, 1, 0, -1])))
     print()
-    print("| trajectory, method | points | reached | median [ms] | median / warm forward |")
-    print("|---|---|---|---|---|")
+    print("| trajectory, method | points | reached | limits violated | median [ms] | worst [ms] | median / warm forward |")
+    print("|---|---|---|---|---|---|---|")
     forward_times: list[float] = []
     lines = []
     for method in methods:
         previous = solver.solve(IKTarget(known.tip_position), bounds, method=method)
-        times, reached, lengths = [], [], []
+        times, reached, lengths, violated = [], [], [], 0
         for k in range(1, args.points + 1):
             target = known.tip_position + np.array([1e-3 * k, 0.5e-3 * k, 0.0])
             previous = solver.solve(IKTarget(target), bounds, warm_start=previous, method=method)
             times.append(previous.solve_time)
             reached.append(previous.reached)
             lengths.append(previous.rod_lengths)
+            violated += violation(previous, bounds) > 1e-6
         if not forward_times:  # the baseline: warm forward solves along the rod lengths IK found
             result = solver.forward.solve(problem.with_rod_lengths(lengths[0]))
             for step in lengths[1:]:
                 result = solver.forward.solve(problem.with_rod_lengths(step), warm_start=result)
                 forward_times.append(result.solve_time)
-        lines.append((method, times, reached))
+        lines.append((method, times, reached, violated))
     forward = float(np.median(forward_times))
-    for method, times, reached in lines:
-        print(f"| {method} | {len(times)} | {sum(reached)} | {1e3 * np.median(times):.1f} | "
-              f"{np.median(times) / forward:.1f} |")
+    for method, times, reached, violated in lines:
+        print(f"| {method} | {len(times)} | {sum(reached)} | {violated} | {1e3 * np.median(times):.1f} | "
+              f"{1e3 * max(times):.1f} | {np.median(times) / forward:.1f} |")
     print(f"\nwarm forward solve (baseline): median {1e3 * forward:.1f} ms; targets: reachable 100 % reached, "
           f"trajectory <= 3 x warm forward, unreachable <= 10 x cold forward", flush=True)
 
@@ -162,6 +168,7 @@ def main() -> None:
         print(f"\ncapacity (hanging tip mass before a 10 mm deflection, stability checked): build {build:.1f} s; "
               f"{found}/{args.capacity} found; median {1e3 * np.median(times):.0f} ms per configuration "
               f"(worst {1e3 * max(times):.0f} ms); {np.median(times) / cold:.1f} x the cold forward solve")
+    print(f"load average at the end: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
 
 
 if __name__ == "__main__":

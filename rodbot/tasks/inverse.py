@@ -36,6 +36,7 @@ faster method (docs/benchmarks.md).
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -195,6 +196,44 @@ class InverseSolver:
                                      self.orientation_tolerance, self.regularisation, max_iterations,
                                      self.reuse_within, radius)
         return self._reduced_result(problem, target, bounds, outcome, start)
+
+    def trajectory(self, targets: Sequence[IKTarget], bounds: ActuationBounds | None = None,
+                   problem: Problem | None = None, start: IKResult | None = None,
+                   method: IKMethod = "reduced_space") -> list[IKResult]:
+        """IK along a sequence of targets, each solve warm from the previous point.
+
+        The first target is solved by the solver's default method (warm from `start` if given),
+        the others by `method`: by default the reduced space, measured about 2 to 3 times a warm
+        forward solve per point on the paper's robot, with every limit exact (docs/benchmarks.md),
+        where a warm in-NLP IK costs 10 to 20 Ipopt iterations. A point that does not converge
+        that way is solved again in the NLP, from the previous point.
+
+        Parameters
+        ----------
+        targets : sequence of IKTarget
+        bounds : ActuationBounds, optional
+            Default :meth:`default_bounds`.
+        problem : Problem, optional
+            Loads and gravity (same robot); default the solver's problem.
+        start : IKResult, optional
+            The point before the first target.
+        method : {"nlp", "reduced_space"}
+            Method of the warm solves.
+
+        Returns
+        -------
+        list of IKResult
+            One per target.
+        """
+        results: list[IKResult] = []
+        previous = start
+        for k, target in enumerate(targets):
+            result = self.solve(target, bounds, problem, previous, method=None if k == 0 else method)
+            if not result.success and result.method != "nlp":
+                result = self.solve(target, bounds, problem, previous, method="nlp")
+            results.append(result)
+            previous = result
+        return results
 
     # ------------------------------------------------------------------ in the NLP
     def _solve_nlp(self, target: IKTarget, bounds: ActuationBounds, problem: Problem, warm_start: IKResult | None,
