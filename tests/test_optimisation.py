@@ -155,6 +155,29 @@ def test_reduced_space_limits_hold_exactly_and_agree_with_the_nlp(module_ik: Inv
     assert abs(reduced.position_error - nlp.position_error) < 1e-6
 
 
+@pytest.mark.slow  # a cold in-NLP IK, three warm ones and the finite-difference KKT check (about 10 s)
+def test_trajectory_is_warm_in_the_reduced_space_and_holds_a_force_limit(module_ik: InverseSolver) -> None:
+    # tips of forward solves along a line of rod lengths, under a force limit below every one of
+    # their peaks: each point ends on the limit (a lower pretension reaches close to the target)
+    poses = [_pose_at(module_ik, t * np.array([4.0, -3.0, -1.0])) for t in (0.5, 0.55, 0.6, 0.65)]
+    limit = 0.5 * min(float(np.abs(_forces_of(pose)).max()) for pose in poses)
+    bounds = ActuationBounds.stroke(module_ik.problem, 0.01, force_limit=limit)
+    results = module_ik.trajectory([IKTarget(pose.tip_position) for pose in poses], bounds)
+    assert [r.method for r in results] == ["nlp"] + ["reduced_space"] * 3
+    for pose, result in zip(poses, results):
+        assert result.success, result.message
+        assert np.all(np.abs(_forces(result)) <= limit * (1 + LIMIT_TOLERANCE))
+        if not result.reached:
+            assert any(active.kind == "force" for active in result.limits), result.message
+    assert not results[-1].reached
+    residual, gradient = _reduced_kkt_residual(module_ik, results[-1], poses[-1].tip_position, bounds)
+    assert gradient > 1e-6 and residual < 1e-4
+
+
+def _forces_of(statics) -> np.ndarray:
+    return np.array([rod.base_axial_force for rod in statics.actuation_rods])
+
+
 def test_force_limits_hold_and_the_solution_is_first_order_optimal(module_ik: InverseSolver) -> None:
     pose = _pose_at(module_ik, [4.0, -3.0, -1.0])
     peak = float(np.abs([rod.base_axial_force for rod in pose.actuation_rods]).max())
