@@ -618,8 +618,8 @@ def build_parser() -> argparse.ArgumentParser:
     inverse.add_argument("--tension-limit", type=float, metavar="N",
                          help="tendon robots: every tension within [0, N] (default 20)")
     inverse.add_argument("--method", choices=("nlp", "reduced_space"), default="nlp",
-                         help="IK inside the statics NLP with hard limits (default), or reduced-space Gauss-Newton "
-                              "(linearised force limits; docs/optimisation.md)")
+                         help="IK inside the statics NLP with hard limits (default), or reduced-space SQP on "
+                              "forward solves (the same limits, iterated until they hold; docs/optimisation.md)")
     inverse.add_argument("--no-stability", action="store_true", help="skip the stability check of the result")
     inverse.add_argument("--json", metavar="OUT.json", help="write the result (and its equilibrium) as JSON")
     inverse.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a problem field")
