@@ -22,6 +22,7 @@ baselines (cold and warm forward solves) measured in the same process.
 
     python scripts/bench_ik.py [--disks 8] [--reachable 50] [--unreachable 10] [--points 10] [--capacity 10]
     python scripts/bench_ik.py --quick      # 5 reachable, 2 unreachable, 4 trajectory points, 3 capacities
+    python scripts/bench_ik.py --parts trajectory --force-limit 30   # one part only
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ from rodbot.tasks.optimise import OptimiserOptions
 
 PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "paper_robot.toml"
 METHODS = ("nlp", "reduced_space")
+PARTS = ("reachable", "unreachable", "trajectory", "capacity")
 
 
 def violation(result: IKResult, bounds: ActuationBounds) -> float:
@@ -76,7 +78,11 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--quick", action="store_true", help="5 reachable, 2 unreachable, 4 points, 3 capacities")
     parser.add_argument("--methods", default=",".join(METHODS), help="IK methods to run, comma-separated")
+    parser.add_argument("--parts", default=",".join(PARTS), help="parts to run, comma-separated: " + ", ".join(PARTS))
     args = parser.parse_args()
+    parts = [name.strip() for name in args.parts.split(",") if name.strip()]
+    if any(name not in PARTS for name in parts):
+        parser.error(f"--parts: choose from {', '.join(PARTS)}")
     if args.quick:
         args.reachable, args.unreachable, args.points, args.capacity = 5, 2, 4, 3
     methods = [name.strip() for name in args.methods.split(",") if name.strip()]
@@ -114,6 +120,8 @@ def main() -> None:
           "median / cold forward |")
     print("|---|---|---|---|---|---|---|---|")
     for kind, points in (("reachable", targets), ("unreachable", far)):
+        if kind not in parts:
+            continue
         for method in methods:
             results = [solver.solve(IKTarget(t), bounds, method=method) for t in points]
             print(row(f"{kind}, {method}", results, bounds, cold), flush=True)
@@ -123,6 +131,8 @@ def main() -> None:
                 print(f"  not reached: {'; '.join(missed)}", flush=True)
 
     # ---- a trajectory, warm ----
+    if "trajectory" not in parts:
+        methods = []
     known = solver.forward.solve(problem.with_rod_lengths(problem.rod_lengths + 1e-3 * np.array([1, -1, 0, 1, 0, -1])))
     print()
     print("| trajectory, method | points | reached | limits violated | median [ms] | worst [ms] | median / warm forward |")
@@ -145,7 +155,7 @@ def main() -> None:
                 result = solver.forward.solve(problem.with_rod_lengths(step), warm_start=result)
                 forward_times.append(result.solve_time)
         lines.append((method, times, reached, violated))
-    forward = float(np.median(forward_times))
+    forward = float(np.median(forward_times)) if forward_times else float("nan")
     for method, times, reached, violated in lines:
         print(f"| {method} | {len(times)} | {sum(reached)} | {violated} | {1e3 * np.median(times):.1f} | "
               f"{1e3 * max(times):.1f} | {np.median(times) / forward:.1f} |")
@@ -153,7 +163,7 @@ def main() -> None:
           f"trajectory <= 3 x warm forward, unreachable <= 10 x cold forward", flush=True)
 
     # ---- load capacity: median time per configuration ----
-    if args.capacity:
+    if args.capacity and "capacity" in parts:
         start = time.perf_counter()
         capacity = CapacitySolver(problem, options=OptimiserOptions(check_stability=False))
         build = time.perf_counter() - start

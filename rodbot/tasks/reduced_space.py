@@ -42,7 +42,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import cho_factor, cho_solve, solve_triangular
-from scipy.optimize import linprog, nnls
+from scipy.optimize import linprog, lsq_linear, nnls
 from scipy.spatial.transform import Rotation
 
 from rodbot.description.problem import Problem
@@ -369,6 +369,13 @@ class ReducedSpaceIK:
                 and np.all(values + slope @ unconstrained <= upper) and np.all(values + slope @ unconstrained >= lower)):
             return out(unconstrained)
         has_upper, has_lower = np.isfinite(upper), np.isfinite(lower)
+        if not has_upper.any() and not has_lower.any():
+            # the box alone: bounded least squares on the stacked residuals [A; sqrt(mu) I] y = [e; -sqrt(mu) l],
+            # without the QP's Hessian floor (which would slow the stiffest tip direction down)
+            root = np.sqrt(regularisation)
+            solution = lsq_linear(np.vstack([a, root * np.eye(count)]), np.concatenate([e, -root * moved]),
+                                  bounds=(low, high), method="bvls", tol=1e-14)
+            return out(np.clip(solution.x, low, high))
         # C y <= d: the rows' upper and lower bounds, then the box
         matrix = np.vstack([slope[has_upper], -slope[has_lower], np.eye(count), -np.eye(count)])
         bound = np.concatenate([upper[has_upper] - values[has_upper], values[has_lower] - lower[has_lower], high, -low])
