@@ -1,13 +1,18 @@
 """Inverse kinematics in the reduced space: SQP on the rod lengths over forward solves, limits exact.
 
 The unknowns are the rod lengths L alone; every iterate is a solved forward
-equilibrium x(L). The objective is the in-NLP IK's (:mod:`rodbot.tasks.inverse`):
+equilibrium x(L). The objective is the in-NLP IK's pose term:
 
-    phi(L) = (|e(L) / 1 mm|^2 + mu |(L - L_0) / 1 mm|^2) / (2 phi_s)
+    phi(L) = |e(L) / 1 mm|^2 / (2 phi_s)
 
-with e the weighted tip error (position, and orientation times its weight),
-``mu`` the regulariser, L_0 the starting rod lengths and ``phi_s`` the pose
-term at the start (when above 1). The limits are rows r(L) within bounds:
+with e the weighted tip error (position, and orientation times its weight) and
+``phi_s`` its value at the start (when above 1). Redundancy (more rods than
+tip coordinates, a module's common pretension) is resolved by minimum-norm
+steps: the regulariser ``mu`` damps each step (``mu |y|^2 / 2`` in the QP)
+instead of pulling towards the start, so a reachable target is met to the
+tolerance (the NLP's ``mu |L - L_0|^2 / 2`` term moves the optimum by about
+``mu`` mm, 2e-9 m on the parallel robot, above its 1e-9 m tolerance).
+The limits are rows r(L) within bounds:
 the strokes (bounds on L), each actuation rod's base force (in units of the
 NLP's force scale, as the in-NLP IK measures them) and the material rows of
 every node of every rod with an allowable stress (the in-NLP IK's own rows,
@@ -20,7 +25,7 @@ QP for the step y = dL / 1 mm (Gauss-Newton model of phi, the linearised
 rows as constraints, an L1 slack on them so that it is always feasible,
 a box trust region):
 
-    min (|E - A y|^2 + mu |l + y|^2) / (2 phi_s) + rho t
+    min (|E - A y|^2 + mu |y|^2) / (2 phi_s) + rho t
     s.t. lower - t <= r + G y <= upper, t >= 0,
          max(L_lower - L, -Delta) <= y <= min(L_upper - L, Delta).
 
@@ -62,7 +67,7 @@ SMALLEST_RADIUS = 1e-10  # m: below it the search has stalled
 # (stress^2 - allowable^2) / allowable^2: -0.3 is a stress above 84 % of the allowable)
 NEAR_MATERIAL = -0.3
 TRIAL_NEWTON = 8  # chord Newton steps of a trial point: a step that needs more is too long
-STATIONARY_STEP = 1e-9  # m: a QP step shorter than this, inside the trust region, is a stationary point
+STATIONARY_STEP = 1e-12  # m: a QP step shorter than this, inside the trust region, is a stationary point
 
 
 @dataclass(frozen=True)
@@ -204,13 +209,13 @@ class ReducedSpaceIK:
         target : IKTarget
         bounds : ActuationBounds
         lengths : numpy.ndarray
-            Starting rod lengths [m], within the strokes; also L_0 of the regulariser.
+            Starting rod lengths [m], within the strokes.
         state : numpy.ndarray
             Solved scaled state at `lengths`.
         position_tolerance, orientation_tolerance : float
             The target counts as reached within these [m], [rad].
         regularisation : float
-            ``mu``.
+            ``mu``, the damping of each step (minimum-norm steps).
         max_iterations : int
         reuse_within : float
             Linearise with the stored factorisation when it was made within this distance (max
@@ -314,16 +319,14 @@ class ReducedSpaceIK:
     def _objective(self, target: IKTarget, state: np.ndarray, lengths: np.ndarray, reference: np.ndarray,
                    regularisation: float, scale: float) -> float:
         error = self.error(target, state) / LENGTH_SCALE
-        moved = (lengths - reference) / LENGTH_SCALE
-        return 0.5 * (float(error @ error) + regularisation * float(moved @ moved)) / scale
+        return 0.5 * float(error @ error) / scale
 
     def _predicted(self, error: np.ndarray, jacobian: np.ndarray, lengths: np.ndarray, reference: np.ndarray,
                    step: np.ndarray, regularisation: float, scale: float) -> float:
         """Decrease of phi that the Gauss-Newton model predicts for `step` [m]."""
-        e, y, moved = error / LENGTH_SCALE, step / LENGTH_SCALE, (lengths - reference) / LENGTH_SCALE
+        e, y = error / LENGTH_SCALE, step / LENGTH_SCALE
         after = e - jacobian @ y
-        return 0.5 * (float(e @ e) - float(after @ after) + regularisation * (float(moved @ moved)
-                                                                             - float((moved + y) @ (moved + y)))) / scale
+        return 0.5 * (float(e @ e) - float(after @ after)) / scale
 
     def _linearise(self, state: np.ndarray, params: np.ndarray, rows: _Rows, reuse_within: float,
                    target: IKTarget) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -345,9 +348,8 @@ class ReducedSpaceIK:
         count = lengths.size
         a = jacobian  # (mm of error) per (mm of rod length)
         e = error / LENGTH_SCALE
-        moved = (lengths - reference) / LENGTH_SCALE
-        hessian = (a.T @ a + regularisation * np.eye(count)) / scale
-        gradient = (-a.T @ e + regularisation * moved) / scale
+        hessian = (a.T @ a + regularisation * np.eye(count)) / scale  # mu: minimum-norm steps
+        gradient = -a.T @ e / scale
         low = np.maximum(bounds.length_lower - lengths, -radius) / LENGTH_SCALE
         high = np.minimum(bounds.length_upper - lengths, radius) / LENGTH_SCALE
         slope = row_jacobian * LENGTH_SCALE  # per mm
@@ -373,7 +375,7 @@ class ReducedSpaceIK:
             # the box alone: bounded least squares on the stacked residuals [A; sqrt(mu) I] y = [e; -sqrt(mu) l],
             # without the QP's Hessian floor (which would slow the stiffest tip direction down)
             root = np.sqrt(regularisation)
-            solution = lsq_linear(np.vstack([a, root * np.eye(count)]), np.concatenate([e, -root * moved]),
+            solution = lsq_linear(np.vstack([a, root * np.eye(count)]), np.concatenate([e, np.zeros(count)]),
                                   bounds=(low, high), method="bvls", tol=1e-14)
             return out(np.clip(solution.x, low, high))
         # C y <= d: the rows' upper and lower bounds, then the box
