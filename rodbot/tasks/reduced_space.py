@@ -67,7 +67,7 @@ SMALLEST_RADIUS = 1e-10  # m: below it the search has stalled
 # (stress^2 - allowable^2) / allowable^2: -0.3 is a stress above 84 % of the allowable)
 NEAR_MATERIAL = -0.3
 TRIAL_NEWTON = 8  # chord Newton steps of a trial point: a step that needs more is too long
-STATIONARY_STEP = 1e-12  # m: a QP step shorter than this, inside the trust region, is a stationary point
+STATIONARY_STEP = 1e-10  # m: a QP step shorter than this, inside the trust region, is a stationary point
 
 
 @dataclass(frozen=True)
@@ -245,9 +245,9 @@ class ReducedSpaceIK:
             step, inside, linear_violation = self._step(error, jacobian, rows, row_jacobian, lengths, reference,
                                                         bounds, regularisation, scale, radius)
             size = float(np.abs(step).max(initial=0.0))
-            merit = phi + PENALTY * violation
+            merit = phi + _penalty(violation)
             predicted = (self._predicted(error, jacobian, lengths, reference, step, regularisation, scale)
-                         + PENALTY * (violation - linear_violation))
+                         + _penalty(violation) - _penalty(linear_violation))
             if violation <= FEASIBLE and ((inside and size < STATIONARY_STEP) or predicted <= 1e-15 * merit):
                 if not exact:  # a stored factorisation's Jacobian: stationary only if the exact one agrees
                     linear, exact_next = None, True
@@ -255,19 +255,19 @@ class ReducedSpaceIK:
                 why, converged = "closest pose found: no step within the limits reduces the error", True
                 break
             trial = self._trial(problem, target, bounds, lengths, state, step, reference, regularisation, scale)
-            if trial is not None and trial[4] + PENALTY * trial[3].violation() > merit - 1e-4 * predicted:
+            if trial is not None and trial[4] + _penalty(trial[3].violation()) > merit - 1e-4 * predicted:
                 # rejected: a second-order correction of the rows (their curvature along the step) first
                 shifted = replace(rows, values=trial[3].values - row_jacobian @ step)
                 corrected, _, _ = self._step(error, jacobian, shifted, row_jacobian, lengths, reference, bounds,
                                              regularisation, scale, radius)
                 second = self._trial(problem, target, bounds, lengths, state, corrected, reference, regularisation,
                                      scale)
-                accepted = second is not None and second[4] + PENALTY * second[3].violation() <= (
+                accepted = second is not None and second[4] + _penalty(second[3].violation()) <= (
                     merit - 1e-4 * predicted)
                 trial = second if accepted else None
             if trial is not None:
                 trial_lengths, trial_state, trial_params, trial_rows, trial_phi = trial
-                trial_merit = trial_phi + PENALTY * trial_rows.violation()
+                trial_merit = trial_phi + _penalty(trial_rows.violation())
                 ratio = (merit - trial_merit) / predicted if predicted > 0 else 1.0
                 lengths, state, params, rows, phi = trial_lengths, trial_state, trial_params, trial_rows, trial_phi
                 linear, exact_next = None, False
@@ -417,6 +417,12 @@ class ReducedSpaceIK:
 def ca_dense(matrix: object) -> np.ndarray:
     """A CasADi DM as a dense numpy array."""
     return np.asarray(matrix.full() if hasattr(matrix, "full") else matrix)
+
+
+def _penalty(violation: float) -> float:
+    """The merit's penalty of a largest violation: violations within FEASIBLE (rounding of steps onto a
+    bound, the QP's own tolerance) cost nothing, so they cannot make a descent step look like an ascent."""
+    return PENALTY * max(violation, FEASIBLE)
 
 
 def convex_qp(hessian: np.ndarray, gradient: np.ndarray, matrix: np.ndarray, bound: np.ndarray) -> np.ndarray | None:
