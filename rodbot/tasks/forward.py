@@ -26,7 +26,7 @@ from rodbot.formulation.build_cache import cache_enabled, cached_build
 from rodbot.formulation.chord_newton import ChordNewton, NewtonTimings
 from rodbot.formulation.initial_guess import constant_curvature_guess, friction_start
 from rodbot.formulation.problem_values import parameter_values, slip_references, with_relaxation
-from rodbot.formulation.statics_nlp import BuildProgress, StaticsNLP
+from rodbot.formulation.statics_nlp import PREBUILT_BLOCKS, BuildProgress, StaticsNLP
 from rodbot.model.topology import build_topology
 from rodbot.results.result import SolveOutcome, SolveStatus, StaticsResult
 from rodbot.tasks.continuation import ramp
@@ -81,7 +81,7 @@ class SolverOptions:
     continuation_steps : int
         Initial number of equal ramp steps (halved on failure, up to 6 times).
     verify : bool
-        Re-integrate every segment with scipy after the solve (costs time,
+        Re-integrate every segment after the solve (milliseconds; costs time,
         not counted in ``solve_time``).
     print_level : int
         Ipopt's print level (0 is silent).
@@ -122,7 +122,7 @@ class SolverOptions:
 
 def model_key(problem: Problem) -> dict:
     """What the statics NLP of `problem` depends on: the key of its entry in the build cache."""
-    return {"kind": "statics", **problem.model_fields(), "prebuilt": ("parameter_jacobian",)}
+    return {"kind": "statics", **problem.model_fields(), "prebuilt": ("parameter_jacobian", *PREBUILT_BLOCKS)}
 
 
 def ipopt_solver(nlp: StaticsNLP, residual: ca.Function, jacobian: ca.Function, options: SolverOptions) -> ca.Function:
@@ -135,6 +135,9 @@ def ipopt_solver(nlp: StaticsNLP, residual: ca.Function, jacobian: ca.Function, 
     oracle = ca.Function("nlp", [x, p], [ca.MX(0), residual(x, p)], ["x", "p"], ["f", "g"])
     casadi_options = square_system_options(nlp, options)
     casadi_options["jac_g"] = jacobian
+    # no gradient of the Lagrangian: CasADi would derive it (a reverse sweep of the residual, a third of
+    # a second) only for the multipliers of x and p, which a square system's solve does not use
+    casadi_options.update({"no_nlp_grad": True, "calc_lam_x": False, "calc_lam_p": False})
     return ca.nlpsol("statics", "ipopt", oracle, casadi_options)
 
 
@@ -245,7 +248,10 @@ class ForwardSolver:
                                ["g", "jac_g_x"])
         entry = {"nlp": nlp, "residual": residual, "jacobian": jacobian}
         if self.options.cache and cache_enabled():
-            nlp.parameter_jacobian  # noqa: B018  (sensitivities, stability: built now, so that the cache has it)
+            # sensitivities and stability: built now, so that the cache has them
+            nlp.parameter_jacobian  # noqa: B018
+            for block in PREBUILT_BLOCKS:
+                nlp.block_jacobian(block)
         return entry
 
     # ------------------------------------------------------------------ public API
@@ -310,7 +316,7 @@ class ForwardSolver:
             attempt, steps = self._continue(problem, references, attempt)
         if not attempt.success:
             attempt = replace(attempt, message=attempt.message + _jamming_hint(problem))
-        residual = np.asarray(self._residual(attempt.x, params)).ravel()
+        residual = self._newton.residual(attempt.x, params)
         status = attempt.status
         if status.converged and not residual_is_small(residual, self.options.tolerance):
             # the solver's own stopping test passed but the equations do not hold: not an answer

@@ -168,13 +168,13 @@ class ReducedSpaceIK:
         nlp = self.forward.nlp
         force_scale = nlp.scales.force
         count = self.columns.size
-        forces, d_forces_dx, d_forces_dp = nlp.actuation_force_jacobians(state, params)
+        forces, d_forces_dx, d_forces_dp = nlp.actuation_force_values(state, params)
         values = [np.asarray(forces).ravel() / force_scale]
         lower = [np.full(count, -np.inf) if bounds.force_lower is None else bounds.force_lower / force_scale]
         upper = [np.full(count, np.inf) if bounds.force_upper is None else bounds.force_upper / force_scale]
         scale = [np.full(count, force_scale)]
-        partial_x = [d_forces_dx.sparse() / force_scale]
-        partial_lengths = [np.asarray(ca_dense(d_forces_dp))[:, self.columns] / force_scale]
+        partial_x = [np.asarray(d_forces_dx) / force_scale]
+        partial_lengths = [np.asarray(d_forces_dp)[:, self.columns] / force_scale]
         kind, rod = ["force"] * count, list(range(count))
         if self.material is not None:
             m = self.material.count
