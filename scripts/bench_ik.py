@@ -22,11 +22,13 @@ baselines (cold and warm forward solves) measured in the same process.
 
     python scripts/bench_ik.py [--disks 8] [--reachable 50] [--unreachable 10] [--points 10] [--capacity 10]
     python scripts/bench_ik.py --quick      # 5 reachable, 2 unreachable, 4 trajectory points, 3 capacities
+    python scripts/bench_ik.py --parts trajectory --force-limit 30   # one part only
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -40,15 +42,19 @@ from rodbot.tasks.optimise import OptimiserOptions
 
 PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "paper_robot.toml"
 METHODS = ("nlp", "reduced_space")
+PARTS = ("reachable", "unreachable", "trajectory", "capacity")
 
 
 def violation(result: IKResult, bounds: ActuationBounds) -> float:
-    """Largest violation of a stroke [m, relative to 1 mm] or force limit [relative to the limit]."""
+    """Largest violation of a stroke [m, relative to 1 mm] or force limit [relative to the limit], or
+    of any limit as the solver measured it (``limit_violation``, relative to the rows' scales)."""
     worst = max(float(np.max(bounds.length_lower - result.rod_lengths, initial=0.0)),
                 float(np.max(result.rod_lengths - bounds.length_upper, initial=0.0))) / 1e-3
     if bounds.force_upper is not None and result.statics.success:
         forces = np.array([rod.base_axial_force for rod in result.statics.actuation_rods])
         worst = max(worst, float(np.max((np.abs(forces) - bounds.force_upper) / bounds.force_upper, initial=0.0)))
+    if np.isfinite(result.limit_violation):
+        worst = max(worst, result.limit_violation)
     return worst
 
 
@@ -72,7 +78,11 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--quick", action="store_true", help="5 reachable, 2 unreachable, 4 points, 3 capacities")
     parser.add_argument("--methods", default=",".join(METHODS), help="IK methods to run, comma-separated")
+    parser.add_argument("--parts", default=",".join(PARTS), help="parts to run, comma-separated: " + ", ".join(PARTS))
     args = parser.parse_args()
+    parts = [name.strip() for name in args.parts.split(",") if name.strip()]
+    if any(name not in PARTS for name in parts):
+        parser.error(f"--parts: choose from {', '.join(PARTS)}")
     if args.quick:
         args.reachable, args.unreachable, args.points, args.capacity = 5, 2, 4, 3
     methods = [name.strip() for name in args.methods.split(",") if name.strip()]
@@ -81,6 +91,7 @@ def main() -> None:
     # frictionless: with friction the statics depend on the path, and IK targets are poses, not paths
     problem = load_problem(PROBLEM, [f"modules[0].disks={args.disks}", f"modules[1].disks={args.disks}",
                                      "friction.enabled=false"])
+    print(f"load average at the start: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     start = time.perf_counter()
     solver = InverseSolver(problem, method="nlp")
     print(f"{args.disks} disks per module; build {time.perf_counter() - start:.1f} s (forward and optimisation NLPs)")
@@ -109,6 +120,8 @@ def main() -> None:
           "median / cold forward |")
     print("|---|---|---|---|---|---|---|---|")
     for kind, points in (("reachable", targets), ("unreachable", far)):
+        if kind not in parts:
+            continue
         for method in methods:
             results = [solver.solve(IKTarget(t), bounds, method=method) for t in points]
             print(row(f"{kind}, {method}", results, bounds, cold), flush=True)
@@ -118,36 +131,39 @@ def main() -> None:
                 print(f"  not reached: {'; '.join(missed)}", flush=True)
 
     # ---- a trajectory, warm ----
+    if "trajectory" not in parts:
+        methods = []
     known = solver.forward.solve(problem.with_rod_lengths(problem.rod_lengths + 1e-3 * np.array([1, -1, 0, 1, 0, -1])))
     print()
-    print("| trajectory, method | points | reached | median [ms] | median / warm forward |")
-    print("|---|---|---|---|---|")
+    print("| trajectory, method | points | reached | limits violated | median [ms] | worst [ms] | median / warm forward |")
+    print("|---|---|---|---|---|---|---|")
     forward_times: list[float] = []
     lines = []
     for method in methods:
         previous = solver.solve(IKTarget(known.tip_position), bounds, method=method)
-        times, reached, lengths = [], [], []
+        times, reached, lengths, violated = [], [], [], 0
         for k in range(1, args.points + 1):
             target = known.tip_position + np.array([1e-3 * k, 0.5e-3 * k, 0.0])
             previous = solver.solve(IKTarget(target), bounds, warm_start=previous, method=method)
             times.append(previous.solve_time)
             reached.append(previous.reached)
             lengths.append(previous.rod_lengths)
+            violated += violation(previous, bounds) > 1e-6
         if not forward_times:  # the baseline: warm forward solves along the rod lengths IK found
             result = solver.forward.solve(problem.with_rod_lengths(lengths[0]))
             for step in lengths[1:]:
                 result = solver.forward.solve(problem.with_rod_lengths(step), warm_start=result)
                 forward_times.append(result.solve_time)
-        lines.append((method, times, reached))
-    forward = float(np.median(forward_times))
-    for method, times, reached in lines:
-        print(f"| {method} | {len(times)} | {sum(reached)} | {1e3 * np.median(times):.1f} | "
-              f"{np.median(times) / forward:.1f} |")
+        lines.append((method, times, reached, violated))
+    forward = float(np.median(forward_times)) if forward_times else float("nan")
+    for method, times, reached, violated in lines:
+        print(f"| {method} | {len(times)} | {sum(reached)} | {violated} | {1e3 * np.median(times):.1f} | "
+              f"{1e3 * max(times):.1f} | {np.median(times) / forward:.1f} |")
     print(f"\nwarm forward solve (baseline): median {1e3 * forward:.1f} ms; targets: reachable 100 % reached, "
           f"trajectory <= 3 x warm forward, unreachable <= 10 x cold forward", flush=True)
 
     # ---- load capacity: median time per configuration ----
-    if args.capacity:
+    if args.capacity and "capacity" in parts:
         start = time.perf_counter()
         capacity = CapacitySolver(problem, options=OptimiserOptions(check_stability=False))
         build = time.perf_counter() - start
@@ -162,6 +178,7 @@ def main() -> None:
         print(f"\ncapacity (hanging tip mass before a 10 mm deflection, stability checked): build {build:.1f} s; "
               f"{found}/{args.capacity} found; median {1e3 * np.median(times):.0f} ms per configuration "
               f"(worst {1e3 * max(times):.0f} ms); {np.median(times) / cold:.1f} x the cold forward solve")
+    print(f"load average at the end: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
 
 
 if __name__ == "__main__":
