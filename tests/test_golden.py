@@ -46,13 +46,15 @@ def _note(name: str, golden: dict) -> str:
 
 
 # tendon-driven robots came after the golden commit, so it has no results for them to pin;
-# tests/test_tendons.py checks them against closed forms and each other
-TENDON_PROBLEMS = ("tdcr_two_segment", "tendon_single_gravity")
+# tests/test_tendons.py checks them against closed forms and each other, tests/test_tendon_reference.py
+# against an independent shooting oracle
+TENDON_PROBLEMS = ("tdcr_two_segment", "tendon_single_gravity", "tendon_robot_till")
 
 
 def test_every_bundled_problem_has_a_golden_file() -> None:
     assert sorted(p.stem for p in PROBLEMS.glob("*.toml")) == sorted(PROBLEM_NAMES + TENDON_PROBLEMS)
-    assert sorted(p.stem for p in GOLDEN.glob("*.json")) == sorted(PROBLEM_NAMES)
+    # tendon_reference.json holds the tendon oracle's tips (tests/tendon_reference.py), not a problem's
+    assert sorted(p.stem for p in GOLDEN.glob("*.json") if p.stem != "tendon_reference") == sorted(PROBLEM_NAMES)
 
 
 @pytest.mark.parametrize("name", PROBLEM_NAMES)
