@@ -101,7 +101,7 @@ def test_straight_module_pushed_or_pulled_against_the_rope(direction: float) -> 
         # ... exactly: slip (1 - s^2) = 2 delta s gives the sign variable s of each crossing's slip
         slip, delta = rod.slip[1:-1], problem.friction.regularisation
         relaxed = -MU * rope * (np.sqrt(delta ** 2 + slip ** 2) - delta) / slip
-        np.testing.assert_allclose(friction, relaxed, rtol=1e-7)  # [[W]] / mu N is 4e-5 here
+        np.testing.assert_allclose(friction, relaxed, rtol=1e-7)  # [[W]] / mu N is 1e-4 here
         end_force = rod.force[:, -1] @ result.disk_rotations[:, 2, -1]
         # H of the base minus H of the end axial force (tension +) is the sum of the friction forces
         assert hamiltonian(rod.base_axial_force) - hamiltonian(end_force) == pytest.approx(relaxed.sum(), rel=1e-7)
