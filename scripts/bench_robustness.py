@@ -5,11 +5,13 @@ bending angles beta_1, beta_2 in {0, pi/4, pi/2}, with bending-plane angles phi_
 phi_2 drawn over the circle and tip loads of 0-500 g in random directions (seeded,
 so every run draws the same cases). For each column (one function each): the
 share that converges, how many needed continuation, and the median and largest
-solve time. Columns: collocation and shooting on the frictionless model, and
+solve time. Columns: collocation (Ipopt for cold solves) and shooting on the frictionless model, and
 collocation with the problem file's friction (docs/friction.md), also with the
 normal force from the rope's clamping only (the file's reading), and with the earlier default
-reading (contact reaction plus the clamping of T = 0.5 N, springs folded: column "contact"). Shooting solves are cut off after
---shooting-time-limit seconds (reported as failures).
+reading (contact reaction plus the clamping of T = 0.5 N, springs folded: column "contact"). Columns "newton" and
+"fr-newton" are "collocation" and "friction" with chord Newton first from the guess (SolverOptions.cold_newton),
+compared case by case with them (largest distance between the rods' centrelines, in robot lengths).
+Shooting solves are cut off after --shooting-time-limit seconds (reported as failures).
 
     python scripts/bench_robustness.py [--cases-per-pair 4] [--disks 8] [--methods collocation friction ...]
     python scripts/bench_robustness.py --quick     # 4 disks, beta in {0, pi/2}, one case per pair
@@ -49,17 +51,12 @@ def cases(problem: Problem, betas: list[float], per_pair: int) -> list[tuple[str
     return out
 
 
-def collocation_column(problem: Problem, args: argparse.Namespace) -> Callable[[Problem], StaticsResult]:
-    """Cold collocation solves (rodbot.tasks.forward), frictionless."""
-    solver = ForwardSolver(problem.with_friction(None), SolverOptions(verify=False))
-    return lambda case: solver.solve(case.with_friction(None))
-
-
-def _with_friction(friction) -> Callable[[Problem, argparse.Namespace], Callable[[Problem], StaticsResult]]:
+def _collocation(friction, cold_newton: bool) -> Callable[[Problem, argparse.Namespace], Callable[[Problem], StaticsResult]]:
     def column(problem: Problem, args: argparse.Namespace) -> Callable[[Problem], StaticsResult]:
-        solver = ForwardSolver(problem.with_friction(friction(problem)), SolverOptions(verify=False))
+        solver = ForwardSolver(problem.with_friction(friction(problem)),
+                               SolverOptions(verify=False, cold_newton=cold_newton))
         return lambda case: solver.solve(case.with_friction(friction(problem)))
-    column.__doc__ = "Cold collocation solves with friction."
+    column.__doc__ = f"Cold collocation solves (rodbot.tasks.forward), cold_newton={cold_newton}."
     return column
 
 
@@ -70,29 +67,55 @@ def shooting_column(problem: Problem, args: argparse.Namespace) -> Callable[[Pro
 
 
 COLUMNS = {
-    "collocation": collocation_column,
-    "friction": _with_friction(lambda problem: problem.friction),
-    "rope-only": _with_friction(lambda problem: replace(problem.friction, contact_friction=False)),
+    "collocation": _collocation(lambda problem: None, cold_newton=False),
+    "newton": _collocation(lambda problem: None, cold_newton=True),
+    "friction": _collocation(lambda problem: problem.friction, cold_newton=False),
+    "fr-newton": _collocation(lambda problem: problem.friction, cold_newton=True),
+    "rope-only": _collocation(lambda problem: replace(problem.friction, contact_friction=False), cold_newton=False),
     # the earlier default reading: contact reaction plus the clamping of T = 0.5 N, springs folded
-    "contact": _with_friction(lambda problem: replace(problem.friction, contact_friction=True, spring_tension=0.5,
-                                                      spring_anchors="folded")),
+    "contact": _collocation(lambda problem: replace(problem.friction, contact_friction=True, spring_tension=0.5,
+                                                    spring_anchors="folded"), cold_newton=False),
     "shooting": shooting_column,
 }
 
 
-def run_column(name: str, solve: Callable[[Problem], StaticsResult], grid: list[tuple[str, Problem]]) -> str:
-    """Solve every case cold with `solve`; the summary line of the column."""
-    rows = []
+# the column each chord-Newton column is compared with, case by case
+BASELINES = {"newton": "collocation", "fr-newton": "friction"}
+
+
+def run_column(name: str, solve: Callable[[Problem], StaticsResult],
+               grid: list[tuple[str, Problem]]) -> tuple[str, list[StaticsResult]]:
+    """Solve every case cold with `solve`; the summary line of the column and its results."""
+    results = []
     for label, case in grid:
         result = solve(case)
-        rows.append((result.success, result.continuation_steps > 0, result.solve_time))
+        results.append(result)
         if not result.success:
             print(f"{name} failed: {label}: {result.message[:300]}")
-    success = np.array([r[0] for r in rows])
-    continued = np.array([r[1] for r in rows])
-    times = np.array([r[2] for r in rows])
-    return (f"{name:>12}: {100 * success.mean():5.1f} % converged ({continued.sum()} by continuation); "
-            f"solve time median {1e3 * np.median(times):.0f} ms, largest {times.max():.1f} s")
+    success = np.array([r.success for r in results])
+    continued = np.array([r.continuation_steps > 0 for r in results])
+    by_newton = sum(r.success and r.message.startswith("cold start: chord Newton") for r in results)
+    times = np.array([r.solve_time for r in results])
+    return (f"{name:>12}: {100 * success.mean():5.1f} % converged ({continued.sum()} by continuation, "
+            f"{by_newton} by cold chord Newton alone); solve time median {1e3 * np.median(times):.0f} ms, "
+            f"largest {times.max():.1f} s"), results
+
+
+def largest_distance(a: StaticsResult, b: StaticsResult) -> float:
+    """Largest distance between the rods' centrelines of two results of one robot [robot lengths]."""
+    length = max(float(rod.arc_length[-1]) for rod in a.rods)
+    return max(float(np.abs(ra.position - rb.position).max()) for ra, rb in zip(a.rods, b.rods)) / length
+
+
+def comparison(name: str, results: list[StaticsResult], baseline: list[StaticsResult]) -> str:
+    """Summary of a chord-Newton column against its baseline: same successes, largest shape difference."""
+    both = [(r, b) for r, b in zip(results, baseline) if r.success and b.success]
+    differ = sum(r.success != b.success for r, b in zip(results, baseline))
+    largest = max((largest_distance(r, b) for r, b in both), default=float("nan"))
+    times = np.array([r.solve_time / b.solve_time for r, b in both])
+    return (f"{name:>12} against {BASELINES[name]}: {differ} cases converge in one only; largest centreline "
+            f"distance {largest:.1e} robot lengths over {len(both)} cases; solve-time ratio median "
+            f"{np.median(times):.2f}")
 
 
 def main() -> None:
@@ -110,9 +133,12 @@ def main() -> None:
     grid = cases(problem, betas, args.cases_per_pair)
     friction = problem.friction
     print(f"friction columns: coefficient {friction.coefficient:g}, rope clamping {friction.clamping_force:g} N")
-    summaries = [run_column(name, COLUMNS[name](problem, args), grid) for name in args.methods]
+    columns = {name: run_column(name, COLUMNS[name](problem, args), grid) for name in args.methods}
     print(f"\n{args.disks} disks per module, {len(grid)} cold solves per method")
-    print("\n".join(summaries))
+    print("\n".join(summary for summary, _ in columns.values()))
+    for name, baseline in BASELINES.items():
+        if name in columns and baseline in columns:
+            print(comparison(name, columns[name][1], columns[baseline][1]))
 
 
 if __name__ == "__main__":

@@ -190,8 +190,13 @@ class ChordNewton:
         error_second = float(np.abs(g_second).max(initial=0.0))
         return (second, g_second, error_second) if error_second < error else None
 
-    def solve(self, x0: np.ndarray, p: np.ndarray, max_iterations: int = 30) -> NewtonOutcome:
-        """Iterate from `x0` with parameters `p` until max |g| <= tolerance.
+    def solve(self, x0: np.ndarray, p: np.ndarray, max_iterations: int = 30,
+              tolerance: float | None = None) -> NewtonOutcome:
+        """Iterate from `x0` with parameters `p` until max |g| <= `tolerance` (default: the solver's).
+
+        The returned state is the one of the smallest max |g| reached, so a
+        tighter `tolerance` than needed can be asked for and the outcome's
+        ``residual`` judged afterwards.
 
         A first step, or a step from a factorisation at the current point (an
         exact Newton step), that raises max |g| by less than ``growth`` times is
@@ -202,6 +207,7 @@ class ChordNewton:
         on the paper's robot). Only if that second step does not end below the
         starting residual does the step get damped.
         """
+        tolerance = self.tolerance if tolerance is None else tolerance
         self._p[:] = p
         x = np.array(x0, dtype=float)
         g = self._residual(x)
@@ -211,7 +217,7 @@ class ChordNewton:
             self._factorise(x)
             factorisations = 1
         for iteration in range(max_iterations):
-            if error <= self.tolerance:
+            if error <= tolerance:
                 return NewtonOutcome(x, True, iteration, factorisations, error)
             if self._lu is None:
                 break
@@ -244,4 +250,4 @@ class ChordNewton:
                 self._factorise(candidate)
                 factorisations += 1
             x, g, error = candidate, g_candidate, error_candidate
-        return NewtonOutcome(x, error <= self.tolerance, iteration, factorisations, error)
+        return NewtonOutcome(x, error <= tolerance, iteration, factorisations, error)

@@ -95,11 +95,16 @@ class SolverOptions:
         scaling), the baseline of ``scripts/bench_forward.py``.
     ipopt : dict
         Further Ipopt options, applied last (e.g. ``{"print_timing_statistics": "yes"}``).
-    cold_newton : bool
-        Cold solves too first try chord Newton (from the constant-curvature
-        guess), then Ipopt if it fails. Off by default: measured faster on the
-        frictionless paper's robot, but it fails from the guess with friction
-        (docs/benchmarks.md, *Cold solves and linear algebra*).
+    cold_newton : bool or None
+        Cold solves first try chord Newton from the constant-curvature guess,
+        at most ``cold_newton_iterations`` iterations; if it does not converge
+        (max |g| <= tolerance) the solve goes on exactly as without it (Ipopt
+        from the guess, then continuation). None: on for
+        frictionless models, off with friction, where it was measured slower
+        (docs/benchmarks.md, *Cold solves and linear algebra*); True or False
+        forces it. Default False until its robustness is measured.
+    cold_newton_iterations : int
+        Iteration limit of the cold chord Newton attempt.
     cache : bool
         Read and write built NLPs in the on-disk build cache
         (:mod:`rodbot.formulation.build_cache`; tuned settings only): a robot
@@ -116,8 +121,13 @@ class SolverOptions:
     warm_newton: bool = True
     tuned: bool = True
     ipopt: dict = field(default_factory=dict)
-    cold_newton: bool = False
+    cold_newton: bool | None = False
+    cold_newton_iterations: int = 10
     cache: bool = True
+
+
+# the cold chord Newton iterates towards this fraction of the tolerance (ForwardSolver._cold_newton)
+COLD_NEWTON_POLISH = 1e-2
 
 
 def model_key(problem: Problem) -> dict:
@@ -305,8 +315,12 @@ class ForwardSolver:
             # (docs/tendons.md), a start as good as a warm one: chord Newton first, Ipopt if it fails
             on_tendon_arc = (problem.robot.tendon_count > 0 and problem.tendon_control == "tension"
                              and not self.nlp.friction_crossings)
-            newton_first = self.options.cold_newton or (on_tendon_arc and self.options.warm_newton)
-        attempt = self._converge(x0, params, newton_first)
+            newton_first = on_tendon_arc and self.options.warm_newton
+        cold = None if warm or newton_first or not self._cold_newton_applies() else self._cold_newton(x0, params)
+        attempt = cold if cold is not None and cold.success else self._converge(x0, params, newton_first)
+        if cold is not None and not cold.success:
+            attempt = replace(attempt, iterations=cold.iterations + attempt.iterations,
+                              message=f"{cold.message}; then {attempt.message}")
         if on_tendon_arc and newton_first:
             self.discard_factorisation()  # made at the guess: a warm solve from this one refactorises
             attempt = replace(attempt, message=attempt.message.replace("warm start: chord Newton",
@@ -458,15 +472,40 @@ class ForwardSolver:
         return [with_relaxation(self.nlp, params, relaxation) for relaxation in [*RELAXATION_LEVELS, target]
                 if relaxation == target or relaxation > 10 * target]
 
-    def _newton_attempt(self, x0: np.ndarray, params: np.ndarray) -> "_Attempt":
-        """Chord Newton alone from `x0`."""
-        outcome = self._newton.solve(x0, params)
-        message = f"warm start: chord Newton, {outcome.iterations} iterations, {outcome.factorisations} factorisations"
-        if not outcome.converged:
+    def _cold_newton_applies(self) -> bool:
+        """Whether cold solves try chord Newton first (``SolverOptions.cold_newton``; None: frictionless only)."""
+        chosen = self.options.cold_newton
+        return not self.nlp.friction_crossings if chosen is None else chosen
+
+    def _cold_newton(self, guess: np.ndarray, params: np.ndarray) -> "_Attempt":
+        """Chord Newton from the cold `guess`, at most ``cold_newton_iterations`` iterations.
+
+        It iterates towards a hundredth of the tolerance and succeeds if it
+        ends within the tolerance: a chord iteration contracts only linearly,
+        and one more back-substitution takes its solution as close to Ipopt's
+        as Ipopt's quadratic last step does (1e-12 of the robot length rather
+        than 1e-10). A failed attempt forgets its factorisation (made far from
+        any solution) and is returned for the caller to go on from the guess.
+        """
+        self._newton.reset()
+        attempt = self._newton_attempt(friction_start(self.nlp, guess, params), params,
+                                       self.options.cold_newton_iterations, start="cold start",
+                                       tolerance=COLD_NEWTON_POLISH * self.options.tolerance)
+        if not attempt.success:
+            self._newton.reset()
+        return attempt
+
+    def _newton_attempt(self, x0: np.ndarray, params: np.ndarray, max_iterations: int = 30,
+                        start: str = "warm start", tolerance: float | None = None) -> "_Attempt":
+        """Chord Newton alone from `x0` (towards `tolerance`; converged if within the solver's tolerance)."""
+        outcome = self._newton.solve(x0, params, max_iterations, tolerance)
+        converged = outcome.residual <= self.options.tolerance  # False for a non-finite residual
+        message = f"{start}: chord Newton, {outcome.iterations} iterations, {outcome.factorisations} factorisations"
+        if not converged:
             message += f" did not converge (residual {outcome.residual:.1e})"
         # with a zero objective the multipliers of the square system are zero
-        status = SolveStatus.CONVERGED if outcome.converged else SolveStatus.FAILED
-        return _Attempt(outcome.x, np.zeros(self.nlp.variable_count), outcome.converged, outcome.iterations,
+        status = SolveStatus.CONVERGED if converged else SolveStatus.FAILED
+        return _Attempt(outcome.x, np.zeros(self.nlp.variable_count), converged, outcome.iterations,
                         status, message)
 
     def _single(self, x0: np.ndarray, params: np.ndarray, newton_first: bool) -> "_Attempt":
