@@ -94,11 +94,12 @@ def run_column(name: str, solve: Callable[[Problem], StaticsResult],
             print(f"{name} failed: {label}: {result.message[:300]}")
     success = np.array([r.success for r in results])
     continued = np.array([r.continuation_steps > 0 for r in results])
-    by_newton = sum(r.success and r.message.startswith("cold start: chord Newton") for r in results)
+    tried = [r for r in results if "cold start: chord Newton" in r.message]
+    fell_back = sum("did not converge" in r.message for r in tried)
     times = np.array([r.solve_time for r in results])
-    return (f"{name:>12}: {100 * success.mean():5.1f} % converged ({continued.sum()} by continuation, "
-            f"{by_newton} by cold chord Newton alone); solve time median {1e3 * np.median(times):.0f} ms, "
-            f"largest {times.max():.1f} s"), results
+    newton = f", cold chord Newton alone {len(tried) - fell_back}, then Ipopt {fell_back}" if tried else ""
+    return (f"{name:>12}: {100 * success.mean():5.1f} % converged ({continued.sum()} by continuation{newton}); "
+            f"solve time median {1e3 * np.median(times):.0f} ms, largest {times.max():.1f} s"), results
 
 
 def largest_distance(a: StaticsResult, b: StaticsResult) -> float:
@@ -112,10 +113,12 @@ def comparison(name: str, results: list[StaticsResult], baseline: list[StaticsRe
     both = [(r, b) for r, b in zip(results, baseline) if r.success and b.success]
     differ = sum(r.success != b.success for r, b in zip(results, baseline))
     largest = max((largest_distance(r, b) for r, b in both), default=float("nan"))
-    times = np.array([r.solve_time / b.solve_time for r, b in both])
+    alone = [r.solve_time / b.solve_time for r, b in both if "did not converge" not in r.message]
+    fallback = [r.solve_time / b.solve_time for r, b in both if "did not converge" in r.message]
+    ratios = ", ".join(f"{np.median(t):.2f} over {len(t)} cases {kind}" for t, kind in
+                       ((alone, "by chord Newton alone"), (fallback, "that fell back")) if t)
     return (f"{name:>12} against {BASELINES[name]}: {differ} cases converge in one only; largest centreline "
-            f"distance {largest:.1e} robot lengths over {len(both)} cases; solve-time ratio median "
-            f"{np.median(times):.2f}")
+            f"distance {largest:.1e} robot lengths over {len(both)} cases; solve-time ratio median {ratios}")
 
 
 def main() -> None:

@@ -16,7 +16,7 @@ from tests.factories import PAPER_CONFIGURATIONS, PROBLEMS, configured, paper_pr
 
 def test_a_solve_that_did_not_converge_says_so() -> None:
     problem = configured(paper_problem(4), PAPER_CONFIGURATIONS["Conf2"], tip_mass=0.3)
-    result = ForwardSolver(problem, SolverOptions(max_iterations=1, continuation=False)).solve()
+    result = ForwardSolver(problem, SolverOptions(max_iterations=1, continuation=False, cold_newton=False)).solve()
     assert not result.success
     assert result.status == "iteration_limit"
     assert "Maximum_Iterations_Exceeded" in result.message
@@ -26,9 +26,10 @@ def test_a_solve_that_did_not_converge_says_so() -> None:
 
 def test_continuation_is_reported_when_it_was_needed() -> None:
     problem = configured(paper_problem(4), PAPER_CONFIGURATIONS["Conf2"], tip_mass=0.3)
-    # two iterations cannot reach the tolerance from the constant-curvature guess, but can
+    # three Ipopt iterations cannot reach the tolerance from the constant-curvature guess, but can
     # from each small step of the ramp
-    result = ForwardSolver(problem, SolverOptions(max_iterations=3, continuation_steps=16)).solve()
+    result = ForwardSolver(problem, SolverOptions(max_iterations=3, continuation_steps=16,
+                                                  cold_newton=False)).solve()
     reference = paper_solver(4).solve(problem)
     assert result.success, result.message
     assert result.continuation_steps > 0
@@ -41,7 +42,9 @@ def test_warm_start_reaches_the_same_equilibrium() -> None:
     problem = configured(solver.problem, PAPER_CONFIGURATIONS["Conf1"], tip_mass=0.1)
     first = solver.solve(problem)
     heavier = configured(solver.problem, PAPER_CONFIGURATIONS["Conf1"], tip_mass=0.11)
-    cold, warm = solver.solve(heavier), solver.solve(heavier, warm_start=first)
+    # cold by Ipopt (the frictionless default tries chord Newton first)
+    cold = ForwardSolver(problem, SolverOptions(cold_newton=False)).solve(heavier)
+    warm = solver.solve(heavier, warm_start=first)
     assert cold.success and warm.success
     assert warm.status == cold.status == "converged"
     assert "chord Newton" in warm.message and "Ipopt: Solve_Succeeded" in cold.message

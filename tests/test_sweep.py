@@ -108,7 +108,7 @@ def test_an_output_of_another_sweep_is_refused(tmp_path: Path) -> None:
 
 def test_a_failed_case_is_a_row_with_its_status(tmp_path: Path) -> None:
     # one Ipopt iteration, no continuation: the bent cases cannot converge, the straight one can
-    stubborn = Collocation(SolverOptions(max_iterations=1, continuation=False, verify=False))
+    stubborn = Collocation(SolverOptions(max_iterations=1, continuation=False, verify=False, cold_newton=False))
     sweep = small_sweep(["actuation.configuration[0][0]=0,0.6"])
     result = run_sweep(sweep, tmp_path / "f.parquet", SweepOptions(workers=1, method=stubborn))
     table = read_sweep(tmp_path / "f.parquet")
@@ -195,7 +195,7 @@ def test_a_case_starts_warm_from_its_neighbour_only_where_the_actuation_stays() 
                                  (*SMALL, 'loads=[{disk="tip"}]')), options=SERIAL)
     bends = run_sweep(small_sweep(["actuation.configuration[0][0]=0.2,0.3,0.4"]), options=SERIAL)
     # chunks of two: the first case of each chunk starts cold
-    assert ["chord Newton" in r.message for r in loads.rows] == [False, True, False]
+    assert ["warm start" in r.message for r in loads.rows] == [False, True, False]
     assert not any("warm start" in r.message for r in bends.rows)
 
 

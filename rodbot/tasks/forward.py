@@ -99,10 +99,11 @@ class SolverOptions:
         Cold solves first try chord Newton from the constant-curvature guess,
         at most ``cold_newton_iterations`` iterations; if it does not converge
         (max |g| <= tolerance) the solve goes on exactly as without it (Ipopt
-        from the guess, then continuation). None: on for
-        frictionless models, off with friction, where it was measured slower
+        from the guess, then continuation). None (default): on for
+        frictionless models, off with friction, where it fell back to Ipopt in
+        most cases of the robustness grid and cost more than Ipopt alone
         (docs/benchmarks.md, *Cold solves and linear algebra*); True or False
-        forces it. Default False until its robustness is measured.
+        forces it.
     cold_newton_iterations : int
         Iteration limit of the cold chord Newton attempt.
     cache : bool
@@ -121,7 +122,7 @@ class SolverOptions:
     warm_newton: bool = True
     tuned: bool = True
     ipopt: dict = field(default_factory=dict)
-    cold_newton: bool | None = False
+    cold_newton: bool | None = None
     cold_newton_iterations: int = 10
     cache: bool = True
 
