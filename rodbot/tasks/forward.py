@@ -246,7 +246,8 @@ class ForwardSolver:
         topology = build_topology(problem.robot, problem.discretization, problem.strain_model,
                                   problem.tendon_model, problem.tendon_control)
         nlp = StaticsNLP(topology, problem.discretization.degree, friction=problem.friction is not None,
-                         progress=progress, sliding_crossing=problem.sliding_crossing)
+                         progress=progress, sliding_crossing=problem.sliding_crossing,
+                         tendon_disk_force=problem.tendon_disk_force)
         if progress is not None:
             progress("derivatives", 0.0)
         residual = nlp.residual_function
@@ -416,15 +417,22 @@ class ForwardSolver:
         """
         return self._newton.factorise(state, params, reuse_within)
 
-    def converge(self, problem: Problem, state: np.ndarray) -> tuple[np.ndarray, bool]:
+    def converge(self, problem: Problem, state: np.ndarray, newton_only: bool = False,
+                 max_iterations: int = 30) -> tuple[np.ndarray, bool]:
         """Solve `problem` from the scaled state `state` without building a result (inner loops such as IK).
 
         Chord Newton with the stored factorisation first, then Ipopt; no
-        continuation. Returns the scaled solution, shape (nlp.variable_count,),
-        and whether it converged.
+        continuation. With `newton_only` (and no friction), chord Newton alone: a
+        trial step of an outer iteration that can shrink its step instead of
+        waiting for Ipopt, at most `max_iterations` chord Newton steps. Returns the
+        scaled solution, shape (nlp.variable_count,), and whether it converged.
         """
         params = self.parameter_values(problem)
-        attempt = self._converge(np.asarray(state, dtype=float), params, self.options.warm_newton)
+        x0 = np.asarray(state, dtype=float)
+        if newton_only and not self.nlp.friction_crossings:
+            attempt = self._newton_attempt(friction_start(self.nlp, x0, params), params, max_iterations)
+        else:
+            attempt = self._converge(x0, params, self.options.warm_newton)
         return attempt.x, attempt.success
 
     @property
