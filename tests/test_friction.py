@@ -36,6 +36,7 @@ def _axial_friction(problem, result, rod) -> np.ndarray:
     return axial - sleeve_jumps(problem, result, rod) if problem.sliding_crossing == "energy_consistent" else axial
 
 
+@pytest.mark.slow  # two builds of the paper's robot (with and without the friction law), 8-9 s
 def test_zero_coefficient_reproduces_the_frictionless_solution() -> None:
     frictionless = paper_problem(4)
     problem = frictionless.with_friction(Friction(0.0, spring_tension=2.0))
@@ -144,6 +145,7 @@ def test_push_pull_cycle_shows_hysteresis_that_vanishes_without_friction() -> No
             assert gap_same_actuation > 1e-4 and gap_closed > 1e-5  # 0.1 mm, 10 um
 
 
+@pytest.mark.slow  # a path of friction solves on the paper's robot, 8-9 s
 def test_friction_never_does_positive_work_along_a_path() -> None:
     start, path = _cycles()["friction"]
     problem = paper_problem(4, friction=True)

@@ -91,7 +91,9 @@ def _solve_current(name: str, golden: dict):
     return ForwardSolver(at_golden_lengths).solve()
 
 
-@pytest.mark.parametrize("name", PROBLEM_NAMES)
+# the parallel robot's case (an IK of its own, 15-20 s) runs in the slow step
+@pytest.mark.parametrize("name", [pytest.param(name, marks=pytest.mark.slow) if name == "parallel_robot" else name
+                                  for name in PROBLEM_NAMES])
 def test_current_code_reproduces_golden_statics(name: str) -> None:
     golden = _golden(name)
     result = _solve_current(name, golden)
