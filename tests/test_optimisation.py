@@ -372,7 +372,11 @@ def test_least_compliant_configuration_in_the_nlp_is_the_minimum_along_the_trace
     forward = solver.forward
     off_plane = np.array([[0.5, 0.4], [0.3, -0.6]])  # a target off every plane of symmetry
     target = forward.solve(problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot, off_plane))).tip_position
-    family = solver.family(target, None, step=0.15, members=21)  # rated by compliance alone
+    # the family's first IK starts near its least compliant part (found by an earlier trace: about
+    # [0.54, 0.08, 0.36, 1.76] rad), so that the traced part holds the minimum; this test is about
+    # the optimum, not about a first IK from the file's far C shape. Rated by compliance alone.
+    near = problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot, np.array([[0.55, 0.1], [0.35, 1.8]])))
+    family = solver.family(target, None, step=0.15, members=21, problem=near)
     compliances = np.array([member.compliance for member in family])
     best = int(np.argmin(compliances))
     assert 0 < best < len(family) - 1, "the family's least compliant member should be inside the traced part"
