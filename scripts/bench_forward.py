@@ -226,10 +226,15 @@ def _superlu_ordering_share(solver: ForwardSolver, result, repeats: int) -> tupl
     return full_median, kept_median, max(0.0, 1 - kept_median / full_median)
 
 
-def _timed_ipopt(solve: Callable[[], object]) -> dict[str, float]:
+def _timed_cold(solver: ForwardSolver, solve: Callable[[], object]) -> dict[str, float]:
+    """A cold solve split by Ipopt's statistics, or by chord Newton's counters when chord Newton alone solved it."""
+    solver.newton_timings.reset()
     result, text = _with_captured_stdout(solve)
-    return _ipopt_parts(result.solve_time, _ipopt_timing(text)) | {"total": result.solve_time,
-                                                                   "iterations": result.iterations}
+    if "Ipopt" in result.message:
+        return _ipopt_parts(result.solve_time, _ipopt_timing(text)) | {"total": result.solve_time,
+                                                                       "iterations": result.iterations}
+    return _newton_parts(result.solve_time, dict(solver.newton_timings.seconds)) | {
+        "total": result.solve_time, "iterations": result.iterations}
 
 
 def _timed_newton(solver: ForwardSolver, solve: Callable[[], object]) -> dict[str, float]:
@@ -253,7 +258,7 @@ def breakdown(disks: int, repeats: int) -> None:
         label = " (friction)" if friction else ""
         for _ in range(repeats):
             cold, _ = _with_captured_stdout(lambda: solver.solve(problem))  # untimed: the warm solves start here
-            rows.setdefault(f"cold{label}", []).append(_timed_ipopt(lambda: solver.solve(problem)))
+            rows.setdefault(f"cold{label}", []).append(_timed_cold(solver, lambda: solver.solve(problem)))
             solver.discard_factorisation()
             rows.setdefault(f"warm1{label}", []).append(
                 _timed_newton(solver, lambda: solver.solve(heavier, warm_start=cold)))

@@ -56,20 +56,29 @@ def rotations(quaternions: np.ndarray) -> np.ndarray:
 
 def matrix_to_quaternion(rotation: np.ndarray) -> np.ndarray:
     """Unit quaternion (w, x, y, z) of a rotation matrix, w >= 0, shape (4,)."""
-    r = np.asarray(rotation, dtype=float)
-    trace = np.trace(r)
-    # Shepperd's method: branch on the largest diagonal term for accuracy
-    if trace > max(r[0, 0], r[1, 1], r[2, 2]):
-        w = 0.5 * np.sqrt(1.0 + trace)
-        q = np.array([w, (r[2, 1] - r[1, 2]) / (4 * w), (r[0, 2] - r[2, 0]) / (4 * w), (r[1, 0] - r[0, 1]) / (4 * w)])
-    else:
-        i = int(np.argmax(np.diag(r)))
+    return matrices_to_quaternions(np.asarray(rotation, dtype=float)[:, :, None])[:, 0]
+
+
+def matrices_to_quaternions(rotations: np.ndarray) -> np.ndarray:
+    """Unit quaternions (w, x, y, z), w >= 0, of rotation matrices, (3, 3, n) -> (4, n)."""
+    r = np.asarray(rotations, dtype=float)
+    diagonal = np.stack([r[0, 0], r[1, 1], r[2, 2]])
+    trace = diagonal.sum(axis=0)
+    q = np.empty((4, r.shape[2]))
+    # Shepperd's method: branch on the largest of the trace and the diagonal terms for accuracy
+    by_trace = trace > diagonal.max(axis=0)
+    t = r[:, :, by_trace]
+    w = 0.5 * np.sqrt(1.0 + t[0, 0] + t[1, 1] + t[2, 2])
+    q[:, by_trace] = [w, (t[2, 1] - t[1, 2]) / (4 * w), (t[0, 2] - t[2, 0]) / (4 * w), (t[1, 0] - t[0, 1]) / (4 * w)]
+    largest = np.argmax(diagonal, axis=0)
+    for i in range(3):
+        here = ~by_trace & (largest == i)
         j, k = (i + 1) % 3, (i + 2) % 3
-        v = np.zeros(3)
-        v[i] = 0.5 * np.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k])
-        w = (r[k, j] - r[j, k]) / (4 * v[i])
-        v[j] = (r[j, i] + r[i, j]) / (4 * v[i])
-        v[k] = (r[k, i] + r[i, k]) / (4 * v[i])
-        q = np.concatenate([[w], v])
-    q /= np.linalg.norm(q)
-    return q if q[0] >= 0 else -q
+        t = r[:, :, here]
+        v = 0.5 * np.sqrt(1.0 + t[i, i] - t[j, j] - t[k, k])
+        q[0, here] = (t[k, j] - t[j, k]) / (4 * v)
+        q[1 + i, here] = v
+        q[1 + j, here] = (t[j, i] + t[i, j]) / (4 * v)
+        q[1 + k, here] = (t[k, i] + t[i, k]) / (4 * v)
+    q /= np.linalg.norm(q, axis=0)
+    return np.where(q[0] >= 0, q, -q)
