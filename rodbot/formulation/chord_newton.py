@@ -11,6 +11,12 @@ when the residual stops contracting fast.
 
 Since g(x_prev; p_prev) = 0, the first step from a previous solution with new
 parameters is the first-order (implicit function theorem) predictor.
+
+The sparsity of dg/dx never changes, so the column order that COLAMD finds at
+the first factorisation is kept: later factorisations hand SuperLU the
+columns already in that order (``permc_spec="NATURAL"``), which gives the
+same factors without the ordering and its symbolic set-up (a quarter of a
+factorisation on the paper's robot, docs/benchmarks.md).
 """
 
 from __future__ import annotations
@@ -22,6 +28,52 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+
+
+class OrderedLU:
+    """LU factors of dg/dx whose columns were put in a kept order before SuperLU factorised them.
+
+    SuperLU factorised ``A[:, order]`` (or A itself when `order` is None);
+    :meth:`solve` solves with A.
+
+    Parameters
+    ----------
+    lu : scipy.sparse.linalg.SuperLU
+        The factors of ``A[:, order]``.
+    order : numpy.ndarray or None
+        Column order, shape (n,), or None for none.
+    """
+
+    def __init__(self, lu: spla.SuperLU, order: np.ndarray | None) -> None:
+        self.lu = lu
+        self.order = order
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Shape of A, (n, n)."""
+        return self.lu.shape
+
+    @property
+    def nnz(self) -> int:
+        """Non-zeros of L and U together."""
+        return int(self.lu.nnz)
+
+    def solve(self, rhs: np.ndarray, trans: str = "N") -> np.ndarray:
+        """Solve A x = `rhs` (or A^T x = `rhs` with ``trans="T"``); `rhs` of shape (n,) or (n, k)."""
+        if self.order is None:
+            return self.lu.solve(rhs, trans=trans)
+        if trans == "N":
+            solution = np.empty_like(rhs, dtype=float)
+            solution[self.order] = self.lu.solve(rhs)
+            return solution
+        return self.lu.solve(np.ascontiguousarray(np.asarray(rhs, dtype=float)[self.order]), trans=trans)
+
+
+def colamd_order(matrix: sp.csc_matrix) -> tuple[OrderedLU, np.ndarray]:
+    """SuperLU with COLAMD of `matrix`, and the column order it chose (COLAMD and its elimination-tree
+    postorder), shape (n,): ``splu(matrix[:, order], permc_spec="NATURAL")`` gives the same factors."""
+    lu = spla.splu(matrix, permc_spec="COLAMD")
+    return OrderedLU(lu, None), np.argsort(lu.perm_c)
 
 
 @dataclass(frozen=True)
@@ -103,7 +155,10 @@ class ChordNewton:
         self._residual_buffer.set_res(0, memoryview(self._g))  # type: ignore[call-arg, arg-type]
         self._jacobian_buffer.set_res(0, memoryview(self._g))  # type: ignore[call-arg, arg-type]
         self._jacobian_buffer.set_res(1, memoryview(self._jac_values))  # type: ignore[call-arg, arg-type]
-        self._lu: spla.SuperLU | None = None
+        self._lu: OrderedLU | None = None
+        # the kept column order, and the CSC pattern of the Jacobian with its columns in that order
+        self._order: np.ndarray | None = None
+        self._ordered: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (gather, rows, colind)
         self._factorised_at: np.ndarray | None = None  # the x of the stored factorisation
         self.timings = NewtonTimings()
 
@@ -118,7 +173,7 @@ class ChordNewton:
         """Forget the stored factorisation; the next solve factorises afresh."""
         self._lu, self._factorised_at = None, None
 
-    def factorise(self, x: np.ndarray, p: np.ndarray, reuse_within: float = 0.0) -> spla.SuperLU | None:
+    def factorise(self, x: np.ndarray, p: np.ndarray, reuse_within: float = 0.0) -> OrderedLU | None:
         """Factorise dg/dx at (`x`, `p`) and keep it for the next :meth:`solve`.
 
         Returns the LU factorisation (None if the Jacobian is exactly
@@ -156,15 +211,34 @@ class ChordNewton:
         self._x[:] = x
         self._evaluate_jacobian()
         evaluated = time.perf_counter()
-        matrix = sp.csc_matrix((self._jac_values.copy(), *self._pattern), shape=(self._size, self._size))
+        shape = (self._size, self._size)
+        if self._ordered is None:
+            matrix = sp.csc_matrix((self._jac_values.copy(), *self._pattern), shape=shape)
+        else:
+            gather, rows, colind = self._ordered
+            matrix = sp.csc_matrix((self._jac_values[gather], rows, colind), shape=shape)
         assembled = time.perf_counter()
         try:
-            self._lu, self._factorised_at = spla.splu(matrix, permc_spec="COLAMD"), self._x.copy()
+            if self._ordered is None:
+                self._lu, order = colamd_order(matrix)
+                self._keep_order(order)
+            else:
+                self._lu = OrderedLU(spla.splu(matrix, permc_spec="NATURAL"), self._order)
+            self._factorised_at = self._x.copy()
         except RuntimeError:  # exactly singular Jacobian
             self._lu, self._factorised_at = None, None
         self.timings.add("jacobian", evaluated - start)
         self.timings.add("assembly", assembled - evaluated)
         self.timings.add("factorisation", time.perf_counter() - assembled)
+
+    def _keep_order(self, order: np.ndarray) -> None:
+        """Keep the column `order` and the Jacobian's CSC pattern with its columns in that order."""
+        rows, colind = self._pattern
+        counts = np.diff(colind)[order]
+        starts = colind[order]
+        gather = np.repeat(starts - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts) + np.arange(counts.sum())
+        self._order = order
+        self._ordered = (gather, rows[gather], np.concatenate([[0], np.cumsum(counts)]))
 
     def _damped(self, x: np.ndarray, step: np.ndarray, error: float,
                 halvings: int = 8) -> tuple[np.ndarray, np.ndarray, float]:

@@ -17,13 +17,12 @@ from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
-import scipy.sparse.linalg as spla
 
 from rodbot.description.configuration import rod_lengths_to_configuration
 from rodbot.description.problem import Problem
 from rodbot.formulation.assembly import assemble_result
 from rodbot.formulation.build_cache import cache_enabled, cached_build
-from rodbot.formulation.chord_newton import ChordNewton, NewtonTimings
+from rodbot.formulation.chord_newton import ChordNewton, NewtonTimings, OrderedLU
 from rodbot.formulation.initial_guess import constant_curvature_guess, friction_start
 from rodbot.formulation.problem_values import parameter_values, slip_references, with_relaxation
 from rodbot.formulation.statics_nlp import PREBUILT_BLOCKS, BuildProgress, StaticsNLP
@@ -405,7 +404,7 @@ class ForwardSolver:
         """(x, p) -> (g, dg/dx): the scaled equations and their Jacobian, as Ipopt uses them."""
         return self._newton.jacobian
 
-    def factorise(self, state: np.ndarray, params: np.ndarray, reuse_within: float = 0.0) -> spla.SuperLU | None:
+    def factorise(self, state: np.ndarray, params: np.ndarray, reuse_within: float = 0.0) -> OrderedLU | None:
         """LU of dg/dx at the scaled state `state` and parameters `params`, kept for the next warm solve.
 
         None if the Jacobian is exactly singular. Sensitivities (implicit

@@ -13,11 +13,10 @@ where dtheta is the small rotation vector of the tip frame (dR = [dtheta]x R).
 
 from __future__ import annotations
 
-
 import numpy as np
-import scipy.sparse.linalg as spla
 
 from rodbot.description.problem import Problem
+from rodbot.formulation.chord_newton import OrderedLU
 from rodbot.formulation.statics_nlp import StaticsNLP
 from rodbot.results.result import StaticsResult
 from rodbot.results.sensitivity import TipSensitivity
@@ -75,7 +74,7 @@ def state_derivative_at(solver: ForwardSolver, state: np.ndarray, params: np.nda
 
 
 def equilibrium_factorisation(solver: ForwardSolver, state: np.ndarray, params: np.ndarray,
-                              reuse_within: float = 0.0) -> spla.SuperLU:
+                              reuse_within: float = 0.0) -> OrderedLU:
     """Sparse LU of dg/dx at a solved scaled `state`, shared with the solver's next warm solve.
 
     Raises
