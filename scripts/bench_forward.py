@@ -14,6 +14,7 @@ rodbot.tasks.shooting) on the same problems, cold and warm, against collocation.
     python scripts/bench_forward.py --no-shooting
     python scripts/bench_forward.py --ipopt-timing 8     # Ipopt's own timing split of one cold solve
     python scripts/bench_forward.py --breakdown 8        # where the time of each kind of solve goes
+    python scripts/bench_forward.py --disks 8 --no-baseline --no-shooting --cold-newton --broyden   # Broyden steps or not
     python scripts/bench_forward.py --compiled 4 -O0     # generated C against CasADi's virtual machine
 """
 
@@ -49,10 +50,11 @@ def _problems(disks: int, friction: bool = False):
     return problem, problem.with_loads((DiskLoad(tip, problem.loads[0].force * 1.1),))
 
 
-def measure(disks: int, repeats: int, tuned: bool, friction: bool = False, cold_newton: bool = False) -> dict:
+def measure(disks: int, repeats: int, tuned: bool, friction: bool = False, cold_newton: bool = False,
+            broyden: bool = False) -> dict:
     problem, heavier = _problems(disks, friction)
     solver = ForwardSolver(problem, SolverOptions(verify=False, tuned=tuned, continuation=False,
-                                                  warm_newton=tuned, cold_newton=cold_newton))
+                                                  warm_newton=tuned, cold_newton=cold_newton, broyden=broyden))
     cold, cold_eval, warm_fresh, warm_stored = [], [], [], []
     for _ in range(repeats):
         result = solver.solve(problem)
@@ -382,6 +384,9 @@ def main() -> None:
                         help="print Ipopt's timing statistics of one cold solve (tuned, then default) and stop")
     parser.add_argument("--cold-newton", action="store_true",
                         help="add rows whose cold solves try chord Newton before Ipopt (SolverOptions.cold_newton)")
+    parser.add_argument("--broyden", action="store_true",
+                        help="add a row of cold chord Newton whose warm solves take Broyden steps "
+                             "(SolverOptions(broyden=True))")
     parser.add_argument("--breakdown", type=int, metavar="DISKS",
                         help="print where the time of each kind of solve goes and stop")
     parser.add_argument("--compiled", type=int, metavar="DISKS",
@@ -407,7 +412,8 @@ def main() -> None:
                                     ipopt={"print_timing_statistics": "yes"})
             ForwardSolver(problem, options).solve()
         return
-    print(f"machine: {platform.machine()}, {platform.processor() or 'cpu'}, python {platform.python_version()}")
+    print(f"machine: {platform.machine()}, {platform.processor() or 'cpu'}, python {platform.python_version()}; "
+          f"load average at the start: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     print(f"problem: {PROBLEM.name} (Conf1, gravity +x, 100 g tip weight); medians of {args.repeats} repeats\n")
     header = (f"{'disks/mod':>9} {'settings':>9} {'vars':>6} {'jac nnz':>8} {'build s':>8} {'cold ms':>8} "
               f"{'it':>3} {'eval %':>6} {'warm1 ms':>9} {'warm ms':>8} {'it':>3} {'warm solver':>16} {'ok':>3}")
@@ -421,6 +427,8 @@ def main() -> None:
             rows.append(("default", measure(disks, args.repeats, tuned=False)))
         if args.cold_newton:
             rows.append(("newton", measure(disks, args.repeats, tuned=True, cold_newton=True)))
+        if args.broyden:
+            rows.append(("broyden", measure(disks, args.repeats, tuned=True, cold_newton=True, broyden=True)))
         if not args.no_friction:
             rows.append(("friction", measure(disks, args.repeats, tuned=True, friction=True)))
             friction_rows[disks] = rows[-1][1]
@@ -466,4 +474,5 @@ def main() -> None:
 if __name__ == "__main__":
     start = time.perf_counter()
     main()
-    print(f"benchmark wall time: {time.perf_counter() - start:.0f} s")
+    print(f"benchmark wall time: {time.perf_counter() - start:.0f} s; load average at the end: "
+          f"{' '.join(f'{v:.2f}' for v in os.getloadavg())}")

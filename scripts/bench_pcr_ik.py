@@ -10,6 +10,7 @@ lengths would pay per point). Medians over the points, in ms per point.
 
     python scripts/bench_pcr_ik.py [--points 50] [--step 1e-3] [--radius 0.02] [--methods reduced_space,nlp]
     python scripts/bench_pcr_ik.py --profile        # where the reduced-space IK's time goes (cProfile)
+    python scripts/bench_pcr_ik.py --broyden        # also Broyden steps (SolverOptions(broyden=True)), in turn
 
 Target (docs/benchmarks.md): at most 2 ms per point.
 """
@@ -26,7 +27,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from rodbot import load_problem
+from rodbot import SolverOptions, load_problem
 from rodbot.results.inverse import IKResult
 from rodbot.tasks.inverse import IKTarget, InverseSolver
 
@@ -70,6 +71,8 @@ def main() -> None:
     parser.add_argument("--radius", type=float, default=0.02, help="radius of the circle [m]")
     parser.add_argument("--methods", default="reduced_space", help=f"comma-separated, of {', '.join(METHODS)}")
     parser.add_argument("--profile", action="store_true", help="profile the reduced-space trajectory")
+    parser.add_argument("--broyden", action="store_true",
+                        help="add reduced-space rows whose chord Newton takes Broyden steps, in turn")
     args = parser.parse_args()
     methods = [name.strip() for name in args.methods.split(",") if name.strip()]
     if not methods or any(name not in METHODS for name in methods):
@@ -81,9 +84,13 @@ def main() -> None:
     print()
     print(f"{'method':>14} {'build s':>8} {'first ms':>9} {'reached':>8} {'iters':>6} {'median ms':>10} "
           f"{'worst ms':>9} {'fwd ms':>7} {'IK/fwd':>7}")
-    for method in methods:
+    runs = [(method, False) for method in methods]
+    if args.broyden and "reduced_space" in methods:
+        runs += [("reduced_space", True), ("reduced_space", False), ("reduced_space", True)]
+    for method, broyden in runs:
         start = time.perf_counter()
-        solver = InverseSolver(problem, method=method)  # type: ignore[arg-type]
+        options = SolverOptions(verify=False, broyden=broyden)
+        solver = InverseSolver(problem, method=method, options=options)  # type: ignore[arg-type]
         build = time.perf_counter() - start
         if args.profile and method == "reduced_space":
             profiler = cProfile.Profile()
@@ -95,7 +102,8 @@ def main() -> None:
         forward = float(np.median(forward_baseline(solver, results)))
         reached = sum(r.reached for r in results)
         iterations = float(np.median([r.iterations for r in results]))
-        print(f"{method:>14} {build:8.2f} {1e3 * first:9.1f} {reached:>4}/{len(results):<3} {iterations:6.0f} "
+        name = "rs, Broyden" if broyden else method
+        print(f"{name:>14} {build:8.2f} {1e3 * first:9.1f} {reached:>4}/{len(results):<3} {iterations:6.0f} "
               f"{1e3 * np.median(times):10.2f} {1e3 * times.max():9.2f} {1e3 * forward:7.2f} "
               f"{np.median(times) / forward:7.2f}", flush=True)
         if args.profile and method == "reduced_space":

@@ -76,6 +76,53 @@ def colamd_order(matrix: sp.csc_matrix) -> tuple[OrderedLU, np.ndarray]:
     return OrderedLU(lu, None), np.argsort(lu.perm_c)
 
 
+class BroydenSteps:
+    """Broyden's (good) method on a stored LU: the steps taken since the factorisation, and the next step.
+
+    With H0 the inverse of the factorised Jacobian and s_0 .. s_n the full
+    steps taken from it, Broyden's rank-one updates of H0 give the next step
+    from z = -H0 g(x) alone (Kelley, *Iterative Methods for Linear and
+    Nonlinear Equations*, SIAM 1995, section 7.3, algorithm brsol):
+    z += s_{j+1} (s_j . z) / |s_j|^2 for j < n, then s_{n+1} = z / (1 - s_n . z / |s_n|^2).
+    One back-substitution per step, as the chord step, and a few dot
+    products. A chord iteration contracts linearly; this one superlinearly
+    where the Jacobian's change acts on few directions.
+
+    Parameters
+    ----------
+    memory : int
+        Steps kept; past that the history starts again from the chord step.
+    """
+
+    def __init__(self, memory: int = 10) -> None:
+        self.memory = memory
+        self._steps: list[np.ndarray] = []
+
+    def clear(self) -> None:
+        """Forget the steps (a new factorisation, or a step that was not taken in full)."""
+        self._steps.clear()
+
+    def step(self, chord_step: np.ndarray) -> np.ndarray:
+        """The next step x_new - x from the chord step -H0 g(x), shape (n,)."""
+        steps = self._steps
+        if not steps or len(steps) >= self.memory:
+            steps.clear()
+            return chord_step
+        z = chord_step.copy()
+        for before, after in zip(steps[:-1], steps[1:]):
+            z += after * (before @ z) / (before @ before)
+        last = steps[-1]
+        denominator = 1.0 - (last @ z) / (last @ last)
+        if abs(denominator) < 0.1:  # a near-singular update: start again from the chord step
+            steps.clear()
+            return chord_step
+        return z / denominator
+
+    def taken(self, step: np.ndarray) -> None:
+        """Record that the full `step` was taken."""
+        self._steps.append(step)
+
+
 @dataclass(frozen=True)
 class NewtonOutcome:
     """Result of :meth:`ChordNewton.solve`."""
@@ -130,11 +177,17 @@ class ChordNewton:
     growth : float
         An exact Newton step may raise max |g| by up to this factor before the
         next step decides whether to keep it (see :meth:`solve`).
+    broyden : bool
+        Correct each step after the first on a factorisation by Broyden's
+        (good) rank-one updates of the factorisation's inverse, from the steps
+        taken on it (:class:`BroydenSteps`); False (default) gives plain chord
+        steps.
     """
 
     def __init__(self, residual: ca.Function, jacobian: ca.Function, tolerance: float,
-                 contraction: float = 0.3, growth: float = 1e3) -> None:
+                 contraction: float = 0.3, growth: float = 1e3, broyden: bool = False) -> None:
         self.tolerance = tolerance
+        self.broyden = broyden
         self.jacobian = jacobian
         self.contraction = contraction
         self.growth = growth
@@ -265,8 +318,10 @@ class ChordNewton:
         return (second, g_second, error_second) if error_second < error else None
 
     def solve(self, x0: np.ndarray, p: np.ndarray, max_iterations: int = 30,
-              tolerance: float | None = None) -> NewtonOutcome:
+              tolerance: float | None = None, broyden: bool | None = None) -> NewtonOutcome:
         """Iterate from `x0` with parameters `p` until max |g| <= `tolerance` (default: the solver's).
+
+        `broyden` overrides :attr:`broyden` for this solve (None: keep it).
 
         The returned state is the one of the smallest max |g| reached, so a
         tighter `tolerance` than needed can be asked for and the outcome's
@@ -287,16 +342,22 @@ class ChordNewton:
         g = self._residual(x)
         error = float(np.abs(g).max(initial=0.0))
         factorisations, iteration = 0, 0
+        secant = BroydenSteps()
         if self._lu is None:
             self._factorise(x)
             factorisations = 1
+        secant_base = factorisations
+        use_broyden = self.broyden if broyden is None else broyden
         for iteration in range(max_iterations):
             if error <= tolerance:
                 return NewtonOutcome(x, True, iteration, factorisations, error)
             if self._lu is None:
                 break
             exact = self._factorised_at is not None and np.array_equal(self._factorised_at, x)
-            step = self._back_substitute(g)
+            if exact or not use_broyden or factorisations != secant_base:
+                secant.clear()  # Broyden's steps belong to one factorisation
+                secant_base = factorisations
+            step = -secant.step(-self._back_substitute(g))
             candidate = x - step
             g_candidate = self._residual(candidate)
             error_candidate = float(np.abs(g_candidate).max(initial=0.0))
@@ -323,5 +384,7 @@ class ChordNewton:
             if error_candidate > self.contraction * error:
                 self._factorise(candidate)
                 factorisations += 1
+            elif np.array_equal(candidate, x - step):  # a full step on this factorisation
+                secant.taken(-step)
             x, g, error = candidate, g_candidate, error_candidate
         return NewtonOutcome(x, error <= tolerance, iteration, factorisations, error)

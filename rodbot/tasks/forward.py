@@ -105,6 +105,17 @@ class SolverOptions:
         forces it.
     cold_newton_iterations : int
         Iteration limit of the cold chord Newton attempt.
+    broyden : bool
+        Warm chord Newton solves correct their steps on a stored factorisation
+        by Broyden's rank-one updates
+        (:class:`rodbot.formulation.chord_newton.BroydenSteps`): a warm solve
+        after a 10 g load change on the paper's robot takes 5 iterations
+        instead of 6 to the same tolerance (0.85 times the time with the kept
+        factorisation). Off by default: the converged state then moves within
+        the tolerance along nearly neutral directions, which flips the sign of
+        the stability check on an exactly neutral mode (the perfect buckled
+        column of ``tests/test_stability.py``; docs/benchmarks.md). Cold chord
+        Newton attempts always take plain steps.
     cache : bool
         Read and write built NLPs in the on-disk build cache
         (:mod:`rodbot.formulation.build_cache`; tuned settings only): a robot
@@ -123,6 +134,7 @@ class SolverOptions:
     ipopt: dict = field(default_factory=dict)
     cold_newton: bool | None = None
     cold_newton_iterations: int = 10
+    broyden: bool = False
     cache: bool = True
 
 
@@ -233,7 +245,7 @@ class ForwardSolver:
         jacobian: ca.Function = entry["jacobian"]
         # tuned: built from the functions whether they come from the cache or not, so both solve alike
         self._solver = entry.get("solver") or ipopt_solver(self.nlp, self._residual, jacobian, self.options)
-        self._newton = ChordNewton(self._residual, jacobian, self.options.tolerance)
+        self._newton = ChordNewton(self._residual, jacobian, self.options.tolerance, broyden=self.options.broyden)
         if progress is not None:
             progress("derivatives", 1.0)
         self.build_time = time.perf_counter() - start
@@ -496,17 +508,21 @@ class ForwardSolver:
         any solution) and is returned for the caller to go on from the guess.
         """
         self._newton.reset()
+        # plain chord steps: Broyden's updates saved none of the 7 iterations of the paper's robot
+        # from its guess (two factorisations either way), and the cold solution stays chord Newton's
         attempt = self._newton_attempt(friction_start(self.nlp, guess, params), params,
                                        self.options.cold_newton_iterations, start="cold start",
-                                       tolerance=COLD_NEWTON_POLISH * self.options.tolerance)
+                                       tolerance=COLD_NEWTON_POLISH * self.options.tolerance, broyden=False)
         if not attempt.success:
             self._newton.reset()
         return attempt
 
     def _newton_attempt(self, x0: np.ndarray, params: np.ndarray, max_iterations: int = 30,
-                        start: str = "warm start", tolerance: float | None = None) -> "_Attempt":
-        """Chord Newton alone from `x0` (towards `tolerance`; converged if within the solver's tolerance)."""
-        outcome = self._newton.solve(x0, params, max_iterations, tolerance)
+                        start: str = "warm start", tolerance: float | None = None,
+                        broyden: bool | None = None) -> "_Attempt":
+        """Chord Newton alone from `x0` (towards `tolerance`; converged if within the solver's tolerance;
+        `broyden` None: ``SolverOptions.broyden``)."""
+        outcome = self._newton.solve(x0, params, max_iterations, tolerance, broyden)
         converged = outcome.residual <= self.options.tolerance  # False for a non-finite residual
         message = f"{start}: chord Newton, {outcome.iterations} iterations, {outcome.factorisations} factorisations"
         if not converged:
