@@ -269,11 +269,8 @@ def breakdown(disks: int, repeats: int) -> None:
         if not friction:
             full, kept, share = _superlu_ordering_share(solver, cold, repeats)
     rows["IK (reduced space, warm)"] = _ik_rows(disks, repeats)
-    for values in rows.values():  # SuperLU's one call split by the share of its ordering measured above
-        for row in values:
-            if row["rest of Ipopt"] == 0.0:
-                row["symbolic analysis"] = share * row["numeric factorisation"]
-                row["numeric factorisation"] *= 1 - share
+    # chord Newton keeps COLAMD's column order after its first factorisation, so its SuperLU calls (after
+    # the untimed first solve) are numeric factorisations with no ordering: nothing to split off
     header = f"{'solve kind':>26} {'total ms':>9} {'it':>3} " + " ".join(f"{p:>12.12}" for p in PARTS)
     print(f"time breakdown, {disks} disks per module, medians of {repeats} (ms)\n")
     print(header)
@@ -283,13 +280,14 @@ def breakdown(disks: int, repeats: int) -> None:
         print(f"{name:>26} {1e3 * median['total']:>9.1f} {median['iterations']:>3.0f} "
               + " ".join(f"{1e3 * median[p]:>12.2f}" for p in PARTS))
     print(f"\nSuperLU at the solution: {1e3 * full:.1f} ms with COLAMD, {1e3 * kept:.1f} ms with that column "
-          f"ordering kept (NATURAL on the permuted matrix):\nthe ordering and symbolic analysis are "
-          f"{100 * share:.0f} % of a factorisation.\n"
-          "cold: Ipopt from the constant-curvature guess, split by Ipopt's wall-clock timing statistics; its "
+          f"ordering kept (NATURAL on the permuted matrix, as chord Newton factorises after its first):\nkeeping "
+          f"the ordering saves {100 * share:.0f} % of a factorisation.\n"
+          "cold: chord Newton from the constant-curvature guess (the frictionless default), split by its counters "
+          "as warm1;\nwith friction Ipopt, split by Ipopt's wall-clock timing statistics; its "
           "numeric\nfactorisation (MUMPS) is the augmented-system solve time less analysis, back-solves and "
           "scaling, and\nfunction evaluation includes CasADi filling Ipopt's Jacobian values. warm1 / warm: chord "
-          "Newton after a\n10 g change with a fresh / the kept SuperLU factorisation; the SuperLU call is split "
-          "into ordering\n(symbolic) and numeric by the share measured above. Python overhead: the rest of the "
+          "Newton after a\n10 g change with a fresh / the kept SuperLU factorisation (numeric only: the column "
+          "order is kept). Python overhead: the rest of the "
           "solve's time\n(the guess, parameter packing, residual checks, the Ipopt call through CasADi; for IK "
           "also its\nsensitivity solves and least-squares steps).")
 
