@@ -21,7 +21,7 @@ import scipy.sparse.linalg as spla
 
 from rodbot import DiskLoad, ForwardSolver, SolverOptions
 from rodbot.formulation.chord_newton import BroydenSteps
-from tests.factories import paper_problem, paper_solver
+from tests.factories import cantilever, paper_problem, paper_solver, with_tip_wrench
 
 RELATIVE_TOLERANCE = 1e-10  # of the robot length
 
@@ -31,11 +31,11 @@ def _jacobian(solver: ForwardSolver, x: np.ndarray, p: np.ndarray) -> sp.csc_mat
 
 
 def test_kept_column_order_solves_as_superlu_with_colamd() -> None:
-    solver = paper_solver(4)
-    problem = paper_problem(4)
+    problem = with_tip_wrench(cantilever(), force=(2.0, 0.5, -1.0), moment=(0.0, 0.1, 0.05))
+    solver = ForwardSolver(problem, SolverOptions(verify=False))
     result = solver.solve(problem)
     p = solver.parameter_values(problem)
-    guess = solver.solve(problem.with_loads(())).solution  # another point: the unloaded equilibrium
+    guess = solver.solve(with_tip_wrench(problem, force=(0.5, 0.0, 0.0))).solution  # another point
     solver.factorise(result.solution, p)  # the order is kept from the first factorisation at latest
     lu = solver.factorise(guess, p)
     assert lu is not None and lu.order is not None
@@ -64,7 +64,7 @@ def _largest_difference(a, b) -> float:
 
 def test_warm_solves_in_the_kept_order_agree_with_a_colamd_factorisation() -> None:
     problem = paper_problem(4)
-    solver = ForwardSolver(problem, SolverOptions(verify=False))  # plain chord steps (the default)
+    solver = paper_solver(4)  # plain chord steps (the default)
     start = solver.solve(problem)
     heavier = _heavier(problem)
     solver.discard_factorisation()
@@ -105,8 +105,8 @@ def test_broyden_warm_solve_gives_the_ipopt_equilibrium_in_fewer_iterations() ->
     problem = paper_problem(4)
     heavier = _heavier(problem)
     results = {}
-    for broyden in (True, False):
-        solver = ForwardSolver(problem, SolverOptions(verify=False, broyden=broyden))
+    for broyden in (True, False):  # the second loads the first's build from the cache
+        solver = ForwardSolver(problem, SolverOptions(verify=False, broyden=True)) if broyden else paper_solver(4)
         start = solver.solve(problem)
         solver.discard_factorisation()
         results[broyden] = solver.solve(heavier, warm_start=start)
