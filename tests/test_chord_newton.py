@@ -77,6 +77,9 @@ def test_warm_solves_in_the_kept_order_agree_with_a_colamd_factorisation() -> No
         x = x - lu.solve(solver.residual_function()(x, p).full().ravel())
     assert warm.success and "chord Newton" in warm.message and "1 factorisations" in warm.message, warm.message
     assert np.abs(x - warm.solution).max() <= 1e-12 * np.abs(x).max()
+    # the reported residual (chord Newton's last evaluation) is the equations at the returned state
+    at_solution = solver.residual_function()(warm.solution, p).full().ravel()
+    assert warm.max_residual == np.abs(at_solution).max()
 
 
 def test_broyden_steps_end_a_linear_system_within_2n_steps() -> None:

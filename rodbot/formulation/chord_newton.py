@@ -132,6 +132,7 @@ class NewtonOutcome:
     iterations: int
     factorisations: int
     residual: float
+    g: np.ndarray  # the equations at x, shape (n,) (max |g| is `residual`)
 
 
 @dataclass
@@ -350,7 +351,7 @@ class ChordNewton:
         use_broyden = self.broyden if broyden is None else broyden
         for iteration in range(max_iterations):
             if error <= tolerance:
-                return NewtonOutcome(x, True, iteration, factorisations, error)
+                return NewtonOutcome(x, True, iteration, factorisations, error, g)
             if self._lu is None:
                 break
             exact = self._factorised_at is not None and np.array_equal(self._factorised_at, x)
@@ -387,4 +388,4 @@ class ChordNewton:
             elif np.array_equal(candidate, x - step):  # a full step on this factorisation
                 secant.taken(-step)
             x, g, error = candidate, g_candidate, error_candidate
-        return NewtonOutcome(x, error <= tolerance, iteration, factorisations, error)
+        return NewtonOutcome(x, error <= tolerance, iteration, factorisations, error, g)

@@ -62,6 +62,8 @@ class _Attempt:
     iterations: int
     status: SolveStatus
     message: str
+    # the parameters and the equations g(x, parameters) where the solve evaluated them at x (chord Newton)
+    residual_at: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass(frozen=True)
@@ -343,7 +345,10 @@ class ForwardSolver:
             attempt, steps = self._continue(problem, references, attempt)
         if not attempt.success:
             attempt = replace(attempt, message=attempt.message + _jamming_hint(problem))
-        residual = self._newton.residual(attempt.x, params)
+        if attempt.residual_at is not None and attempt.residual_at[0] is params:
+            residual = attempt.residual_at[1]  # chord Newton's last evaluation, at this x and these parameters
+        else:
+            residual = self._newton.residual(attempt.x, params)
         status = attempt.status
         if status.converged and not residual_is_small(residual, self.options.tolerance):
             # the solver's own stopping test passed but the equations do not hold: not an answer
@@ -530,7 +535,7 @@ class ForwardSolver:
         # with a zero objective the multipliers of the square system are zero
         status = SolveStatus.CONVERGED if converged else SolveStatus.FAILED
         return _Attempt(outcome.x, np.zeros(self.nlp.variable_count), converged, outcome.iterations,
-                        status, message)
+                        status, message, (params, outcome.g))
 
     def _single(self, x0: np.ndarray, params: np.ndarray, newton_first: bool) -> "_Attempt":
         """One solve at fixed parameters: chord Newton (if asked), Ipopt if that fails."""
