@@ -83,56 +83,91 @@ def weights(size: int) -> np.ndarray:
     return w
 
 
-def tangent(jacobian: sp.csc_matrix, previous: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Unit tangent of the branch (in the weighted norm), oriented along `previous`."""
-    bordered = sp.vstack([jacobian, sp.csr_matrix((w * previous)[None, :])]).tocsc()
-    rhs = np.zeros(bordered.shape[0])
+def tangent_from(lu: spla.SuperLU, size: int, w: np.ndarray) -> np.ndarray:
+    """Unit tangent (in the weighted norm) from a factorised bordered matrix [J; (w t_prev)ᵀ]."""
+    rhs = np.zeros(size)
     rhs[-1] = 1.0
-    t = spla.spsolve(bordered, rhs)
+    t = lu.solve(rhs)
     return t / np.sqrt(np.sum(w * t * t))
 
 
+def bordered_lu(branch: Branch, z: np.ndarray, row: np.ndarray) -> spla.SuperLU:
+    """Factorisation of the bordered matrix [J(z); row] (row: the arclength equation's gradient)."""
+    return spla.splu(sp.vstack([branch.jacobian(z), sp.csr_matrix(row[None, :])]).tocsc())
+
+
+def correct(branch: Branch, predicted: np.ndarray, row: np.ndarray, lu: spla.SuperLU,
+            max_iterations: int = 12, max_factorisations: int = 4) -> tuple[np.ndarray | None, int, int]:
+    """Chord Newton corrector on [g(z); row · (z - predicted)] = 0 from `predicted`.
+
+    It iterates with the factorisation `lu` (of the bordered matrix at the last branch point) and
+    refactorises at the current iterate whenever the residual falls by less than half in one
+    iteration. Returns the converged point (None if it failed), the iterations and the
+    factorisations it took.
+    """
+    z = predicted.copy()
+    previous = np.inf
+    factorisations = 0
+    for iteration in range(max_iterations):
+        r = np.r_[branch.residual(z), row @ (z - predicted)]
+        size = np.abs(r).max()
+        if not np.isfinite(size):
+            return None, iteration, factorisations
+        if size < 1e-9:
+            return z, iteration, factorisations
+        if size > 0.5 * previous:
+            if factorisations == max_factorisations:
+                return None, iteration, factorisations
+            lu = bordered_lu(branch, z, row)
+            factorisations += 1
+        previous = size
+        z = z - lu.solve(r)
+    return None, max_iterations, factorisations
+
+
 def follow(branch: Branch, y: np.ndarray, target: float, step: float, min_step: float, force_limit: float,
-           max_steps: int, max_step: float = 0.2) -> None:
-    """Follow the branch from `y` = (x, mu) toward mu = `target`, printing what it meets."""
+           max_steps: int, max_step: float = 0.2, adaptive: bool = False) -> None:
+    """Follow the branch from `y` = (x, mu) toward mu = `target`, printing what it meets.
+
+    Each step factorises the bordered Jacobian once at the new point, for its tangent and as the
+    corrector's chord matrix of the next step. The step grows by 1.5 after every converged
+    corrector (up to `max_step`) and halves after a failed one; with `adaptive` it grows by 2
+    after a corrector that needed no new factorisation and at most 3 iterations, and stays put
+    after one that needed more than one new factorisation.
+    """
     w = weights(y.size)
     t = np.zeros_like(y)
     t[-1] = 1.0
-    t = tangent(branch.jacobian(y), t, w)
+    lu = bordered_lu(branch, y, w * t)
+    t = tangent_from(lu, y.size, w)
     history: list[tuple[float, float]] = []
     folds: list[float] = []
+    total_factorisations = 1
     for k in range(max_steps):
-        predicted = y + step * t
-        z, converged = predicted.copy(), False
-        for _ in range(12):
-            r = np.r_[branch.residual(z), (w * t) @ (z - predicted)]
-            if np.abs(r).max() < 1e-9:
-                converged = True
-                break
-            bordered = sp.vstack([branch.jacobian(z), sp.csr_matrix((w * t)[None, :])]).tocsc()
-            z = z - spla.spsolve(bordered, r)
-            if not np.all(np.isfinite(z)):
-                break
-        if not converged:
+        z, iterations, factorisations = correct(branch, y + step * t, w * t, lu)
+        total_factorisations += factorisations
+        if z is None:
             step /= 2
             if step < min_step:
                 say(f"branch lost: the corrector failed at step {min_step:g} near mu = {y[-1]:.4f} "
                     f"(largest rod force {branch.largest_force(y):.1f} N); not a proof of no equilibrium")
                 return
             continue
-        new_t = tangent(branch.jacobian(z), t, w)
+        lu = bordered_lu(branch, z, w * t)
+        total_factorisations += 1
+        new_t = tangent_from(lu, y.size, w)
         force = branch.largest_force(z)
         history.append((z[-1], force))
         if k % 5 == 0 or new_t[-1] * t[-1] < 0:
             say(f"  step {k:3d}: mu = {z[-1]:.4f}, dmu/ds = {new_t[-1]:+.3e}, largest rod force {force:9.2f} N, "
-                f"step {step:.3g}")
+                f"step {step:.3g}, {iterations} iterations, {total_factorisations} factorisations so far")
         if new_t[-1] * t[-1] < 0:
             turn = "back (mu falls beyond it)" if t[-1] > 0 else "forward again (mu rises)"
             folds.append(z[-1])
             say(f"FOLD: the branch turns {turn} at mu = {z[-1]:.4f} (largest rod force {force:.1f} N)")
         if z[-1] >= target and y[-1] < target:
             say(f"REACHED mu = {target:g} after {k + 1} steps and {len(folds)} turning points "
-                f"(largest rod force {force:.1f} N): an equilibrium exists")
+                f"(largest rod force {force:.1f} N, {total_factorisations} factorisations): an equilibrium exists")
             return
         if force > force_limit:
             say(f"FORCES DIVERGE: largest rod force {force:.1f} N > {force_limit:g} N at mu = {z[-1]:.4f} "
@@ -143,8 +178,17 @@ def follow(branch: Branch, y: np.ndarray, target: float, step: float, min_step: 
                 f"a fold and returned to mu = 0")
             return
         y, t = z, new_t
-        step = min(step * 1.5, max_step)
-    say(f"stopped after {max_steps} steps at mu = {y[-1]:.4f} (largest mu {max(h[0] for h in history):.4f})")
+        if not adaptive:
+            growth = 1.5
+        elif factorisations == 0 and iterations <= 3:
+            growth = 2.0
+        elif factorisations <= 1:
+            growth = 1.5
+        else:
+            growth = 1.0
+        step = min(step * growth, max_step)
+    say(f"stopped after {max_steps} steps at mu = {y[-1]:.4f} (largest mu {max(h[0] for h in history):.4f}, "
+        f"largest rod force {history[-1][1]:.1f} N)")
 
 
 def main() -> None:
@@ -159,6 +203,9 @@ def main() -> None:
     parser.add_argument("--min-step", type=float, default=1e-5)
     parser.add_argument("--force-limit", type=float, default=1e4, help="N")
     parser.add_argument("--max-steps", type=int, default=1000)
+    parser.add_argument("--max-step", type=float, default=0.2, help="largest arclength step")
+    parser.add_argument("--adaptive", action="store_true",
+                        help="grow the step by 2 where the corrector converges without refactorising")
     parser.add_argument("--no-direct", action="store_true", help="skip the direct solve at the target mu")
     args = parser.parse_args()
     problem = load_problem(PAPER_PROBLEM, [f"modules[0].disks={args.disks}", f"modules[1].disks={args.disks}",
@@ -174,7 +221,8 @@ def main() -> None:
     assert start.success, start.message
     branch = Branch(solver, problem)
     say(f"following the branch from mu = 0 to {target:g} ({solver.nlp.variable_count} unknowns)")
-    follow(branch, np.r_[start.solution, 0.0], target, args.step, args.min_step, args.force_limit, args.max_steps)
+    follow(branch, np.r_[start.solution, 0.0], target, args.step, args.min_step, args.force_limit, args.max_steps,
+           args.max_step, args.adaptive)
 
 
 if __name__ == "__main__":
