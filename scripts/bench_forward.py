@@ -49,7 +49,7 @@ def _problems(disks: int, friction: bool = False):
     return problem, problem.with_loads((DiskLoad(tip, problem.loads[0].force * 1.1),))
 
 
-def measure(disks: int, repeats: int, tuned: bool, friction: bool = False, cold_newton: bool = False) -> dict:
+def measure(disks: int, repeats: int, tuned: bool, friction: bool = False, cold_newton: bool | None = False) -> dict:
     problem, heavier = _problems(disks, friction)
     solver = ForwardSolver(problem, SolverOptions(verify=False, tuned=tuned, continuation=False,
                                                   warm_newton=tuned, cold_newton=cold_newton))
@@ -87,15 +87,21 @@ def measure_path(disks: int, steps: int, friction: bool) -> dict:
     return {"path": float(np.median(times)), "path_max": float(np.max(times)), "success": ok}
 
 
-def _friction_ratios(disks: int, frictionless: dict, friction: dict, steps: int) -> None:
-    """Friction against frictionless, side by side: cold, warm and path-step medians and their ratios."""
+def _friction_ratios(disks: int, frictionless: dict, friction: dict[str, dict], steps: int) -> None:
+    """Friction against frictionless, side by side: cold, warm and path-step medians and their ratios.
+
+    One line per friction row (`friction`: its name -> its measurement), each against the same
+    frictionless row; the path steps (default options) are measured once.
+    """
     paths = {name: measure_path(disks, steps, name == "friction") for name in ("frictionless", "friction")}
     warm = frictionless["warm_fresh"]
-    print(f"{disks:>9} {1e3 * frictionless['cold']:>10.1f} {1e3 * friction['cold']:>10.1f} "
-          f"{friction['cold'] / frictionless['cold']:>6.2f} {1e3 * warm:>10.1f} {1e3 * friction['warm_fresh']:>10.1f} "
-          f"{friction['warm_fresh'] / warm:>6.2f} {1e3 * paths['frictionless']['path']:>10.1f} "
-          f"{1e3 * paths['friction']['path']:>10.1f} {paths['friction']['path'] / warm:>6.2f} "
-          f"{'yes' if paths['friction']['success'] and paths['frictionless']['success'] else 'NO':>3}")
+    for name, row in friction.items():
+        print(f"{disks:>9} {name:>9} {1e3 * frictionless['cold']:>10.1f} {1e3 * row['cold']:>10.1f} "
+              f"{row['cold'] / frictionless['cold']:>6.2f} {1e3 * warm:>10.1f} {1e3 * row['warm_fresh']:>10.1f} "
+              f"{row['warm_fresh'] / warm:>6.2f} {1e3 * frictionless['warm']:>10.1f} {1e3 * row['warm']:>10.1f} "
+              f"{row['warm'] / frictionless['warm']:>6.2f} {1e3 * paths['frictionless']['path']:>10.1f} "
+              f"{1e3 * paths['friction']['path']:>10.1f} {paths['friction']['path'] / warm:>6.2f} "
+              f"{'yes' if paths['friction']['success'] and paths['frictionless']['success'] else 'NO':>3}")
 
 
 def measure_shooting(disks: int, repeats: int) -> dict:
@@ -408,7 +414,9 @@ def main() -> None:
               f"{'it':>3} {'eval %':>6} {'warm1 ms':>9} {'warm ms':>8} {'it':>3} {'warm solver':>16} {'ok':>3}")
     print(header)
     print("-" * len(header))
-    tuned_rows, friction_rows = {}, {}
+    tuned_rows: dict[int, dict] = {}
+    friction_rows: dict[int, dict[str, dict]] = {}
+    frictionless_rows: dict[int, dict] = {}  # the frictionless default (cold chord Newton), with --cold-newton
     for disks in args.disks:
         rows = [("tuned", measure(disks, args.repeats, tuned=True))]
         tuned_rows[disks] = rows[0][1]
@@ -416,11 +424,16 @@ def main() -> None:
             rows.append(("default", measure(disks, args.repeats, tuned=False)))
         if args.cold_newton:
             rows.append(("newton", measure(disks, args.repeats, tuned=True, cold_newton=True)))
+            frictionless_rows[disks] = rows[-1][1]
         if not args.no_friction:
             rows.append(("friction", measure(disks, args.repeats, tuned=True, friction=True)))
-            friction_rows[disks] = rows[-1][1]
+            friction_rows[disks] = {"friction": rows[-1][1]}
             if args.cold_newton:
                 rows.append(("fr-newton", measure(disks, args.repeats, tuned=True, friction=True, cold_newton=True)))
+                friction_rows[disks]["fr-newton"] = rows[-1][1]
+                # the default with friction: bounded chord Newton, then Ipopt on the relaxed law
+                rows.append(("fr-default", measure(disks, args.repeats, tuned=True, friction=True, cold_newton=None)))
+                friction_rows[disks]["fr-default"] = rows[-1][1]
         for name, r in rows:
             print(f"{r['disks']:>9} {name:>9} {r['variables']:>6} {r['jac_nnz']:>8} {r['build']:>8.2f} "
                   f"{1e3 * r['cold']:>8.1f} {r['cold_it']:>3} {100 * r['cold_eval'] / r['cold']:>6.0f} "
@@ -439,17 +452,21 @@ def main() -> None:
           "default options\nand an exact Hessian for every solve, warm ones included. 'friction': tuned, with the "
           "file's friction\n(docs/friction.md; slip from the straight state, the warm solve keeps that history).")
     if friction_rows:
-        print(f"\n---- the file's friction against frictionless (tuned; medians; path: {args.path_steps} steps of "
+        against = "the frictionless default, row 'newton'" if frictionless_rows else "row 'tuned'"
+        print(f"\n---- friction against frictionless ({against}; medians; path: {args.path_steps} steps of "
               f"+10 g, each from the last) ----")
-        header = (f"{'disks/mod':>9} {'cold ms':>10} {'fric ms':>10} {'ratio':>6} {'warm1 ms':>10} {'fric ms':>10} "
-                  f"{'ratio':>6} {'path ms':>10} {'fric ms':>10} {'ratio':>6} {'ok':>3}")
+        header = (f"{'disks/mod':>9} {'friction':>9} {'cold ms':>10} {'fric ms':>10} {'ratio':>6} {'warm1 ms':>10} "
+                  f"{'fric ms':>10} {'ratio':>6} {'warm ms':>10} {'fric ms':>10} {'ratio':>6} {'path ms':>10} "
+                  f"{'fric ms':>10} {'ratio':>6} {'ok':>3}")
         print(header)
         print("-" * len(header))
-        for disks, friction_row in friction_rows.items():
-            _friction_ratios(disks, tuned_rows[disks], friction_row, args.path_steps)
-        print("ratios: friction over frictionless cold; warm1 and the path step over the frictionless warm1 "
-              "(a fresh factorisation).\nThe frictionless path step is printed for reference (the same steps "
-              "with mu = 0 physics, no friction unknowns).")
+        for disks, rows_of_disks in friction_rows.items():
+            _friction_ratios(disks, frictionless_rows.get(disks, tuned_rows[disks]), rows_of_disks, args.path_steps)
+        print("ratios: friction over frictionless cold, warm1 over warm1, warm over warm (the factorisation kept); "
+              "the path step\n(default options) over the frictionless warm1 (a fresh factorisation). The "
+              "frictionless path step is printed\nfor reference (the same steps with mu = 0 physics, no friction "
+              "unknowns). 'friction' rows: Ipopt cold;\n'fr-newton': chord Newton with friction from the guess; "
+              "'fr-default': the default, bounded chord Newton,\nthen Ipopt on the relaxed friction law and on to the requested relaxation.")
     if len(tuned_rows) >= 2:
         _print_exponents(tuned_rows)
     if not args.no_shooting:

@@ -10,7 +10,10 @@ collocation with the problem file's friction (docs/friction.md), also with the
 normal force from the rope's clamping only (the file's reading), and with the earlier default
 reading (contact reaction plus the clamping of T = 0.5 N, springs folded: column "contact"). Columns "newton" and
 "fr-newton" are "collocation" and "friction" with chord Newton first from the guess (SolverOptions.cold_newton),
-compared case by case with them (largest distance between the rods' centrelines, in robot lengths).
+compared case by case with them (largest distance between the rods' centrelines, in robot lengths); column
+"fr-default" is the default with friction (SolverOptions.cold_newton = None): chord Newton bounded in iterations
+and factorisations, then Ipopt on the relaxed friction law and on to the requested relaxation; compared with
+"friction" likewise.
 Shooting solves are cut off after --shooting-time-limit seconds (reported as failures).
 
     python scripts/bench_robustness.py [--cases-per-pair 4] [--disks 8] [--methods collocation friction ...]
@@ -51,7 +54,7 @@ def cases(problem: Problem, betas: list[float], per_pair: int) -> list[tuple[str
     return out
 
 
-def _collocation(friction, cold_newton: bool) -> Callable[[Problem, argparse.Namespace], Callable[[Problem], StaticsResult]]:
+def _collocation(friction, cold_newton: bool | None) -> Callable[[Problem, argparse.Namespace], Callable[[Problem], StaticsResult]]:
     def column(problem: Problem, args: argparse.Namespace) -> Callable[[Problem], StaticsResult]:
         solver = ForwardSolver(problem.with_friction(friction(problem)),
                                SolverOptions(verify=False, cold_newton=cold_newton))
@@ -71,6 +74,8 @@ COLUMNS = {
     "newton": _collocation(lambda problem: None, cold_newton=True),
     "friction": _collocation(lambda problem: problem.friction, cold_newton=False),
     "fr-newton": _collocation(lambda problem: problem.friction, cold_newton=True),
+    # the default with friction: bounded chord Newton, then Ipopt on the relaxed friction law
+    "fr-default": _collocation(lambda problem: problem.friction, cold_newton=None),
     "rope-only": _collocation(lambda problem: replace(problem.friction, contact_friction=False), cold_newton=False),
     # the earlier default reading: contact reaction plus the clamping of T = 0.5 N, springs folded
     "contact": _collocation(lambda problem: replace(problem.friction, contact_friction=True, spring_tension=0.5,
@@ -80,7 +85,7 @@ COLUMNS = {
 
 
 # the column each chord-Newton column is compared with, case by case
-BASELINES = {"newton": "collocation", "fr-newton": "friction"}
+BASELINES = {"newton": "collocation", "fr-newton": "friction", "fr-default": "friction"}
 
 
 def run_column(name: str, solve: Callable[[Problem], StaticsResult],
@@ -94,7 +99,7 @@ def run_column(name: str, solve: Callable[[Problem], StaticsResult],
             print(f"{name} failed: {label}: {result.message[:300]}")
     success = np.array([r.success for r in results])
     continued = np.array([r.continuation_steps > 0 for r in results])
-    tried = [r for r in results if "cold start: chord Newton" in r.message]
+    tried = [r for r in results if "cold start" in r.message and "chord Newton" in r.message]
     fell_back = sum("did not converge" in r.message for r in tried)
     times = np.array([r.solve_time for r in results])
     newton = f", cold chord Newton alone {len(tried) - fell_back}, then Ipopt {fell_back}" if tried else ""

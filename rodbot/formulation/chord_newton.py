@@ -191,8 +191,11 @@ class ChordNewton:
         return (second, g_second, error_second) if error_second < error else None
 
     def solve(self, x0: np.ndarray, p: np.ndarray, max_iterations: int = 30,
-              tolerance: float | None = None) -> NewtonOutcome:
+              tolerance: float | None = None, max_factorisations: int | None = None) -> NewtonOutcome:
         """Iterate from `x0` with parameters `p` until max |g| <= `tolerance` (default: the solver's).
+
+        With `max_factorisations`, it gives up (not converged) once it has factorised more than
+        that many times: a bound on the cost of an attempt that fails.
 
         The returned state is the one of the smallest max |g| reached, so a
         tighter `tolerance` than needed can be asked for and the outcome's
@@ -219,7 +222,7 @@ class ChordNewton:
         for iteration in range(max_iterations):
             if error <= tolerance:
                 return NewtonOutcome(x, True, iteration, factorisations, error)
-            if self._lu is None:
+            if self._lu is None or (max_factorisations is not None and factorisations > max_factorisations):
                 break
             exact = self._factorised_at is not None and np.array_equal(self._factorised_at, x)
             step = self._back_substitute(g)

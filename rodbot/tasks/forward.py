@@ -100,10 +100,14 @@ class SolverOptions:
         at most ``cold_newton_iterations`` iterations; if it does not converge
         (max |g| <= tolerance) the solve goes on exactly as without it (Ipopt
         from the guess, then continuation). None (default): on for
-        frictionless models, off with friction, where it fell back to Ipopt in
-        most cases of the robustness grid and cost more than Ipopt alone
-        (docs/benchmarks.md, *Cold solves and linear algebra*); True or False
-        forces it.
+        frictionless models. With friction, None is a chord Newton attempt
+        bounded in iterations and factorisations, then Ipopt on the friction
+        law relaxed to 1e-4 m and chord Newton (Ipopt if needed) from there to
+        the requested relaxation (``ForwardSolver._cold_friction``;
+        docs/friction.md, *Cold solves with friction*), the fastest on the
+        benchmark and on the robustness grid. True forces an unbounded chord
+        Newton attempt (``cold_newton_iterations``) from the guess, False
+        sends cold solves to Ipopt.
     cold_newton_iterations : int
         Iteration limit of the cold chord Newton attempt.
     cache : bool
@@ -129,6 +133,10 @@ class SolverOptions:
 
 # the cold chord Newton iterates towards this fraction of the tolerance (ForwardSolver._cold_newton)
 COLD_NEWTON_POLISH = 1e-2
+# the iterations and factorisations allowed to friction's cold chord Newton attempt (ForwardSolver._cold_friction)
+FRICTION_COLD_NEWTON_LIMITS = (10, 2)
+# the tolerance of its Ipopt solve of the relaxed friction law, a start for the requested relaxation
+RELAXED_START_TOLERANCE = 1e-6
 
 
 def model_key(problem: Problem) -> dict:
@@ -235,6 +243,7 @@ class ForwardSolver:
         # tuned: built from the functions whether they come from the cache or not, so both solve alike
         self._solver = entry.get("solver") or ipopt_solver(self.nlp, self._residual, jacobian, self.options)
         self._newton = ChordNewton(self._residual, jacobian, self.options.tolerance)
+        self._relaxed_solver: ca.Function | None = None  # Ipopt to RELAXED_START_TOLERANCE (_cold_friction)
         if progress is not None:
             progress("derivatives", 1.0)
         self.build_time = time.perf_counter() - start
@@ -318,7 +327,12 @@ class ForwardSolver:
             on_tendon_arc = (problem.robot.tendon_count > 0 and problem.tendon_control == "tension"
                              and not self.nlp.friction_crossings)
             newton_first = on_tendon_arc and self.options.warm_newton
-        cold = None if warm or newton_first or not self._cold_newton_applies() else self._cold_newton(x0, params)
+        cold = None
+        if not (warm or newton_first):
+            if self._cold_newton_applies():
+                cold = self._cold_newton(x0, params)
+            elif self.options.cold_newton is None:  # with friction: bounded chord Newton, then the relaxed law
+                cold = self._cold_friction(x0, params)
         attempt = cold if cold is not None and cold.success else self._converge(x0, params, newton_first)
         if cold is not None and not cold.success:
             attempt = replace(attempt, iterations=cold.iterations + attempt.iterations,
@@ -504,10 +518,63 @@ class ForwardSolver:
             self._newton.reset()
         return attempt
 
+    def _cold_friction(self, guess: np.ndarray, params: np.ndarray) -> "_Attempt":
+        """Friction's default cold start: bounded chord Newton, then Ipopt on the relaxed law.
+
+        First chord Newton from the cold `guess` at the problem's own parameters, bounded by
+        ``FRICTION_COLD_NEWTON_LIMITS`` (iterations, factorisations) so that a failure is cheap
+        (unbounded, its failing attempts refactorised 9-22 times). If it fails, Ipopt solves
+        the problem with the friction law relaxed to the loosest level of ``RELAXATION_LEVELS``,
+        where the law is smooth and Ipopt needs fewer iterations than at the requested
+        relaxation, and only to ``RELAXED_START_TOLERANCE``: that solution is a start, not an
+        answer. From it the problem itself is solved, bounded chord Newton first and Ipopt (at
+        the solver's tolerance) if that fails. A failed attempt forgets its factorisation and is
+        returned for the caller to go on from the guess (Ipopt at the requested relaxation, the
+        relaxation ladder, continuation), as after :meth:`_cold_newton`.
+        """
+        iterations, factorisations = FRICTION_COLD_NEWTON_LIMITS
+        polish = COLD_NEWTON_POLISH * self.options.tolerance
+
+        def newton(x: np.ndarray, start: str) -> "_Attempt":
+            attempt = self._newton_attempt(friction_start(self.nlp, x, params), params, iterations, start, polish,
+                                           factorisations)
+            if not attempt.success:
+                self._newton.reset()
+            return attempt
+
+        self._newton.reset()
+        first = newton(guess, "cold start")
+        levels = self._relaxation_levels(params)
+        if first.success or len(levels) == 1:  # converged, or the requested relaxation is the loosest
+            return first
+        x, lam, stats = self._run(friction_start(self.nlp, guess, levels[0]), np.zeros(self.nlp.variable_count),
+                                  levels[0], self._relaxed_start_solver())
+        total = first.iterations + int(stats["iter_count"])
+        message = (f"{first.message}; Ipopt with the friction law relaxed to {RELAXATION_LEVELS[0]:g} m, to "
+                   f"{RELAXED_START_TOLERANCE:g}: {stats['return_status']}")
+        if not stats["success"]:
+            return _Attempt(x, lam, False, total, SolveStatus.of_ipopt(str(stats["return_status"])), message)
+        attempt = newton(x, "then at the requested relaxation")
+        if not attempt.success:
+            fallback = self._single(friction_start(self.nlp, x, params), params, newton_first=False)
+            attempt = replace(fallback, iterations=attempt.iterations + fallback.iterations,
+                              message=f"{attempt.message}; {fallback.message}")
+        return replace(attempt, iterations=total + attempt.iterations, message=f"{message}; {attempt.message}")
+
+    def _relaxed_start_solver(self) -> ca.Function:
+        """Ipopt to ``RELAXED_START_TOLERANCE`` (built once, on first use; the solver's own if not tuned)."""
+        if not self.options.tuned:
+            return self._solver
+        if self._relaxed_solver is None:
+            self._relaxed_solver = ipopt_solver(self.nlp, self._residual, self._newton.jacobian,
+                                                replace(self.options, tolerance=RELAXED_START_TOLERANCE))
+        return self._relaxed_solver
+
     def _newton_attempt(self, x0: np.ndarray, params: np.ndarray, max_iterations: int = 30,
-                        start: str = "warm start", tolerance: float | None = None) -> "_Attempt":
+                        start: str = "warm start", tolerance: float | None = None,
+                        max_factorisations: int | None = None) -> "_Attempt":
         """Chord Newton alone from `x0` (towards `tolerance`; converged if within the solver's tolerance)."""
-        outcome = self._newton.solve(x0, params, max_iterations, tolerance)
+        outcome = self._newton.solve(x0, params, max_iterations, tolerance, max_factorisations)
         converged = outcome.residual <= self.options.tolerance  # False for a non-finite residual
         message = f"{start}: chord Newton, {outcome.iterations} iterations, {outcome.factorisations} factorisations"
         if not converged:
@@ -533,9 +600,11 @@ class ForwardSolver:
         return _Attempt(x, lam, success, newton_iterations + int(stats["iter_count"]), status,
                         message + f"Ipopt: {stats['return_status']}")
 
-    def _run(self, x0: np.ndarray, lam0: np.ndarray, params: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
-        solution = self._solver(x0=x0, lam_g0=lam0, p=params, lbg=0, ubg=0)
-        stats = dict(self._solver.stats())
+    def _run(self, x0: np.ndarray, lam0: np.ndarray, params: np.ndarray,
+             solver: ca.Function | None = None) -> tuple[np.ndarray, np.ndarray, dict]:
+        solver = self._solver if solver is None else solver
+        solution = solver(x0=x0, lam_g0=lam0, p=params, lbg=0, ubg=0)
+        stats = dict(solver.stats())
         self.last_stats = stats
         x = np.asarray(solution["x"]).ravel()
         # CasADi also calls "Solved_To_Acceptable_Level" a success; that is Ipopt's looser
