@@ -3,9 +3,13 @@
 A cold solve with friction that fails is no proof that the rod lengths have no frictional
 equilibrium. This script starts from the frictionless solution (mu = 0, which the friction NLP
 reproduces exactly) and follows the solution curve g(x, mu) = 0 in the pair (x, mu) by
-pseudo-arclength continuation: a tangent predictor and a Newton corrector on the bordered
-system [g; t . (y - y_predicted)] = 0, with y = (x, mu) and t the unit tangent. Unlike a ramp in
-mu, it passes turning points, where mu reaches a largest value and the branch turns back.
+pseudo-arclength continuation: a tangent predictor and a chord Newton corrector on the bordered
+system [g; t . (y - y_predicted)] = 0, with y = (x, mu) and t the unit tangent. Each branch point's
+bordered Jacobian is factorised once, for its tangent and as the next corrector's chord matrix
+(refactorised only where the residual falls by less than half). Unlike a ramp in mu, it passes
+turning points, where mu reaches a largest value and the branch turns back. With --adaptive the
+step doubles after a corrector that needed no new factorisation and at most 3 iterations (up to
+--max-step), else grows by 1.5 or stays put; it halves after a failed one.
 
 It prints every turning point (fold) it passes and reports where the branch ends and why: it
 reaches the target mu (an equilibrium exists), it turns back at a fold and returns to mu = 0
@@ -15,6 +19,9 @@ branch is lost: reported as such, not as a proof).
 
     python scripts/friction_branch.py --beta 0 1.5708 --disks 4 \
         --set friction.contact_friction=true --set friction.spring_tension=0.5 --set friction.spring_anchors="'folded'"
+    python scripts/friction_branch.py --no-direct --disks 8 --beta 1.5708 1.5708 --adaptive --max-step 1 \
+        --max-steps 4000 --set friction.contact_friction=true --set friction.spring_tension=0.5 \
+        --set friction.spring_anchors="'folded'"
 
 The problem is the paper's robot file with the given overrides, at configuration
 [beta_1, phi_1, beta_2, phi_2] = [--beta[0], --phi[0], --beta[1], --phi[1]] and an optional tip
