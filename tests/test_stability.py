@@ -113,3 +113,36 @@ def test_solve_command_flags_an_unstable_equilibrium(capsys) -> None:
     # 3 N of compression on the 0.5 m steel cantilever: twice its Euler load
     assert main(["solve", str(PROBLEMS / "cantilever.toml"), "--set", "loads[0].force=[0.0, 0.0, -3.0]"]) == 0
     assert "stability: UNSTABLE: 2 unstable modes" in capsys.readouterr().out
+
+
+def test_threaded_flexibility_matches_a_dense_inverse(column) -> None:
+    """The flexibility from SuperLU's triangular solves split between two threads is the one from a
+    dense inverse of the equilibrium Jacobian (numpy's LAPACK, no SuperLU): every entry of G and the
+    reported eigenvalues and asymmetry to 1e-10 relative, on a buckling column with unstable modes."""
+    from rodbot.tasks import stability as module
+
+    solver, critical = column
+    problem = with_tip_wrench(solver.problem, force=(0.0, 0.0, -3.0 * critical))
+    result = solver.solve(problem)
+    assert result.success
+    nlp, x, params = solver.nlp, result.solution, solver.parameter_values(problem)
+    jacobian = np.asarray(solver.constraint_jacobian()(x, params)[1].full())
+    probes = module._probes(nlp)
+    count = probes.equation_rows.size
+    rhs = np.zeros((nlp.variable_count, count + 6 * (nlp.topology.disk_count - 1)))
+    rhs[probes.equation_rows, np.arange(count)] = probes.equation_weights
+    columns = nlp.parameter_slices()["disk_wrenches"].start + 6 + np.arange(6 * (nlp.topology.disk_count - 1))
+    scale = np.tile(np.r_[np.full(3, nlp.scales.force), np.full(3, nlp.scales.moment)], nlp.topology.disk_count - 1)
+    rhs[:, count:] = nlp.parameter_derivative(x, params, columns) * scale
+    dense = module._conjugate_displacements(nlp, probes, x, -np.linalg.inv(jacobian) @ rhs)
+
+    threaded = module.flexibility(solver, result, problem)
+    assert rhs.shape[1] >= 64  # the threaded path
+    np.testing.assert_allclose(threaded, dense, rtol=0, atol=1e-10 * np.abs(dense).max())
+    report = stability(solver, result, problem)
+    eigenvalues = np.linalg.eigvalsh(0.5 * (dense + dense.T))
+    assert report.unstable_modes == 2
+    assert abs(report.smallest_eigenvalue - eigenvalues[0]) <= 1e-10 * abs(eigenvalues).max()
+    assert abs(report.largest_eigenvalue - eigenvalues[-1]) <= 1e-10 * abs(eigenvalues[-1])
+    asymmetry = np.linalg.norm(0.5 * (dense - dense.T)) / np.linalg.norm(0.5 * (dense + dense.T))
+    assert abs(report.asymmetry - asymmetry) <= 1e-8 * asymmetry + 1e-14

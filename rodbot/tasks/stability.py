@@ -45,6 +45,8 @@ not change the inertia.
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -131,8 +133,27 @@ def flexibility(solver: ForwardSolver, result: StaticsResult, problem: Problem |
     wrench_scale = np.tile(np.r_[np.full(3, nlp.scales.force), np.full(3, nlp.scales.moment)],
                            nlp.topology.disk_count - 1)
     rhs[:, count:] = nlp.parameter_derivative(result.solution, params, wrench_columns) * wrench_scale
-    dx = -equilibrium_factorisation(solver, result.solution, params).solve(rhs)
+    dx = -solve_columns(equilibrium_factorisation(solver, result.solution, params), rhs)
     return _conjugate_displacements(nlp, probes, result.solution, dx)
+
+
+def solve_columns(lu: spla.SuperLU, rhs: np.ndarray, workers: int | None = None) -> np.ndarray:
+    """``lu.solve(rhs)`` with the columns of `rhs` (n, m) split between threads; returns (n, m).
+
+    SciPy's SuperLU releases the GIL in its triangular solves, so `workers`
+    threads (default: the processors this process may use, at most 2; one
+    thread below 64 columns) run them side by side. Each column is solved
+    alone and alike whatever the split (to rounding: SuperLU's blocked kernels
+    may round a column differently in a different block of columns).
+    """
+    if workers is None:
+        workers = min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+    if workers < 2 or rhs.shape[1] < 64:
+        return lu.solve(rhs)
+    bounds = np.linspace(0, rhs.shape[1], workers + 1).astype(int)
+    blocks = [np.asfortranarray(rhs[:, a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
+    with ThreadPoolExecutor(workers) as pool:
+        return np.hstack(list(pool.map(lu.solve, blocks)))
 
 
 def _spectral_norm(matrix: np.ndarray) -> float:
