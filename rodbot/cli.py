@@ -106,7 +106,8 @@ def _solve(args: argparse.Namespace) -> int:
     method = method_named(args.method)
     if isinstance(method, Collocation):  # its options and its NLP's size; shooting has neither
         progress = _check_size(problem, args.allow_large)
-        method = Collocation(SolverOptions(print_level=5 if args.verbose else 0), progress)
+        # one solve: the compiled Jacobian of a cached build loads in milliseconds (compiled in the background)
+        method = Collocation(SolverOptions(print_level=5 if args.verbose else 0, compiled=True), progress)
     solver = build_solver(problem, method)
     result = solver.solve()
     report = None if args.no_stability else stability_of(solver, result, problem)

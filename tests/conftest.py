@@ -56,4 +56,7 @@ def pytest_terminal_summary(terminalreporter, exitstatus: int, config: pytest.Co
 _BUILD_CACHE = tempfile.mkdtemp(prefix="rodbot-test-cache-")
 os.environ["RODBOT_CACHE_DIR"] = _BUILD_CACHE
 os.environ.pop("RODBOT_NO_CACHE", None)
+# no background compiles of the builds' Jacobians (minutes of CPU each); tests/test_build_cache.py
+# compiles a small one itself
+os.environ["RODBOT_NO_COMPILE"] = "1"
 atexit.register(shutil.rmtree, _BUILD_CACHE, ignore_errors=True)

@@ -137,3 +137,80 @@ def test_an_entry_that_cannot_be_stored_warns_and_the_solve_goes_on(cache: Path)
     with pytest.warns(RuntimeWarning, match="not writable"):
         solver = ForwardSolver(problem)
     assert not solver.from_cache and solver.solve(problem).success
+
+
+def _tiny():
+    """A cantilever of two elements under a tip force: its Jacobian compiles in about a second."""
+    from tests.factories import cantilever
+
+    return with_tip_wrench(cantilever(elements=2), force=(0.3, 0.0, 0.1))
+
+
+needs_compiler = pytest.mark.skipif(__import__("rodbot.formulation.compiled", fromlist=["compiler"]).compiler() is None,
+                                    reason="no C compiler")
+
+
+@needs_compiler
+def test_a_compiled_jacobian_solves_like_the_virtual_machine(cache: Path) -> None:
+    """The compiled Jacobian beside a cache entry gives the virtual machine's Jacobian (the same
+    instructions in C), so the solve, its iterations and the stability check come out alike; a damaged
+    library is removed with a warning and the entry's own function is used."""
+    from rodbot.formulation.build_cache import cache_key
+    from rodbot.formulation.compiled import compile_entry, library_path
+    from rodbot.tasks.forward import model_key
+    from rodbot.tasks.stability import stability
+
+    problem = _tiny()
+    vm = ForwardSolver(problem, SolverOptions(cache=False))
+    ForwardSolver(problem)  # stores the entry
+    key = cache_key(model_key(problem))
+    expected = vm.solve(problem)
+    # a damaged library (before any is loaded: a process keeps the library it opened at a path)
+    cache.joinpath(f"{key}.so").write_bytes(b"not a shared library")
+    with pytest.warns(RuntimeWarning, match="does not load"):
+        fallback = ForwardSolver(problem, SolverOptions(compiled=True))
+    assert not fallback.compiled and not library_path(key).exists()
+    assert np.abs(fallback.solve(problem).solution - expected.solution).max() <= 1e-12
+
+    assert compile_entry(key) == library_path(key) and library_path(key).is_file()
+    assert not ForwardSolver(problem).compiled  # not unless asked for
+    compiled = ForwardSolver(problem, SolverOptions(compiled=True))
+    assert compiled.from_cache and compiled.compiled
+    result = compiled.solve(problem)
+    assert expected.success and result.success and result.iterations == expected.iterations
+    assert np.abs(result.solution - expected.solution).max() <= 1e-12
+    x, params = expected.solution, vm.parameter_values(problem)
+    for a, b in zip(vm.constraint_jacobian()(x, params), compiled.constraint_jacobian()(x, params)):
+        assert a.sparsity() == b.sparsity()
+        assert np.abs(np.asarray(a.nonzeros()) - np.asarray(b.nonzeros())).max() <= 1e-14 * np.abs(a.nonzeros()).max()
+    assert stability(compiled, result, problem).smallest_eigenvalue == pytest.approx(
+        stability(vm, expected, problem).smallest_eigenvalue, rel=1e-10)
+
+
+
+@needs_compiler
+def test_the_background_compile_writes_the_library_once(cache: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A solver asking for the compiled Jacobian starts one detached compile (a second start finds its
+    lock), which leaves the library beside the entry; RODBOT_NO_COMPILE=1 (the test suite's) starts none."""
+    import time
+
+    from rodbot.formulation.build_cache import cache_key
+    from rodbot.formulation.compiled import library_path, start_compiling
+    from rodbot.tasks.forward import model_key
+
+    problem = _tiny()
+    key = cache_key(model_key(problem))
+    ForwardSolver(problem, SolverOptions(compiled=True))  # stores the entry; compiles nothing here
+    assert not start_compiling(key) and not library_path(key).exists()
+    monkeypatch.setenv("RODBOT_NO_COMPILE", "0")
+    assert not ForwardSolver(problem, SolverOptions(compiled=True)).compiled  # starts the compile
+    assert not start_compiling(key)  # under way: its lock is held
+    deadline = time.monotonic() + 120.0
+    while not library_path(key).exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert library_path(key).is_file()
+    while (cache / f"{key}.so.lock").exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not (cache / f"{key}.so.lock").exists()
+    assert ForwardSolver(problem, SolverOptions(compiled=True)).compiled
+    assert not start_compiling(key)  # done

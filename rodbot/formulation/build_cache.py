@@ -46,7 +46,7 @@ NO_CACHE_VARIABLE = "RODBOT_NO_CACHE"
 SIZE_LIMIT_VARIABLE = "RODBOT_CACHE_MAX_MB"
 DEFAULT_SIZE_LIMIT_MB = 2000.0
 # bumped when the layout of an entry changes
-FORMAT = 2
+FORMAT = 3
 # an entry file: CasADi's serialised objects (read by its FileDeserializer straight from the file,
 # without copies of tens of MB in Python), then the pickle, then this trailer: MAGIC, the CRC-32
 # of everything before the trailer, the pickle's length and the number of CasADi objects (hex); the
@@ -117,6 +117,33 @@ def cache_key(parts: dict[str, Any]) -> str:
     """The entry name of a build defined by `parts` (dataclasses, arrays, numbers, strings)."""
     text = repr(_canonical(parts)) + code_fingerprint()
     return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
+class DeferredFunction:
+    """A CasADi function that a cache entry holds as its serialised text, deserialised on first use.
+
+    For large functions a process may not need: the constraint Jacobian of a process
+    that evaluates the compiled one instead (:mod:`rodbot.formulation.compiled`).
+    """
+
+    def __init__(self, function: ca.Function) -> None:
+        self._function: ca.Function | None = function
+        self._text: str | None = None
+
+    def function(self) -> ca.Function:
+        """The function (deserialised at the first call after a load from the cache)."""
+        if self._function is None:
+            assert self._text is not None
+            self._function, self._text = ca.Function.deserialize(self._text), None
+        return self._function
+
+    def __getstate__(self) -> dict[str, str]:
+        text = self._text if self._function is None else self._function.serialize()
+        assert text is not None
+        return {"text": text}
+
+    def __setstate__(self, state: dict[str, str]) -> None:
+        self._function, self._text = None, state["text"]
 
 
 def _dump(value: Any) -> tuple[bytes, list[Any]]:
@@ -206,13 +233,16 @@ def _evict(folder: Path, keep: Path) -> None:
     """Remove the least recently used entries until the folder is within its size limit (never `keep`)."""
     limit = float(os.environ.get(SIZE_LIMIT_VARIABLE) or DEFAULT_SIZE_LIMIT_MB) * 1e6
     entries = sorted(folder.glob("*.nlp"), key=lambda path: path.stat().st_mtime)
-    total = sum(path.stat().st_size for path in entries)
+    # an entry with its compiled Jacobian (rodbot.formulation.compiled), if it has one
+    sizes = {path: sum(p.stat().st_size for p in (path, path.with_suffix(".so")) if p.is_file()) for path in entries}
+    total = sum(sizes.values())
     for path in entries:
         if total <= limit:
             break
         if path != keep:
-            total -= path.stat().st_size
+            total -= sizes[path]
             path.unlink(missing_ok=True)
+            path.with_suffix(".so").unlink(missing_ok=True)
 
 
 def load_entry(key: str) -> dict[str, Any] | None:
@@ -253,10 +283,11 @@ def load_entry(key: str) -> dict[str, Any] | None:
     except Exception as error:  # a corrupt entry of any kind is rebuilt, never a crash
         warnings.warn(f"rodbot: the cached build {path} is unreadable ({type(error).__name__}: {error}); "
                       f"rebuilding it", RuntimeWarning, stacklevel=3)
-        try:
-            path.unlink()
-        except OSError:
-            pass
+        for stale in (path, path.with_suffix(".so")):
+            try:
+                stale.unlink()
+            except OSError:
+                pass
         return None
 
 

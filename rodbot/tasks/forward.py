@@ -22,7 +22,8 @@ import scipy.sparse.linalg as spla
 from rodbot.description.configuration import rod_lengths_to_configuration
 from rodbot.description.problem import Problem
 from rodbot.formulation.assembly import assemble_result
-from rodbot.formulation.build_cache import cache_enabled, cached_build
+from rodbot.formulation.build_cache import DeferredFunction, cache_enabled, cache_key, cached_build
+from rodbot.formulation.compiled import load_compiled, start_compiling
 from rodbot.formulation.chord_newton import ChordNewton, NewtonTimings
 from rodbot.formulation.initial_guess import constant_curvature_guess, friction_start
 from rodbot.formulation.problem_values import parameter_values, slip_references, with_relaxation
@@ -111,6 +112,14 @@ class SolverOptions:
         (:mod:`rodbot.formulation.build_cache`; tuned settings only): a robot
         built once starts solving at once in the next process. False builds
         afresh and stores nothing (so does ``RODBOT_NO_CACHE=1``).
+    compiled : bool
+        Evaluate the constraint Jacobian with the compiled library kept beside
+        the cache entry when there is one (:mod:`rodbot.formulation.compiled`:
+        it loads in milliseconds where CasADi deserialises its function in
+        about half a second, but evaluates about 3 times slower), and start
+        compiling it in the background when there is none. For processes that
+        solve a few times (the command line's ``rodbot solve``); the default
+        False keeps CasADi's virtual machine, faster for warm loops.
     """
 
     tolerance: float = 1e-10
@@ -125,6 +134,7 @@ class SolverOptions:
     cold_newton: bool | None = None
     cold_newton_iterations: int = 10
     cache: bool = True
+    compiled: bool = False
 
 
 # the cold chord Newton iterates towards this fraction of the tolerance (ForwardSolver._cold_newton)
@@ -207,6 +217,10 @@ class ForwardSolver:
     last_stats : dict
         CasADi/Ipopt statistics of the last Ipopt call (iterations, timings
         of function evaluations ``t_wall_nlp_*`` and in total ``t_wall_total``).
+    from_cache : bool
+        Whether the build came from the build cache.
+    compiled : bool
+        Whether the constraint Jacobian is the compiled library (``options.compiled``).
 
     Examples
     --------
@@ -231,7 +245,7 @@ class ForwardSolver:
         self.nlp: StaticsNLP = entry["nlp"]
         self.topology = self.nlp.topology
         self._residual: ca.Function = entry["residual"]
-        jacobian: ca.Function = entry["jacobian"]
+        jacobian = self._jacobian(problem, entry["jacobian"])
         # tuned: built from the functions whether they come from the cache or not, so both solve alike
         self._solver = entry.get("solver") or ipopt_solver(self.nlp, self._residual, jacobian, self.options)
         self._newton = ChordNewton(self._residual, jacobian, self.options.tolerance)
@@ -239,6 +253,21 @@ class ForwardSolver:
             progress("derivatives", 1.0)
         self.build_time = time.perf_counter() - start
         self.last_stats: dict = {}
+
+    def _jacobian(self, problem: Problem, stored: ca.Function | DeferredFunction) -> ca.Function:
+        """The constraint Jacobian: the entry's own, or with ``options.compiled`` the compiled library
+        beside the cache entry if it is there (else its compile is started in the background)."""
+        self.compiled = False
+        if not isinstance(stored, DeferredFunction):
+            return stored
+        if self.options.compiled and self.options.cache and cache_enabled():
+            key = cache_key(model_key(problem))
+            library = load_compiled(key, self.nlp.variable_count, self.nlp.p.numel()) if self.from_cache else None
+            if library is not None:
+                self.compiled = True
+                return library
+            start_compiling(key)
+        return stored.function()
 
     def _build_functions(self, problem: Problem, progress: BuildProgress | None, keep_solver: bool = False) -> dict:
         """Build the NLP and its residual and Jacobian functions (the build cache's entry), and Ipopt's
@@ -258,7 +287,8 @@ class ForwardSolver:
         # the same function as the one Ipopt derives on the symbolic NLP (same instructions), made directly
         jacobian = ca.Function("nlp_jac_g", [nlp.x, nlp.p], [nlp.g, ca.jacobian(nlp.g, nlp.x)], ["x", "p"],
                                ["g", "jac_g_x"])
-        entry = {"nlp": nlp, "residual": residual, "jacobian": jacobian}
+        # the Jacobian is the bulk of a cache entry's load: kept as text, read only if it is used
+        entry = {"nlp": nlp, "residual": residual, "jacobian": DeferredFunction(jacobian)}
         if self.options.cache and cache_enabled():
             # sensitivities and stability: built now, so that the cache has them
             nlp.parameter_jacobian  # noqa: B018

@@ -1,0 +1,174 @@
+"""Compiled constraint Jacobians beside the build cache's entries, made in the background.
+
+Loading a cache entry is mostly CasADi deserialising the constraint Jacobian
+(a fully expanded graph of about 650 k instructions for the paper's robot,
+about a microsecond each); the same function compiled to a shared library loads
+in milliseconds. Compiling its generated C takes minutes (``cc -O0``; optimised
+builds far longer), so it is never waited for: :func:`start_compiling` starts a
+detached, low-priority process (``python -m rodbot.formulation.compiled KEY``)
+that writes ``<key>.so`` beside ``<key>.nlp`` when done, and
+:func:`load_compiled` returns the library's function when it is there, None
+otherwise (the caller then deserialises the entry's own function).
+
+The compiled Jacobian evaluates about 3 times slower than CasADi's virtual
+machine at ``-O0`` (docs/benchmarks.md, *Compiled evaluation*), so it pays for
+a process that solves once (the command line's ``rodbot solve``), not for warm
+loops: :class:`~rodbot.tasks.forward.SolverOptions` ``compiled`` chooses it.
+
+Nothing is compiled without a C compiler (``$CC``, else ``cc`` or ``gcc`` on
+the PATH), with the cache off, or with ``RODBOT_NO_COMPILE=1``. A compile in
+progress holds ``<key>.so.lock``; a lock older than :data:`STALE_LOCK` seconds
+(a compile that died, or failed) is taken over, so a failing compiler is tried
+again at most that often.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import casadi as ca
+
+from rodbot.formulation.build_cache import cache_dir, cache_enabled, load_entry
+
+NO_COMPILE_VARIABLE = "RODBOT_NO_COMPILE"
+# a lock file older than this [s] belongs to a compile that died or failed
+STALE_LOCK = 3600.0
+FUNCTION_NAME = "nlp_jac_g"
+
+
+def library_path(key: str) -> Path:
+    """Where the compiled Jacobian of the cache entry `key` is (or will be) kept."""
+    return cache_dir() / f"{key}.so"
+
+
+def compiler() -> str | None:
+    """The C compiler to use: ``$CC``, else ``cc`` or ``gcc`` on the PATH; None if there is none."""
+    chosen = os.environ.get("CC")
+    if chosen:
+        return shutil.which(chosen)
+    return shutil.which("cc") or shutil.which("gcc")
+
+
+def compiling_enabled() -> bool:
+    """Whether background compiles may start: the cache on, ``RODBOT_NO_COMPILE`` unset, a compiler found."""
+    return (cache_enabled() and os.environ.get(NO_COMPILE_VARIABLE, "") in ("", "0")
+            and compiler() is not None)
+
+
+def load_compiled(key: str, variables: int, parameters: int) -> ca.Function | None:
+    """The compiled Jacobian (x, p) -> (g, dg/dx) of entry `key`, or None if it is not there or does not load.
+
+    A library that does not load, or whose inputs and outputs are not of `variables`
+    unknowns and `parameters` parameters, is removed, so that it is compiled again.
+    """
+    path = library_path(key)
+    if not path.is_file():
+        return None
+    try:
+        function = ca.external(FUNCTION_NAME, str(path))
+        shapes = ([function.size_in(i) for i in range(function.n_in())],
+                  [function.size_out(i) for i in range(function.n_out())])
+        if shapes != ([(variables, 1), (parameters, 1)], [(variables, 1), (variables, variables)]):
+            raise ValueError(f"inputs and outputs of sizes {shapes}, not those of the entry's Jacobian")
+        return function
+    except Exception as error:  # a damaged library: back to the virtual machine, compiled anew later
+        warnings.warn(f"rodbot: the compiled Jacobian {path} does not load ({type(error).__name__}: {error}); "
+                      f"using CasADi's virtual machine", RuntimeWarning, stacklevel=2)
+        path.unlink(missing_ok=True)
+        return None
+
+
+def start_compiling(key: str) -> bool:
+    """Start compiling the Jacobian of entry `key` in a detached process, unless it is done or under way.
+
+    Returns whether a process was started. It runs at the lowest priority, outlives
+    the caller and prints nothing.
+    """
+    if not compiling_enabled() or library_path(key).is_file() or not (cache_dir() / f"{key}.nlp").is_file():
+        return False
+    if not _take_lock(key):
+        return False
+    try:
+        subprocess.Popen([sys.executable, "-m", "rodbot.formulation.compiled", key], stdin=subprocess.DEVNULL,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+                         close_fds=True, env=os.environ.copy())
+    except OSError:
+        _lock_path(key).unlink(missing_ok=True)
+        return False
+    return True
+
+
+def _lock_path(key: str) -> Path:
+    return cache_dir() / f"{key}.so.lock"
+
+
+def _take_lock(key: str) -> bool:
+    """Create the lock of `key` (or take over a stale one); False if a compile holds it."""
+    lock = _lock_path(key)
+    try:
+        if lock.is_file() and time.time() - lock.stat().st_mtime > STALE_LOCK:
+            lock.unlink(missing_ok=True)
+        descriptor = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600)
+    except OSError:
+        return False
+    os.write(descriptor, f"{os.getpid()}\n".encode())
+    os.close(descriptor)
+    return True
+
+
+def compile_function(function: ca.Function, target: Path, flags: tuple[str, ...] = ("-O0",)) -> Path:
+    """Generate C for `function`, compile it into the shared library `target` (written atomically).
+
+    Raises
+    ------
+    RuntimeError
+        If there is no C compiler or it fails.
+    """
+    cc = compiler()
+    if cc is None:
+        raise RuntimeError("no C compiler found (set CC, or install cc)")
+    with tempfile.TemporaryDirectory(prefix="rodbot-compile-", dir=target.parent) as folder:
+        generator = ca.CodeGenerator("jacobian.c")
+        generator.add(function)
+        generator.generate(folder + os.sep)
+        library = Path(folder) / "jacobian.so"
+        done = subprocess.run([cc, *flags, "-fPIC", "-shared", str(Path(folder) / "jacobian.c"), "-o", str(library)],
+                              capture_output=True, text=True)
+        if done.returncode != 0:
+            raise RuntimeError(f"{cc} failed ({done.returncode}): {done.stderr[-2000:]}")
+        os.replace(library, target)
+    return target
+
+
+def compile_entry(key: str) -> Path | None:
+    """Compile the Jacobian of cache entry `key` into :func:`library_path` (None if the entry is absent)."""
+    entry = load_entry(key)
+    if entry is None:
+        return None
+    jacobian = entry["jacobian"]
+    return compile_function(jacobian.function() if hasattr(jacobian, "function") else jacobian, library_path(key))
+
+
+def _main(key: str) -> int:
+    """The background process: compile at the lowest priority, then release the lock (kept on failure)."""
+    try:
+        os.nice(19)
+    except OSError:  # pragma: no cover - not permitted: compile at the normal priority
+        pass
+    try:
+        compile_entry(key)
+    except Exception:  # the lock stays: no new attempt before it is stale
+        return 1
+    _lock_path(key).unlink(missing_ok=True)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover - run as the detached process of start_compiling
+    sys.exit(_main(sys.argv[1]))
