@@ -151,10 +151,12 @@ needs_compiler = pytest.mark.skipif(__import__("rodbot.formulation.compiled", fr
 
 
 @needs_compiler
-def test_a_compiled_jacobian_solves_like_the_virtual_machine(cache: Path) -> None:
-    """The compiled Jacobian beside a cache entry gives the virtual machine's Jacobian (the same
-    instructions in C), so the solve, its iterations and the stability check come out alike; a damaged
-    library is removed with a warning and the entry's own function is used."""
+def test_a_compiled_jacobian_solves_like_the_virtual_machine(cache: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The compiled Jacobian beside a cache entry (its generated code cut into translation units of 40
+    lines) gives the virtual machine's Jacobian (the same instructions in C), so the solve, its
+    iterations and the stability check come out alike; a damaged library is removed with a warning
+    and the entry's own function is used."""
+    from rodbot.formulation import compiled as module
     from rodbot.formulation.build_cache import cache_key
     from rodbot.formulation.compiled import compile_entry, library_path
     from rodbot.tasks.forward import model_key
@@ -172,6 +174,13 @@ def test_a_compiled_jacobian_solves_like_the_virtual_machine(cache: Path) -> Non
     assert not fallback.compiled and not library_path(key).exists()
     assert np.abs(fallback.solve(problem).solution - expected.solution).max() <= 1e-12
 
+    monkeypatch.setattr(module, "PART_LINES", 40)
+    import casadi as ca
+
+    generator = ca.CodeGenerator("tiny.c", {"avoid_stack": True})
+    generator.add(vm.constraint_jacobian())
+    units = module.split_source(generator.dump(), "tiny")
+    assert units is not None and len(units) > 10  # the split path, not the whole file
     assert compile_entry(key) == library_path(key) and library_path(key).is_file()
     assert not ForwardSolver(problem).compiled  # not unless asked for
     compiled = ForwardSolver(problem, SolverOptions(compiled=True))

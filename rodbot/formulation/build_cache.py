@@ -6,6 +6,9 @@ the :class:`~rodbot.formulation.statics_nlp.StaticsNLP` (its registries, blocks,
 symbolic expressions and small functions), the residual function and the Jacobian
 function: every CasADi object serialised into one CasADi stream (so that expressions
 keep sharing their symbols), read straight from the file, then a pickle of the rest.
+The Jacobian comes last in the stream and is read on first use only
+(:class:`DeferredFunction`): a process that evaluates its compiled library
+(:mod:`rodbot.formulation.compiled`) never deserialises it.
 
 Entries are keyed by a hash of everything the equations depend on (the robot, the
 strain model, the discretisation, friction on or off, the tendon model and control,
@@ -49,10 +52,10 @@ DEFAULT_SIZE_LIMIT_MB = 2000.0
 FORMAT = 3
 # an entry file: CasADi's serialised objects (read by its FileDeserializer straight from the file,
 # without copies of tens of MB in Python), then the pickle, then this trailer: MAGIC, the CRC-32
-# of everything before the trailer, the pickle's length and the number of CasADi objects (hex); the
-# checksum keeps a damaged file from reaching CasADi's deserialiser
+# of everything before the trailer, the pickle's length, the number of CasADi objects read with the
+# entry and the number of deferred functions after them (DeferredFunction; hex); the checksum keeps a damaged file from reaching CasADi's deserialiser
 MAGIC = b"rodbot build cache\n"
-TRAILER = len(MAGIC) + 8 + 16 + 8 + 1
+TRAILER = len(MAGIC) + 8 + 16 + 8 + 8 + 1
 _CHUNK = 1 << 20
 _CASADI_TYPES = (ca.SX, ca.MX, ca.DM, ca.Function, ca.Sparsity)
 _PACKAGES = ("description", "model", "formulation")
@@ -120,42 +123,68 @@ def cache_key(parts: dict[str, Any]) -> str:
 
 
 class DeferredFunction:
-    """A CasADi function that a cache entry holds as its serialised text, deserialised on first use.
+    """A CasADi function of a cache entry that is deserialised on first use, not with the entry.
 
     For large functions a process may not need: the constraint Jacobian of a process
-    that evaluates the compiled one instead (:mod:`rodbot.formulation.compiled`).
+    that evaluates the compiled one instead (:mod:`rodbot.formulation.compiled`). An
+    entry stores these functions last in its CasADi stream; loading the entry stops
+    before them and keeps the stream open, and :meth:`function` reads on from there.
+    Pickled otherwise (outside the cache) it travels as CasADi's serialised text.
     """
 
-    def __init__(self, function: ca.Function) -> None:
-        self._function: ca.Function | None = function
+    def __init__(self, function: ca.Function | None = None, reader: Callable[[], ca.Function] | None = None) -> None:
+        self._function = function
+        self._reader = reader
         self._text: str | None = None
 
     def function(self) -> ca.Function:
-        """The function (deserialised at the first call after a load from the cache)."""
+        """The function (read at the first call after a load from the cache)."""
         if self._function is None:
-            assert self._text is not None
-            self._function, self._text = ca.Function.deserialize(self._text), None
+            if self._reader is not None:
+                self._function, self._reader = self._reader(), None
+            else:
+                assert self._text is not None
+                self._function, self._text = ca.Function.deserialize(self._text), None
         return self._function
 
     def __getstate__(self) -> dict[str, str]:
-        text = self._text if self._function is None else self._function.serialize()
-        assert text is not None
-        return {"text": text}
+        return {"text": self.function().serialize()}
 
     def __setstate__(self, state: dict[str, str]) -> None:
-        self._function, self._text = None, state["text"]
+        self._function, self._reader, self._text = None, None, state["text"]
 
 
-def _dump(value: Any) -> tuple[bytes, list[Any]]:
-    """Pickle `value` with every CasADi object in it left out as a reference, and those objects in order.
+class _Rest:
+    """The deferred objects at the end of an entry's CasADi stream, unpacked in order on demand."""
+
+    def __init__(self, deserializer: Any, count: int) -> None:
+        self._deserializer: Any = deserializer if count else None
+        self._count = count
+        self._objects: list[Any] = []
+
+    def get(self, index: int) -> Any:
+        while len(self._objects) <= index:
+            self._objects.append(self._deserializer.unpack())
+        if len(self._objects) == self._count:
+            self._deserializer = None  # all read: the file is closed
+        return self._objects[index]
+
+
+def _dump(value: Any) -> tuple[bytes, list[Any], list[Any]]:
+    """Pickle `value` with every CasADi object in it left out as a reference, and those objects in order,
+    then the functions of its :class:`DeferredFunction` objects.
 
     The objects are then serialised into one CasADi stream, so that shared symbols stay shared.
     """
     objects: list[Any] = []
+    deferred: list[Any] = []
     seen: dict[int, int] = {}
 
     class _Pickler(pickle.Pickler):
-        def persistent_id(self, obj: Any) -> int | None:
+        def persistent_id(self, obj: Any) -> int | tuple[str, int] | None:
+            if isinstance(obj, DeferredFunction):
+                deferred.append(obj.function())
+                return ("deferred", len(deferred) - 1)
             if not isinstance(obj, _CASADI_TYPES):
                 return None
             if id(obj) not in seen:
@@ -165,14 +194,17 @@ def _dump(value: Any) -> tuple[bytes, list[Any]]:
 
     buffer = io.BytesIO()
     _Pickler(buffer, protocol=pickle.HIGHEST_PROTOCOL).dump({"format": FORMAT, "entry": value})
-    return buffer.getvalue(), objects
+    return buffer.getvalue(), objects, deferred
 
 
-def _load(pickled: bytes, objects: list[Any]) -> Any:
-    """Inverse of :func:`_dump`."""
+def _load(pickled: bytes, objects: list[Any], rest: _Rest) -> Any:
+    """Inverse of :func:`_dump`: the deferred functions are read from `rest` on first use."""
 
     class _Unpickler(pickle.Unpickler):
         def persistent_load(self, pid: Any) -> Any:
+            if isinstance(pid, tuple):
+                index = pid[1]
+                return DeferredFunction(reader=lambda: rest.get(index))
             return objects[pid]
 
     return _Unpickler(io.BytesIO(pickled)).load()
@@ -200,20 +232,21 @@ def save_entry(key: str, entry: dict[str, Any]) -> Path | None:
         return None
     folder = cache_dir()
     try:
-        pickled, objects = _dump(entry)
+        pickled, objects, deferred = _dump(entry)
         folder.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=folder, prefix=f".{key}.", delete=False) as handle:
             temporary = Path(handle.name)
         try:
             serializer = ca.FileSerializer(str(temporary))
-            for obj in objects:
+            for obj in objects + deferred:
                 serializer.pack(obj)
             del serializer  # closes the file
             with temporary.open("ab") as handle:
                 handle.write(pickled)
             crc = _checksum(temporary, temporary.stat().st_size)
             with temporary.open("ab") as handle:
-                handle.write(MAGIC + f"{crc:08x}{len(pickled):016x}{len(objects):08x}\n".encode())
+                handle.write(MAGIC + f"{crc:08x}{len(pickled):016x}{len(objects):08x}"
+                             f"{len(deferred):08x}\n".encode())
             os.replace(temporary, folder / f"{key}.nlp")
         finally:
             temporary.unlink(missing_ok=True)
@@ -260,7 +293,8 @@ def load_entry(key: str) -> dict[str, Any] | None:
             if size < TRAILER or not trailer.startswith(MAGIC) or not trailer.endswith(b"\n"):
                 raise ValueError("not an entry of this format (a damaged or truncated file)")
             fields = trailer[len(MAGIC):-1].decode("ascii")
-            crc, length, count = int(fields[:8], 16), int(fields[8:24], 16), int(fields[24:], 16)
+            crc, length = int(fields[:8], 16), int(fields[8:24], 16)
+            count, deferred = int(fields[24:32], 16), int(fields[32:], 16)
             body = size - TRAILER
             if not 0 < length <= body:
                 raise ValueError("its lengths do not fit the file (a damaged file)")
@@ -270,8 +304,9 @@ def load_entry(key: str) -> dict[str, Any] | None:
             raise ValueError("its checksum does not match (a damaged file)")
         deserializer = ca.FileDeserializer(str(path))
         objects = [deserializer.unpack() for _ in range(count)]
+        # the deferred functions follow in the stream: read on first use, the file kept open until then
+        payload = _load(pickled, objects, _Rest(deserializer, deferred))
         del deserializer
-        payload = _load(pickled, objects)
         if not isinstance(payload, dict) or payload.get("format") != FORMAT:
             raise ValueError(f"format {payload.get('format') if isinstance(payload, dict) else None!r}, "
                              f"expected {FORMAT}")

@@ -123,8 +123,49 @@ def _take_lock(key: str) -> bool:
     return True
 
 
-def compile_function(function: ca.Function, target: Path, flags: tuple[str, ...] = ("-O0",)) -> Path:
+# lines of generated code per translation unit: GCC's memory and time grow faster than linearly with
+# the size of one function (one unit of the paper robot's 760 k lines needed more than 13 GB)
+PART_LINES = 20000
+
+
+def split_source(source: str, name: str) -> list[str] | None:
+    """The generated C of one SX function (``avoid_stack``) as several translation units, or None.
+
+    CasADi generates the function as one straight-line body of statements on a work
+    vector ``w``; the body is cut into parts of :data:`PART_LINES` lines, each a
+    function ``<name>_part<k>(arg, res, w)`` in a unit of its own with the file's
+    helpers, and the original function calls them in turn (the last unit). None if
+    the file does not have that shape (it is then compiled whole).
+    """
+    lines = source.splitlines()
+    header = next((k for k, line in enumerate(lines) if line.startswith("static int casadi_f0(")), None)
+    helpers = next((k for k, line in enumerate(lines) if line.startswith("/* Configuration this file")), None)
+    if header is None or helpers is None or helpers > header or source.count("static int casadi_f") != 1:
+        return None
+    end = next((k for k in range(header + 1, len(lines)) if lines[k] == "  return 0;"), None)
+    if end is None or not all(line.endswith(";") for line in lines[header + 1:end]):
+        return None
+    body = lines[header + 1:end]
+    prologue = "\n".join(lines[:helpers])
+    signature = "(const casadi_real** arg, casadi_real** res, casadi_real* w)"
+    units, calls = [], []
+    for k, start in enumerate(range(0, len(body), PART_LINES)):
+        part = f"{name}_part{k}"
+        # the helpers' symbols get a prefix of their own in every unit (CasADi's CASADI_CODEGEN_PREFIX)
+        units.append(f"#define CASADI_CODEGEN_PREFIX\n#define CODEGEN_PREFIX {part}_\n{prologue}\n"
+                     f"void {part}{signature} {{\n" + "\n".join(body[start:start + PART_LINES]) + "\n}\n")
+        calls.append(f"  {part}(arg, res, w);")
+    declarations = "\n".join(f"void {name}_part{k}{signature};" for k in range(len(calls)))
+    units.append("\n".join([*lines[:header], declarations, lines[header], *calls, *lines[end:]]) + "\n")
+    return units
+
+
+def compile_function(function: ca.Function, target: Path, flags: tuple[str, ...] = ("-O0",),
+                     jobs: int | None = None) -> Path:
     """Generate C for `function`, compile it into the shared library `target` (written atomically).
+
+    The generated code is split into translation units (:func:`split_source`),
+    compiled by `jobs` compilers at a time (default: the processors), then linked.
 
     Raises
     ------
@@ -134,15 +175,37 @@ def compile_function(function: ca.Function, target: Path, flags: tuple[str, ...]
     cc = compiler()
     if cc is None:
         raise RuntimeError("no C compiler found (set CC, or install cc)")
+    jobs = jobs or os.cpu_count() or 1
     with tempfile.TemporaryDirectory(prefix="rodbot-compile-", dir=target.parent) as folder:
-        generator = ca.CodeGenerator("jacobian.c")
+        generator = ca.CodeGenerator("jacobian.c", {"avoid_stack": True})
         generator.add(function)
         generator.generate(folder + os.sep)
+        whole = Path(folder) / "jacobian.c"
+        units = split_source(whole.read_text(), "rodbot_jacobian") or [whole.read_text()]
+        sources = []
+        for k, unit in enumerate(units):
+            sources.append(Path(folder) / f"unit{k}.c")
+            sources[-1].write_text(unit)
+        whole.unlink()
+        pending = list(sources)
+        running: list[tuple[Path, subprocess.Popen]] = []
+        while pending or running:
+            while pending and len(running) < jobs:
+                source = pending.pop(0)
+                running.append((source, subprocess.Popen([cc, *flags, "-fPIC", "-c", str(source), "-o",
+                                                          str(source.with_suffix(".o"))],
+                                                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)))
+            source, process = running.pop(0)
+            _, errors = process.communicate()
+            if process.returncode != 0:
+                for _, other in running:
+                    other.kill()
+                raise RuntimeError(f"{cc} failed on {source.name} ({process.returncode}): {errors.decode()[-2000:]}")
         library = Path(folder) / "jacobian.so"
-        done = subprocess.run([cc, *flags, "-fPIC", "-shared", str(Path(folder) / "jacobian.c"), "-o", str(library)],
+        done = subprocess.run([cc, "-shared", *(str(s.with_suffix(".o")) for s in sources), "-o", str(library)],
                               capture_output=True, text=True)
         if done.returncode != 0:
-            raise RuntimeError(f"{cc} failed ({done.returncode}): {done.stderr[-2000:]}")
+            raise RuntimeError(f"{cc} failed to link ({done.returncode}): {done.stderr[-2000:]}")
         os.replace(library, target)
     return target
 

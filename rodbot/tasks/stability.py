@@ -46,6 +46,7 @@ not change the inertia.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -125,35 +126,40 @@ def flexibility(solver: ForwardSolver, result: StaticsResult, problem: Problem |
     params = solver.parameter_values(problem)
     probes = _probes(nlp)
     count = probes.equation_rows.size
-    # dg/dQ: a moment probe enters one collocation equation; then the disk probes
-    rhs = np.zeros((n, count + 6 * (nlp.topology.disk_count - 1)))
+    # dg/dQ: a moment probe enters one collocation equation; then the disk probes (column-major, as
+    # SuperLU reads it: its column blocks are views)
+    rhs = np.zeros((n, count + 6 * (nlp.topology.disk_count - 1)), order="F")
     rhs[probes.equation_rows, np.arange(count)] = probes.equation_weights
     # dg/dW of the disks >= 1 (the base's wrench, columns 0-5, acts on the fixed world frame)
     wrench_columns = nlp.parameter_slices()["disk_wrenches"].start + 6 + np.arange(6 * (nlp.topology.disk_count - 1))
     wrench_scale = np.tile(np.r_[np.full(3, nlp.scales.force), np.full(3, nlp.scales.moment)],
                            nlp.topology.disk_count - 1)
     rhs[:, count:] = nlp.parameter_derivative(result.solution, params, wrench_columns) * wrench_scale
-    dx = -solve_columns(equilibrium_factorisation(solver, result.solution, params), rhs)
-    return _conjugate_displacements(nlp, probes, result.solution, dx)
+    lu = equilibrium_factorisation(solver, result.solution, params)
+    # dx = -J^-1 rhs, of which only the conjugate displacements are kept (linear in dx)
+    return -solve_columns(lu, rhs, lambda dx: _conjugate_displacements(nlp, probes, result.solution, dx))
 
 
-def solve_columns(lu: spla.SuperLU, rhs: np.ndarray, workers: int | None = None) -> np.ndarray:
-    """``lu.solve(rhs)`` with the columns of `rhs` (n, m) split between threads; returns (n, m).
+def solve_columns(lu: spla.SuperLU, rhs: np.ndarray, keep: Callable[[np.ndarray], np.ndarray] | None = None,
+                  workers: int | None = None) -> np.ndarray:
+    """``keep(lu.solve(rhs))`` with the columns of `rhs` (n, m) split between threads; returns (k, m).
 
-    SciPy's SuperLU releases the GIL in its triangular solves, so `workers`
-    threads (default: the processors this process may use, at most 2; one
-    thread below 64 columns) run them side by side. Each column is solved
-    alone and alike whatever the split (to rounding: SuperLU's blocked kernels
-    may round a column differently in a different block of columns).
+    `keep` maps solved columns (n, j) to what is kept of them (k, j), column by
+    column (default: all of them). SciPy's SuperLU releases the GIL in its
+    triangular solves, so `workers` threads (default: the processors this process
+    may use, at most 2; one thread below 64 columns) solve blocks of columns side
+    by side, and only the kept rows of each block are put together. Each column
+    is solved alike whatever the split (to rounding: SuperLU's blocked kernels may
+    round a column differently in a different block of columns).
     """
+    keep = keep or (lambda dx: dx)
     if workers is None:
         workers = min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
     if workers < 2 or rhs.shape[1] < 64:
-        return lu.solve(rhs)
+        return keep(lu.solve(rhs))
     bounds = np.linspace(0, rhs.shape[1], workers + 1).astype(int)
-    blocks = [np.asfortranarray(rhs[:, a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
     with ThreadPoolExecutor(workers) as pool:
-        return np.hstack(list(pool.map(lu.solve, blocks)))
+        return np.hstack(list(pool.map(lambda ab: keep(lu.solve(rhs[:, ab[0]:ab[1]])), zip(bounds[:-1], bounds[1:]))))
 
 
 def _spectral_norm(matrix: np.ndarray) -> float:
