@@ -3,12 +3,15 @@
 Each command runs in its own process (what a user waits for), with a temporary
 cache folder (RODBOT_CACHE_DIR): first `--no-cache` (the baseline: today's
 build), then one run that builds and stores, then repeats that load the stored
-build. Also the wall time of starting Python, importing CasADi and importing
+build (CasADi's virtual machine evaluating the Jacobian). With ``--compile`` the
+entry's Jacobian is then compiled (``python -m rodbot.formulation.compiled KEY``,
+as the first ``rodbot solve`` does in the background; minutes) and the cached
+runs are repeated with the compiled library. Also the wall time of starting Python, importing CasADi and importing
 rodbot's command line, and in one process the parts of a cached solve (imports,
 loading the entry, making Ipopt's solver, the solve, the stability check).
 Medians of the repeats.
 
-    python scripts/bench_cache.py [--problem problems/paper_robot.toml] [--repeats 3] [-- extra rodbot args]
+    python scripts/bench_cache.py [--problem problems/paper_robot.toml] [--repeats 3] [--compile] [-- extra rodbot args]
 """
 
 from __future__ import annotations
@@ -47,7 +50,7 @@ def _parts(problem: str, overrides: list[str]) -> str:
 import time
 start = time.perf_counter()
 import rodbot.cli, rodbot.tasks.methods
-from rodbot import load_problem, ForwardSolver
+from rodbot import load_problem, ForwardSolver, SolverOptions
 from rodbot.formulation.build_cache import cache_key, load_entry
 from rodbot.tasks.forward import model_key
 from rodbot.tasks.methods import stability_of
@@ -56,16 +59,17 @@ problem = load_problem({problem!r}, {overrides!r})
 loaded = time.perf_counter()
 load_entry(cache_key(model_key(problem)))
 entry = time.perf_counter()
-solver = ForwardSolver(problem)
+solver = ForwardSolver(problem, SolverOptions(compiled=True))  # as rodbot solve
 built = time.perf_counter()
 result = solver.solve()
 solved = time.perf_counter()
 report = stability_of(solver, result, problem)
 checked = time.perf_counter()
 print(f"imports {{imported - start:.2f}} s; problem file {{loaded - imported:.2f}} s; loading the entry "
-      f"{{entry - loaded:.2f}} s; cached build (the entry again and Ipopt's solver) {{built - entry:.2f}} s "
-      f"(from cache: {{solver.from_cache}}); solve with result and re-integration {{solved - built:.2f}} s "
-      f"({{result.status.value}}); stability {{checked - solved:.2f}} s")
+      f"(without its Jacobian) {{entry - loaded:.2f}} s; cached build (the entry again, its Jacobian, Ipopt's "
+      f"solver) {{built - entry:.2f}} s (from cache: {{solver.from_cache}}, compiled Jacobian: {{solver.compiled}}); "
+      f"solve with result and re-integration {{solved - built:.2f}} s ({{result.status.value}}); "
+      f"stability {{checked - solved:.2f}} s")
 """
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=os.environ.copy(),
                           check=True).stdout.strip()
@@ -76,11 +80,14 @@ def main() -> None:
     parser.add_argument("--problem", default=str(ROOT / "problems" / "paper_robot.toml"))
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--parts", type=int, default=1, help="runs of the in-process split")
+    parser.add_argument("--compile", action="store_true",
+                        help="then compile the entry's Jacobian and time the cached runs with it")
     parser.add_argument("extra", nargs="*", help="further arguments of rodbot solve (after --)")
     args = parser.parse_args()
     rodbot = [sys.executable, "-m", "rodbot.cli", "solve", args.problem, *args.extra]
     with tempfile.TemporaryDirectory(prefix="rodbot-bench-cache-") as folder:
-        env = os.environ | {"RODBOT_CACHE_DIR": folder}
+        # no background compile: the cached runs below first time the virtual machine
+        env = os.environ | {"RODBOT_CACHE_DIR": folder, "RODBOT_NO_COMPILE": "1"}
         env.pop("RODBOT_NO_CACHE", None)
         python = [_wall([sys.executable, "-c", "pass"], env)[0] for _ in range(args.repeats)]
         casadi = [_wall([sys.executable, "-c", "import casadi"], env)[0] for _ in range(args.repeats)]
@@ -89,7 +96,14 @@ def main() -> None:
         fresh = [_wall(rodbot + ["--no-cache"], env) for _ in range(args.repeats)]
         storing = _wall(rodbot, env)
         cached = [_wall(rodbot, env) for _ in range(args.repeats)]
-        os.environ["RODBOT_CACHE_DIR"] = folder
+        compiled: list[tuple[float, str]] = []
+        if args.compile:
+            (key,) = [p.stem for p in Path(folder).glob("*.nlp")]
+            start = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "rodbot.formulation.compiled", key], env=env, check=True)
+            compile_wall = time.perf_counter() - start
+            compiled = [_wall(rodbot, env) for _ in range(args.repeats)]
+        os.environ.update(RODBOT_CACHE_DIR=folder, RODBOT_NO_COMPILE="1")
         parts = [_parts(args.problem, []) for _ in range(args.parts)]
         size = sum(p.stat().st_size for p in Path(folder).glob("*.nlp"))
     print(f"rodbot solve {Path(args.problem).name} {' '.join(args.extra)}; medians of {args.repeats} "
@@ -103,6 +117,9 @@ def main() -> None:
     print(f"{'first with the cache (stores)':>34} {storing[0]:>7.2f}   {_times(storing[1])}")
     print(f"{'second and later (from the cache)':>34} {np.median([t for t, _ in cached]):>7.2f}   "
           f"{_times(cached[-1][1])}")
+    if compiled:
+        print(f"{'compiled Jacobian (compile ' + format(compile_wall, '.0f') + ' s)':>34} "
+              f"{np.median([t for t, _ in compiled]):>7.2f}   {_times(compiled[-1][1])}")
     print(f"\nratio baseline / cached: {np.median([t for t, _ in fresh]) / np.median([t for t, _ in cached]):.1f}; "
           f"cache entry {size / 1e6:.0f} MB")
     for line in parts:

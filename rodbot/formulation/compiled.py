@@ -3,17 +3,19 @@
 Loading a cache entry is mostly CasADi deserialising the constraint Jacobian
 (a fully expanded graph of about 650 k instructions for the paper's robot,
 about a microsecond each); the same function compiled to a shared library loads
-in milliseconds. Compiling its generated C takes minutes (``cc -O0``; optimised
-builds far longer), so it is never waited for: :func:`start_compiling` starts a
+in milliseconds. Compiling its generated C takes minutes (cut into translation
+units of :data:`PART_LINES` lines, compiled side by side at ``-O1``: about 140 s of
+CPU for the paper's robot), so it is never waited for: :func:`start_compiling` starts a
 detached, low-priority process (``python -m rodbot.formulation.compiled KEY``)
 that writes ``<key>.so`` beside ``<key>.nlp`` when done, and
 :func:`load_compiled` returns the library's function when it is there, None
 otherwise (the caller then deserialises the entry's own function).
 
-The compiled Jacobian evaluates about 3 times slower than CasADi's virtual
-machine at ``-O0`` (docs/benchmarks.md, *Compiled evaluation*), so it pays for
-a process that solves once (the command line's ``rodbot solve``), not for warm
-loops: :class:`~rodbot.tasks.forward.SolverOptions` ``compiled`` chooses it.
+The compiled Jacobian gives the virtual machine's numbers to the last bit and
+evaluates about 1.5 times faster (docs/benchmarks.md, *Compiled evaluation*);
+:class:`~rodbot.tasks.forward.SolverOptions` ``compiled`` chooses it (on in the
+command line's ``rodbot solve``, off by default in the API, whose timings then
+do not depend on whether a compile has finished).
 
 Nothing is compiled without a C compiler (``$CC``, else ``cc`` or ``gcc`` on
 the PATH), with the cache off, or with ``RODBOT_NO_COMPILE=1``. A compile in
@@ -160,7 +162,13 @@ def split_source(source: str, name: str) -> list[str] | None:
     return units
 
 
-def compile_function(function: ca.Function, target: Path, flags: tuple[str, ...] = ("-O0",),
+# -O1 on units of 20000 lines: the paper robot's Jacobian in about 140 s of CPU, evaluating 1.5 times faster
+# than CasADi's virtual machine (-O0: 110 s, 3 times slower); no contraction into fused multiply-adds, so
+# that the library computes what the virtual machine does, to the last bit
+FLAGS = ("-O1", "-ffp-contract=off")
+
+
+def compile_function(function: ca.Function, target: Path, flags: tuple[str, ...] = FLAGS,
                      jobs: int | None = None) -> Path:
     """Generate C for `function`, compile it into the shared library `target` (written atomically).
 

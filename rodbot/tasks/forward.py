@@ -116,10 +116,12 @@ class SolverOptions:
         Evaluate the constraint Jacobian with the compiled library kept beside
         the cache entry when there is one (:mod:`rodbot.formulation.compiled`:
         it loads in milliseconds where CasADi deserialises its function in
-        about half a second, but evaluates about 3 times slower), and start
-        compiling it in the background when there is none. For processes that
-        solve a few times (the command line's ``rodbot solve``); the default
-        False keeps CasADi's virtual machine, faster for warm loops.
+        about half a second, gives the same numbers and evaluates about 1.5
+        times faster), and start compiling it in the background when there is
+        none (minutes of CPU at the lowest priority, once per build). On in
+        the command line's ``rodbot solve``; the default False keeps CasADi's
+        virtual machine, so that timings do not depend on whether a compile
+        has finished.
     """
 
     tolerance: float = 1e-10
