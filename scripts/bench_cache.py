@@ -4,8 +4,8 @@ Each command runs in its own process (what a user waits for), with a temporary
 cache folder (RODBOT_CACHE_DIR): first `--no-cache` (the baseline: today's
 build), then one run that builds and stores, then repeats that load the stored
 build (CasADi's virtual machine evaluating the Jacobian). With ``--compile`` the
-entry's Jacobian is then compiled (``python -m rodbot.formulation.compiled KEY``,
-as the first ``rodbot solve`` does in the background; minutes) and the cached
+entry's Jacobian is then compiled (``rodbot.formulation.compiled.main``, as the
+first ``rodbot solve`` does in the background; minutes) and the cached
 runs are repeated with the compiled library. Also the wall time of starting Python, importing CasADi and importing
 rodbot's command line, and in one process the parts of a cached solve (imports,
 loading the entry, making Ipopt's solver, the solve, the stability check).
@@ -100,7 +100,9 @@ def main() -> None:
         if args.compile:
             (key,) = [p.stem for p in Path(folder).glob("*.nlp")]
             start = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "rodbot.formulation.compiled", key], env=env, check=True)
+            from rodbot.formulation.compiled import WORKER
+
+            subprocess.run([*WORKER, key], env=env, check=True)
             compile_wall = time.perf_counter() - start
             compiled = [_wall(rodbot, env) for _ in range(args.repeats)]
         os.environ.update(RODBOT_CACHE_DIR=folder, RODBOT_NO_COMPILE="1")

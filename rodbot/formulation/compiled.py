@@ -6,7 +6,7 @@ about a microsecond each); the same function compiled to a shared library loads
 in milliseconds. Compiling its generated C takes minutes (cut into translation
 units of :data:`PART_LINES` lines, compiled side by side at ``-O1``: about 140 s of
 CPU for the paper's robot), so it is never waited for: :func:`start_compiling` starts a
-detached, low-priority process (``python -m rodbot.formulation.compiled KEY``)
+detached, low-priority process (:data:`WORKER` KEY: :func:`main`)
 that writes ``<key>.so`` beside ``<key>.nlp`` when done, and
 :func:`load_compiled` returns the library's function when it is there, None
 otherwise (the caller then deserialises the entry's own function).
@@ -43,6 +43,9 @@ NO_COMPILE_VARIABLE = "RODBOT_NO_COMPILE"
 # a lock file older than this [s] belongs to a compile that died or failed
 STALE_LOCK = 3600.0
 FUNCTION_NAME = "nlp_jac_g"
+# the command of the background compile, followed by the entry's key (not ``-m``: the package imports
+# this module, and runpy warns about running a module that is already imported)
+WORKER = (sys.executable, "-c", "import sys; from rodbot.formulation.compiled import main; sys.exit(main(sys.argv[1]))")
 
 
 def library_path(key: str) -> Path:
@@ -98,7 +101,7 @@ def start_compiling(key: str) -> bool:
     if not _take_lock(key):
         return False
     try:
-        subprocess.Popen([sys.executable, "-m", "rodbot.formulation.compiled", key], stdin=subprocess.DEVNULL,
+        subprocess.Popen([*WORKER, key], stdin=subprocess.DEVNULL,
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
                          close_fds=True, env=os.environ.copy())
     except OSError:
@@ -227,8 +230,9 @@ def compile_entry(key: str) -> Path | None:
     return compile_function(jacobian.function() if hasattr(jacobian, "function") else jacobian, library_path(key))
 
 
-def _main(key: str) -> int:
-    """The background process: compile at the lowest priority, then release the lock (kept on failure)."""
+def main(key: str) -> int:
+    """The background compile of entry `key`: at the lowest priority, then the lock released (kept on
+    failure, so that no new attempt starts before it is stale). Returns the exit status."""
     try:
         os.nice(19)
     except OSError:  # pragma: no cover - not permitted: compile at the normal priority
@@ -240,6 +244,3 @@ def _main(key: str) -> int:
     _lock_path(key).unlink(missing_ok=True)
     return 0
 
-
-if __name__ == "__main__":  # pragma: no cover - run as the detached process of start_compiling
-    sys.exit(_main(sys.argv[1]))
