@@ -152,8 +152,8 @@ needs_compiler = pytest.mark.skipif(__import__("rodbot.formulation.compiled", fr
 
 @needs_compiler
 def test_a_compiled_jacobian_solves_like_the_virtual_machine(cache: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """The compiled Jacobian beside a cache entry (its generated code cut into translation units of 40
-    lines) gives the virtual machine's Jacobian (the same instructions in C), so the solve, its
+    """The compiled Jacobian and residual beside a cache entry (their generated code cut into translation
+    units of 300 lines) give the virtual machine's (the same instructions in C), so the solve, its
     iterations and the stability check come out alike; a damaged library is removed with a warning
     and the entry's own function is used."""
     from rodbot.formulation import compiled as module
@@ -174,13 +174,13 @@ def test_a_compiled_jacobian_solves_like_the_virtual_machine(cache: Path, monkey
     assert not fallback.compiled and not library_path(key).exists()
     assert np.abs(fallback.solve(problem).solution - expected.solution).max() <= 1e-12
 
-    monkeypatch.setattr(module, "PART_LINES", 40)
+    monkeypatch.setattr(module, "PART_LINES", 300)
     import casadi as ca
 
     generator = ca.CodeGenerator("tiny.c", {"avoid_stack": True})
     generator.add(vm.constraint_jacobian())
     units = module.split_source(generator.dump(), "tiny")
-    assert units is not None and len(units) > 10  # the split path, not the whole file
+    assert units is not None and len(units) >= 3  # the split path, not the whole file
     assert compile_entry(key) == library_path(key) and library_path(key).is_file()
     assert not ForwardSolver(problem).compiled  # not unless asked for
     compiled = ForwardSolver(problem, SolverOptions(compiled=True))
@@ -189,7 +189,9 @@ def test_a_compiled_jacobian_solves_like_the_virtual_machine(cache: Path, monkey
     assert expected.success and result.success and result.iterations == expected.iterations
     assert np.abs(result.solution - expected.solution).max() <= 1e-12
     x, params = expected.solution, vm.parameter_values(problem)
-    for a, b in zip(vm.constraint_jacobian()(x, params), compiled.constraint_jacobian()(x, params)):
+    pairs = [*zip(vm.constraint_jacobian()(x, params), compiled.constraint_jacobian()(x, params)),
+             (vm.residual_function()(x, params), compiled.residual_function()(x, params))]
+    for a, b in pairs:
         assert a.sparsity() == b.sparsity()
         assert np.abs(np.asarray(a.nonzeros()) - np.asarray(b.nonzeros())).max() <= 1e-14 * np.abs(a.nonzeros()).max()
     assert stability(compiled, result, problem).smallest_eigenvalue == pytest.approx(

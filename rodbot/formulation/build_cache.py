@@ -179,12 +179,16 @@ def _dump(value: Any) -> tuple[bytes, list[Any], list[Any]]:
     objects: list[Any] = []
     deferred: list[Any] = []
     seen: dict[int, int] = {}
+    seen_deferred: dict[int, int] = {}
 
     class _Pickler(pickle.Pickler):
         def persistent_id(self, obj: Any) -> int | tuple[str, int] | None:
-            if isinstance(obj, DeferredFunction):
-                deferred.append(obj.function())
-                return ("deferred", len(deferred) - 1)
+            if isinstance(obj, DeferredFunction):  # one function behind several wrappers: stored once
+                function = obj.function()
+                if id(function) not in seen_deferred:
+                    seen_deferred[id(function)] = len(deferred)
+                    deferred.append(function)
+                return ("deferred", seen_deferred[id(function)])
             if not isinstance(obj, _CASADI_TYPES):
                 return None
             if id(obj) not in seen:

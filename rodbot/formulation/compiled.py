@@ -1,4 +1,4 @@
-"""Compiled constraint Jacobians beside the build cache's entries, made in the background.
+"""Compiled constraint Jacobians (and residuals) beside the build cache's entries, made in the background.
 
 Loading a cache entry is mostly CasADi deserialising the constraint Jacobian
 (a fully expanded graph of about 650 k instructions for the paper's robot,
@@ -8,8 +8,9 @@ units of :data:`PART_LINES` lines, compiled side by side at ``-O1``: about 140 s
 CPU for the paper's robot), so it is never waited for: :func:`start_compiling` starts a
 detached, low-priority process (:data:`WORKER` KEY: :func:`main`)
 that writes ``<key>.so`` beside ``<key>.nlp`` when done, and
-:func:`load_compiled` returns the library's function when it is there, None
-otherwise (the caller then deserialises the entry's own function).
+:func:`load_compiled` returns the library's Jacobian and residual (the second
+largest function of an entry, 0.1 s to deserialise) when it is there, None
+otherwise (the caller then deserialises the entry's own functions).
 
 The compiled Jacobian gives the virtual machine's numbers to the last bit and
 evaluates about 1.5 times faster (docs/benchmarks.md, *Compiled evaluation*);
@@ -43,6 +44,7 @@ NO_COMPILE_VARIABLE = "RODBOT_NO_COMPILE"
 # a lock file older than this [s] belongs to a compile that died or failed
 STALE_LOCK = 3600.0
 FUNCTION_NAME = "nlp_jac_g"
+RESIDUAL_NAME = "residual"
 # the command of the background compile, followed by the entry's key (not ``-m``: the package imports
 # this module, and runpy warns about running a module that is already imported)
 WORKER = (sys.executable, "-c", "import sys; from rodbot.formulation.compiled import main; sys.exit(main(sys.argv[1]))")
@@ -67,22 +69,28 @@ def compiling_enabled() -> bool:
             and compiler() is not None)
 
 
-def load_compiled(key: str, variables: int, parameters: int) -> ca.Function | None:
-    """The compiled Jacobian (x, p) -> (g, dg/dx) of entry `key`, or None if it is not there or does not load.
+def load_compiled(key: str, variables: int, parameters: int) -> tuple[ca.Function, ca.Function] | None:
+    """The compiled Jacobian (x, p) -> (g, dg/dx) and residual (x, p) -> g of entry `key`, or None if they
+    are not there or do not load.
 
-    A library that does not load, or whose inputs and outputs are not of `variables`
-    unknowns and `parameters` parameters, is removed, so that it is compiled again.
+    A library that does not load, or whose functions' inputs and outputs are not of
+    `variables` unknowns and `parameters` parameters, is removed, so that it is
+    compiled again.
     """
     path = library_path(key)
     if not path.is_file():
         return None
+    expected = {FUNCTION_NAME: [(variables, 1), (variables, variables)], RESIDUAL_NAME: [(variables, 1)]}
     try:
-        function = ca.external(FUNCTION_NAME, str(path))
-        shapes = ([function.size_in(i) for i in range(function.n_in())],
-                  [function.size_out(i) for i in range(function.n_out())])
-        if shapes != ([(variables, 1), (parameters, 1)], [(variables, 1), (variables, variables)]):
-            raise ValueError(f"inputs and outputs of sizes {shapes}, not those of the entry's Jacobian")
-        return function
+        functions = []
+        for name, outputs in expected.items():
+            function = ca.external(name, str(path))
+            shapes = ([function.size_in(i) for i in range(function.n_in())],
+                      [function.size_out(i) for i in range(function.n_out())])
+            if shapes != ([(variables, 1), (parameters, 1)], outputs):
+                raise ValueError(f"{name}: inputs and outputs of sizes {shapes}, not those of the entry's")
+            functions.append(function)
+        return functions[0], functions[1]
     except Exception as error:  # a damaged library: back to the virtual machine, compiled anew later
         warnings.warn(f"rodbot: the compiled Jacobian {path} does not load ({type(error).__name__}: {error}); "
                       f"using CasADi's virtual machine", RuntimeWarning, stacklevel=2)
@@ -171,11 +179,11 @@ def split_source(source: str, name: str) -> list[str] | None:
 FLAGS = ("-O1", "-ffp-contract=off")
 
 
-def compile_function(function: ca.Function, target: Path, flags: tuple[str, ...] = FLAGS,
-                     jobs: int | None = None) -> Path:
-    """Generate C for `function`, compile it into the shared library `target` (written atomically).
+def compile_functions(functions: list[ca.Function], target: Path, flags: tuple[str, ...] = FLAGS,
+                      jobs: int | None = None) -> Path:
+    """Generate C for `functions`, compile them into one shared library `target` (written atomically).
 
-    The generated code is split into translation units (:func:`split_source`),
+    The generated code of each is split into translation units (:func:`split_source`),
     compiled by `jobs` compilers at a time (default: the processors), then linked.
 
     Raises
@@ -188,31 +196,33 @@ def compile_function(function: ca.Function, target: Path, flags: tuple[str, ...]
         raise RuntimeError("no C compiler found (set CC, or install cc)")
     jobs = jobs or os.cpu_count() or 1
     with tempfile.TemporaryDirectory(prefix="rodbot-compile-", dir=target.parent) as folder:
-        generator = ca.CodeGenerator("jacobian.c", {"avoid_stack": True})
-        generator.add(function)
-        generator.generate(folder + os.sep)
-        whole = Path(folder) / "jacobian.c"
-        units = split_source(whole.read_text(), "rodbot_jacobian") or [whole.read_text()]
         sources = []
-        for k, unit in enumerate(units):
-            sources.append(Path(folder) / f"unit{k}.c")
-            sources[-1].write_text(unit)
-        whole.unlink()
+        for index, function in enumerate(functions):
+            # a generator of its own per function: its name prefixes the file's internal symbols
+            generator = ca.CodeGenerator(f"function{index}", {"avoid_stack": True})
+            generator.add(function)
+            code = generator.dump()
+            del generator
+            for k, unit in enumerate(split_source(code, f"rodbot_function{index}") or [code]):
+                sources.append(Path(folder) / f"function{index}_unit{k}.c")
+                sources[-1].write_text(unit)
+            del code
         pending = list(sources)
         running: list[tuple[Path, subprocess.Popen]] = []
         while pending or running:
             while pending and len(running) < jobs:
-                source = pending.pop(0)
-                running.append((source, subprocess.Popen([cc, *flags, "-fPIC", "-c", str(source), "-o",
-                                                          str(source.with_suffix(".o"))],
-                                                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)))
-            source, process = running.pop(0)
+                unit_path = pending.pop(0)
+                running.append((unit_path, subprocess.Popen([cc, *flags, "-fPIC", "-c", str(unit_path), "-o",
+                                                             str(unit_path.with_suffix(".o"))],
+                                                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)))
+            unit_path, process = running.pop(0)
             _, errors = process.communicate()
             if process.returncode != 0:
                 for _, other in running:
                     other.kill()
-                raise RuntimeError(f"{cc} failed on {source.name} ({process.returncode}): {errors.decode()[-2000:]}")
-        library = Path(folder) / "jacobian.so"
+                raise RuntimeError(f"{cc} failed on {unit_path.name} ({process.returncode}): "
+                                   f"{errors.decode()[-2000:]}")
+        library = Path(folder) / "functions.so"
         done = subprocess.run([cc, "-shared", *(str(s.with_suffix(".o")) for s in sources), "-o", str(library)],
                               capture_output=True, text=True)
         if done.returncode != 0:
@@ -222,12 +232,15 @@ def compile_function(function: ca.Function, target: Path, flags: tuple[str, ...]
 
 
 def compile_entry(key: str) -> Path | None:
-    """Compile the Jacobian of cache entry `key` into :func:`library_path` (None if the entry is absent)."""
+    """Compile the Jacobian and the residual of cache entry `key` into :func:`library_path` (None if the
+    entry is absent)."""
     entry = load_entry(key)
     if entry is None:
         return None
-    jacobian = entry["jacobian"]
-    return compile_function(jacobian.function() if hasattr(jacobian, "function") else jacobian, library_path(key))
+    functions = [entry[name].function() if hasattr(entry[name], "function") else entry[name]
+                 for name in ("jacobian", "residual")]
+    del entry
+    return compile_functions(functions, library_path(key))
 
 
 def main(key: str) -> int:

@@ -24,6 +24,7 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
+from rodbot.formulation.build_cache import DeferredFunction
 from rodbot.formulation.collocation import CollocationScheme, gauss_legendre
 from rodbot.formulation.dense_evaluation import DenseEvaluator
 from rodbot.formulation.symbols import ParameterRegistry, VariableRegistry
@@ -224,13 +225,15 @@ class StaticsNLP:
         """The NLP without its build-time intermediates (for :mod:`rodbot.formulation.build_cache`).
 
         The equations :attr:`g` travel as :attr:`residual_function` only (the
-        solver's residual, stored once); they are expanded again on first use.
-        The functions of ``_DEFERRED`` travel as CasADi's serialised text,
-        deserialised when first used.
+        solver's residual, stored once, last in the cache entry's stream and read
+        on first use: a solver with the compiled residual never reads it); they
+        are expanded again on first use. The functions of ``_DEFERRED`` travel as
+        CasADi's serialised text, deserialised when first used.
         """
-        self.residual_function  # noqa: B018
+        residual = self.__dict__.get("_residual_deferred") or DeferredFunction(self.residual_function)
         state = {k: v for k, v in self.__dict__.items()
-                 if k not in self._BUILD_ONLY and k != "g" and k not in self._DEFERRED}
+                 if k not in self._BUILD_ONLY and k not in ("g", "residual_function") and k not in self._DEFERRED}
+        state["_residual_deferred"] = residual
         deferred = dict(self.__dict__.get("_deferred", {}))
         deferred.update({name: self.__dict__[name].serialize() for name in self._DEFERRED if name in self.__dict__})
         state["_deferred"] = deferred
@@ -243,10 +246,9 @@ class StaticsNLP:
 
     def __getattr__(self, name: str) -> ca.SX:
         """:attr:`g` of an NLP read back without it: the residual function applied to :attr:`x` and :attr:`p`."""
-        function = self.__dict__.get("residual_function")
-        if name != "g" or function is None:
+        if name != "g" or not ({"residual_function", "_residual_deferred"} & self.__dict__.keys()):
             raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-        self.g = function(self.x, self.p)
+        self.g = self.residual_function(self.x, self.p)
         return self.g
 
     # ------------------------------------------------------------------ parameters
@@ -706,7 +708,10 @@ class StaticsNLP:
 
     @cached_property
     def residual_function(self) -> ca.Function:
-        """(x, p) -> g, the scaled equations (built on first use)."""
+        """(x, p) -> g, the scaled equations (built on first use, or read from the build cache's entry)."""
+        stored = self.__dict__.pop("_residual_deferred", None)
+        if stored is not None:
+            return stored.function()
         return ca.Function("residual", [self.x, self.p], [self.g])
 
     @cached_property

@@ -113,8 +113,8 @@ class SolverOptions:
         built once starts solving at once in the next process. False builds
         afresh and stores nothing (so does ``RODBOT_NO_CACHE=1``).
     compiled : bool
-        Evaluate the constraint Jacobian with the compiled library kept beside
-        the cache entry when there is one (:mod:`rodbot.formulation.compiled`:
+        Evaluate the constraint Jacobian and the residual with the compiled
+        library kept beside the cache entry when there is one (:mod:`rodbot.formulation.compiled`:
         it loads in milliseconds where CasADi deserialises its function in
         about half a second, gives the same numbers and evaluates about 1.5
         times faster), and start compiling it in the background when there is
@@ -222,7 +222,7 @@ class ForwardSolver:
     from_cache : bool
         Whether the build came from the build cache.
     compiled : bool
-        Whether the constraint Jacobian is the compiled library (``options.compiled``).
+        Whether the constraint Jacobian and the residual are the compiled library's (``options.compiled``).
 
     Examples
     --------
@@ -246,8 +246,7 @@ class ForwardSolver:
             entry = self._build_functions(problem, progress, keep_solver=True)
         self.nlp: StaticsNLP = entry["nlp"]
         self.topology = self.nlp.topology
-        self._residual: ca.Function = entry["residual"]
-        jacobian = self._jacobian(problem, entry["jacobian"])
+        self._residual, jacobian = self._functions(problem, entry)
         # tuned: built from the functions whether they come from the cache or not, so both solve alike
         self._solver = entry.get("solver") or ipopt_solver(self.nlp, self._residual, jacobian, self.options)
         self._newton = ChordNewton(self._residual, jacobian, self.options.tolerance)
@@ -256,20 +255,21 @@ class ForwardSolver:
         self.build_time = time.perf_counter() - start
         self.last_stats: dict = {}
 
-    def _jacobian(self, problem: Problem, stored: ca.Function | DeferredFunction) -> ca.Function:
-        """The constraint Jacobian: the entry's own, or with ``options.compiled`` the compiled library
-        beside the cache entry if it is there (else its compile is started in the background)."""
+    def _functions(self, problem: Problem, entry: dict) -> tuple[ca.Function, ca.Function]:
+        """The residual and the constraint Jacobian: the entry's own, or with ``options.compiled`` the
+        compiled library beside the cache entry if it is there (else its compile is started in the background)."""
         self.compiled = False
-        if not isinstance(stored, DeferredFunction):
-            return stored
+        residual, jacobian = entry["residual"], entry["jacobian"]
+        if not isinstance(jacobian, DeferredFunction):  # the baseline's, from Ipopt on the symbolic NLP
+            return residual, jacobian
         if self.options.compiled and self.options.cache and cache_enabled():
             key = cache_key(model_key(problem))
             library = load_compiled(key, self.nlp.variable_count, self.nlp.p.numel()) if self.from_cache else None
             if library is not None:
                 self.compiled = True
-                return library
+                return library[1], library[0]
             start_compiling(key)
-        return stored.function()
+        return residual.function(), jacobian.function()
 
     def _build_functions(self, problem: Problem, progress: BuildProgress | None, keep_solver: bool = False) -> dict:
         """Build the NLP and its residual and Jacobian functions (the build cache's entry), and Ipopt's
@@ -289,8 +289,8 @@ class ForwardSolver:
         # the same function as the one Ipopt derives on the symbolic NLP (same instructions), made directly
         jacobian = ca.Function("nlp_jac_g", [nlp.x, nlp.p], [nlp.g, ca.jacobian(nlp.g, nlp.x)], ["x", "p"],
                                ["g", "jac_g_x"])
-        # the Jacobian is the bulk of a cache entry's load: kept as text, read only if it is used
-        entry = {"nlp": nlp, "residual": residual, "jacobian": DeferredFunction(jacobian)}
+        # the bulk of a cache entry's load: last in its stream, read only if used (not with a compiled library)
+        entry = {"nlp": nlp, "residual": DeferredFunction(residual), "jacobian": DeferredFunction(jacobian)}
         if self.options.cache and cache_enabled():
             # sensitivities and stability: built now, so that the cache has them
             nlp.parameter_jacobian  # noqa: B018
