@@ -108,6 +108,7 @@ def start_compiling(key: str) -> bool:
         return False
     if not _take_lock(key):
         return False
+    _remove_stale_folders()
     try:
         subprocess.Popen([*WORKER, key], stdin=subprocess.DEVNULL,
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
@@ -116,6 +117,16 @@ def start_compiling(key: str) -> bool:
         _lock_path(key).unlink(missing_ok=True)
         return False
     return True
+
+
+def _remove_stale_folders() -> None:
+    """Remove the working folders of compiles that died (older than :data:`STALE_LOCK`)."""
+    for folder in cache_dir().glob("rodbot-compile-*"):
+        try:
+            if time.time() - folder.stat().st_mtime > STALE_LOCK:
+                shutil.rmtree(folder, ignore_errors=True)
+        except OSError:
+            pass
 
 
 def _lock_path(key: str) -> Path:
