@@ -269,6 +269,9 @@ def save_entry(key: str, entry: dict[str, Any]) -> Path | None:
 def _evict(folder: Path, keep: Path) -> None:
     """Remove the least recently used entries until the folder is within its size limit (never `keep`)."""
     limit = float(os.environ.get(SIZE_LIMIT_VARIABLE) or DEFAULT_SIZE_LIMIT_MB) * 1e6
+    for library in folder.glob("*.so"):  # a compile that finished after its entry was removed
+        if not library.with_suffix(".nlp").exists():
+            library.unlink(missing_ok=True)
     entries = sorted(folder.glob("*.nlp"), key=lambda path: path.stat().st_mtime)
     # an entry with its compiled Jacobian (rodbot.formulation.compiled), if it has one
     sizes = {path: sum(p.stat().st_size for p in (path, path.with_suffix(".so")) if p.is_file()) for path in entries}
