@@ -47,6 +47,7 @@ class OrderedLU:
     def __init__(self, lu: spla.SuperLU, order: np.ndarray | None) -> None:
         self.lu = lu
         self.order = order
+        self._inverse = None if order is None else np.argsort(order)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -60,13 +61,11 @@ class OrderedLU:
 
     def solve(self, rhs: np.ndarray, trans: str = "N") -> np.ndarray:
         """Solve A x = `rhs` (or A^T x = `rhs` with ``trans="T"``); `rhs` of shape (n,) or (n, k)."""
-        if self.order is None:
+        if self.order is None or self._inverse is None:
             return self.lu.solve(rhs, trans=trans)
-        if trans == "N":
-            solution = np.empty_like(rhs, dtype=float)
-            solution[self.order] = self.lu.solve(rhs)
-            return solution
-        return self.lu.solve(np.ascontiguousarray(np.asarray(rhs, dtype=float)[self.order]), trans=trans)
+        if trans == "N":  # x[order] = y, as a gather in the layout SuperLU returns
+            return np.take(self.lu.solve(rhs), self._inverse, axis=0)
+        return self.lu.solve(np.take(np.asarray(rhs, dtype=float), self.order, axis=0), trans=trans)
 
 
 def colamd_order(matrix: sp.csc_matrix) -> tuple[OrderedLU, np.ndarray]:
