@@ -209,6 +209,70 @@ def test_unreachable_target_ends_fast_at_the_closest_pose_within_every_limit(mod
     assert residual < 1e-4
 
 
+def test_far_target_ends_at_a_first_order_optimal_closest_pose_from_the_constant_curvature_start(
+        module_ik: InverseSolver) -> None:
+    """A cold IK to an unreachable target starts at the closest constant-curvature configuration and
+    searches with Newton's model (docs/optimisation.md): it ends unreached, with every limit holding
+    and the closest pose first-order optimal by finite differences of forward solves.
+
+    (Under the paper's strokes alone the closest pose stretches the whole backbone to its allowable
+    stress, every node's row active at once, which the finite-difference check below cannot resolve.)
+    """
+    target = np.array([0.0, 0.25, 0.2])  # off every bending plane of the file's start, 0.32 m from the base
+    bounds = ActuationBounds.stroke(module_ik.problem, 0.005, force_limit=5.0)
+    result = module_ik.solve(IKTarget(target), bounds=bounds)
+    assert result.success and not result.reached, result.message
+    assert result.method == "reduced_space" and "constant-curvature" in result.message
+    assert result.position_error == pytest.approx(np.linalg.norm(result.statics.tip_position - target), rel=1e-12)
+    assert result.position_error > 0.1  # the module is 0.24 m long
+    assert np.all(result.rod_lengths >= bounds.length_lower) and np.all(result.rod_lengths <= bounds.length_upper)
+    assert np.all(np.abs(_forces(result)) <= 5.0 * (1 + LIMIT_TOLERANCE))
+    assert _largest_stress(result.statics) <= ALLOWABLE * (1 + 1e-3)  # dense samples: interpolation error
+    assert result.limit_violation <= 1e-7
+    assert any(limit.kind == "force" for limit in result.limits)
+    assert result.iterations <= 20
+    residual, gradient = _reduced_kkt_residual(module_ik, result, target, bounds)
+    assert gradient > 1e-6  # the limits bind: the error alone is not stationary
+    assert residual < 1e-3
+
+
+def test_reduced_curvature_is_the_hessian_of_the_reduced_objective(module_ik: InverseSolver) -> None:
+    """The exact second-order term (from the NLP's Hessian of the Lagrangian and the adjoint) plus
+    Gauss-Newton's J^T J equals central differences of the gradient -J^T e of forward solves."""
+    from rodbot.tasks.closest_pose import ReducedCurvature
+    from rodbot.tasks.sensitivity import state_derivative_at, tip_twist
+
+    forward, reduced = module_ik.forward, module_ik.reduced
+    problem = module_ik.problem
+    target = IKTarget(np.array([0.1, 0.15, 0.2]))
+    lengths = problem.rod_lengths + np.array([2e-3, -1e-3, 0.5e-3])
+    start = forward.solve(problem.with_rod_lengths(lengths))
+    assert start.success
+
+    def gradient(at: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        params = forward.parameter_values(problem.with_rod_lengths(at))
+        jacobian = tip_twist(forward.nlp, state, state_derivative_at(forward, state, params, reduced.columns))[:3]
+        error = (target.position - reduced.tip_pose(state)[0]) / 1e-3
+        return -jacobian.T @ error, jacobian, params  # of |e / 1 mm|^2 / 2 by L in mm
+
+    _, jacobian, params = gradient(lengths, start.solution)
+    curvature = ReducedCurvature(module_ik.optimiser)(problem, target, lengths, start.solution, params, jacobian)
+    hessian = curvature + jacobian.T @ jacobian
+    h = 1e-6
+    differences = np.zeros((lengths.size, lengths.size))
+    for j in range(lengths.size):
+        sides = []
+        for sign in (+1, -1):
+            moved = lengths.copy()
+            moved[j] += sign * h
+            state, solved = forward.converge(problem.with_rod_lengths(moved), start.solution)
+            assert solved
+            sides.append(gradient(moved, state)[0])
+        differences[:, j] = (sides[0] - sides[1]) / (2 * h / 1e-3)
+    assert np.abs(curvature).max() > 1e-2 * np.abs(hessian).max()  # the second-order term matters here
+    assert np.abs(hessian - differences).max() <= 1e-5 * np.abs(differences).max()
+
+
 def test_material_limit_holds_along_every_rod(module_ik: InverseSolver) -> None:
     pose = _pose_at(module_ik, [-6.0, 3.0, 3.0])
     # the only actuation reaching this target (three rods, three coordinates) overloads the rods
@@ -477,3 +541,30 @@ def test_best_configuration_command_checks_its_input_before_any_build(capsys) ->
     assert "--members" in capsys.readouterr().err
     assert main(["capacity", paper, "--best-at", "0.1,0"]) == 2
     assert "--best-at" in capsys.readouterr().err
+
+
+def test_constant_curvature_tip_and_the_closest_configuration_are_arcs() -> None:
+    """Two modules bent alike in one plane form one arc of twice the length and bend (closed form
+    ``(L / beta) (1 - cos beta, sin beta)``); the closest configuration to a point on the workspace
+    is that point's, and to a far point straight above the base, the straight robot."""
+    from rodbot.description.configuration import closest_constant_curvature, constant_curvature_tip
+
+    robot = paper_problem().robot
+    length, beta, phi = robot.length, 0.7, 0.4
+    planar = np.tile([beta / 2 * np.cos(phi), beta / 2 * np.sin(phi)], 2)
+    radius = length / beta
+    arc = np.array([radius * (1 - np.cos(beta)) * np.cos(phi), radius * (1 - np.cos(beta)) * np.sin(phi),
+                    radius * np.sin(beta)])
+    assert np.allclose(constant_curvature_tip(robot, planar), arc, atol=1e-14)
+    reference = robot.reference_rod_lengths()
+    wide = np.full(reference.size, 0.1)
+    lengths = configuration_to_rod_lengths(robot, np.array([[0.5, 1.0], [0.3, -2.0]]))
+    target = constant_curvature_tip(robot, np.array([0.5 * np.cos(1.0), 0.5 * np.sin(1.0),
+                                                     0.3 * np.cos(-2.0), 0.3 * np.sin(-2.0)]))
+    _, distance = closest_constant_curvature(robot, target, reference - wide, reference + wide)
+    assert distance < 1e-7
+    assert np.all(np.abs(lengths - reference) < wide)
+    planar, distance = closest_constant_curvature(robot, np.array([0.0, 0.0, 1.5 * length]),
+                                                  reference - wide, reference + wide)
+    assert distance == pytest.approx(0.5 * length, rel=1e-8)
+    assert np.abs(planar).max() < 1e-4

@@ -76,3 +76,102 @@ def rod_lengths_to_configuration(robot: Robot, rod_lengths: np.ndarray) -> np.nd
     beta = np.hypot(planar[:, 0], planar[:, 1])
     phi = np.arctan2(planar[:, 1], planar[:, 0])
     return np.column_stack([beta, phi])
+
+
+def _arc_factors(beta: float) -> tuple[float, float]:
+    """(1 - cos beta) / beta and sin beta / beta, smooth through beta = 0."""
+    if abs(beta) < 1e-4:
+        return beta / 2 - beta**3 / 24, 1 - beta**2 / 6
+    return (1 - np.cos(beta)) / beta, np.sin(beta) / beta
+
+
+def constant_curvature_tip(robot: Robot, planar: np.ndarray) -> np.ndarray:
+    """Tip position of the unloaded constant-curvature robot (pure kinematics) [m], shape (3,).
+
+    Each module w is a circular arc of its length, bent by ``beta_w`` towards the
+    direction ``phi_w`` of its base frame (the convention of :func:`configuration_to_rod_lengths`:
+    the rods on that side are the shorter ones), the next module continuing from its end.
+
+    Parameters
+    ----------
+    robot : Robot
+    planar : numpy.ndarray
+        ``[beta_w cos phi_w, beta_w sin phi_w]`` per module [rad], shape (2 W,).
+    """
+    planar = np.asarray(planar, dtype=float).reshape(-1, 2)
+    position, frame = np.zeros(3), np.eye(3)
+    for module, (kx, ky) in zip(robot.modules, planar):
+        beta = float(np.hypot(kx, ky))
+        c, s = (kx / beta, ky / beta) if beta > 0 else (1.0, 0.0)
+        bend, rise = _arc_factors(beta)
+        position = position + frame @ (module.length * np.array([bend * c, bend * s, rise]))
+        cb, sb = np.cos(beta), np.sin(beta)
+        # rotation by beta about the axis (-sin phi, cos phi, 0) of the module's base frame
+        turn = np.array([[cb + s * s * (1 - cb), -c * s * (1 - cb), c * sb],
+                         [-c * s * (1 - cb), cb + c * c * (1 - cb), s * sb],
+                         [-c * sb, -s * sb, cb]])
+        frame = frame @ turn
+    return position
+
+
+def closest_constant_curvature(robot: Robot, target: np.ndarray, length_lower: np.ndarray,
+                               length_upper: np.ndarray, offset: np.ndarray | None = None,
+                               starts: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+    """The constant-curvature configuration whose tip comes closest to `target`, within rod length bounds.
+
+    Pure kinematics (no statics), solved by SLSQP from a few starts in the target's
+    bending plane and from `starts`; the rod lengths ``L_ref + A planar`` (:func:`length_change_matrix`)
+    must lie within the bounds (linear rows).
+
+    Parameters
+    ----------
+    robot : Robot
+    target : numpy.ndarray
+        Tip position [m], shape (3,).
+    length_lower, length_upper : numpy.ndarray
+        Rod length bounds [m], shape (rod_count,).
+    offset : numpy.ndarray, optional
+        Added to the kinematic tip [m], shape (3,): e.g. the statics' deflection measured at a
+        forward solve, so that the kinematic model aims the deflected tip.
+    starts : numpy.ndarray, optional
+        Further starting planar configurations, shape (k, 2 W).
+
+    Returns
+    -------
+    planar : numpy.ndarray
+        ``[beta_w cos phi_w, beta_w sin phi_w]`` per module [rad], shape (2 W,).
+    distance : float
+        Its tip's distance from the target [m].
+    """
+    from scipy.optimize import minimize
+
+    target = np.asarray(target, dtype=float)
+    shift = np.zeros(3) if offset is None else np.asarray(offset, dtype=float)
+    a = length_change_matrix(robot)
+    reference = robot.reference_rod_lengths()
+    count = 2 * len(robot.modules)
+    scale = robot.length
+
+    def objective(k: np.ndarray) -> float:
+        return 0.5 * float(np.sum((constant_curvature_tip(robot, k) + shift - target) ** 2)) / scale**2
+
+    rows = np.vstack([a, -a])
+    room = np.concatenate([length_upper - reference, reference - length_lower])
+    constraints = {"type": "ineq", "fun": lambda k: room - rows @ k, "jac": lambda k: -rows}
+    aim = target - shift
+    phi = float(np.arctan2(aim[1], aim[0]))
+    tilt = float(np.arctan2(np.hypot(aim[0], aim[1]), aim[2]))
+    guesses = [np.tile([b * np.cos(phi), b * np.sin(phi)], len(robot.modules))
+               for b in (tilt / len(robot.modules), 0.5 * tilt / len(robot.modules), np.pi / 4)]
+    if starts is not None:
+        guesses += list(np.atleast_2d(starts))
+    best, value = np.zeros(count), np.inf
+    for guess in guesses:
+        guess = np.asarray(guess, dtype=float)
+        solution = minimize(objective, guess, method="SLSQP", constraints=[constraints],
+                            options={"ftol": 1e-14, "maxiter": 200})
+        k = solution.x if np.all(rows @ solution.x <= room + 1e-12) else guess
+        if objective(k) < value:
+            best, value = np.array(k, dtype=float), objective(k)
+    return best, float(np.linalg.norm(constant_curvature_tip(robot, best) + shift - target))
+

@@ -48,6 +48,7 @@ from rodbot.formulation.optimisation import POSE_SCALE
 from rodbot.results.inverse import INITIAL_TRUST_RADIUS, IKMethod, IKResult
 from rodbot.results.optimisation import ActiveLimit, OptimisationResult
 from rodbot.results.result import StaticsResult
+from rodbot.tasks.closest_pose import ReducedCurvature, constant_curvature_start
 from rodbot.tasks.forward import ForwardSolver, SolverOptions
 from rodbot.tasks.optimise import Limits, Objective, OptimiserOptions, StaticsOptimiser
 from rodbot.tasks.reduced_space import ReducedOutcome, ReducedSpaceIK
@@ -58,6 +59,9 @@ LENGTH_SCALE = 1e-3  # m
 # targets about this many robot lengths apart, in at most TARGET_STEPS steps
 TARGET_STEP = 0.2
 TARGET_STEPS = 4
+# a cold IK to a target farther than this many robot lengths from the constant-curvature workspace
+# (kinematics) starts there, by the reduced space with Newton's model (InverseSolver._solve_far)
+FAR_TARGET = 0.05
 # default largest tendon tension of IK on a tension-controlled tendon robot [N] (an assumed actuator rating)
 DEFAULT_TENSION_LIMIT = 20.0
 
@@ -118,6 +122,7 @@ class InverseSolver:
         self.orientation_tolerance = orientation_tolerance
         self.names = [rod.name for rod in self.forward.topology.rods if rod.kind == "actuation"]
         self._reduced: ReducedSpaceIK | None = None
+        self._curvature: ReducedCurvature | None = None
         if method == "reduced_space":
             self.reduced
         if method == "nlp":
@@ -188,6 +193,10 @@ class InverseSolver:
         start = time.perf_counter()
         problem = problem or self.problem
         bounds = bounds or self.default_bounds(problem)
+        if warm_start is None and not problem.robot.tendon_count and target.rotation is None:
+            far = self._solve_far(target, bounds, problem, method or self.method, max_iterations, start)
+            if far is not None:
+                return far
         if (method or self.method) == "nlp":
             return self._solve_nlp(target, bounds, problem, warm_start, start)
         iterate = self._start(problem, bounds, warm_start)
@@ -238,6 +247,46 @@ class InverseSolver:
             results.append(result)
             previous = result
         return results
+
+    # ------------------------------------------------------------------ far targets
+    def _solve_far(self, target: IKTarget, bounds: ActuationBounds, problem: Problem, method: IKMethod,
+                   max_iterations: int, start: float) -> IKResult | None:
+        """A cold IK to a target outside the constant-curvature workspace (None for a target near it).
+
+        Started from the constant-curvature configuration closest to the target (kinematics, within
+        the strokes), by the reduced-space search with Newton's model (the exact curvature of the
+        reduced objective, :class:`rodbot.tasks.closest_pose.ReducedCurvature`): the closest pose of
+        an unreachable target lies where the tip Jacobian has rank 2, which Gauss-Newton's model does
+        not see (docs/optimisation.md). If that does not converge, the ``"nlp"`` method continues in
+        the NLP from where it ended.
+        """
+        lengths, distance = constant_curvature_start(problem, target.position, bounds)
+        if distance <= FAR_TARGET * problem.robot.length:
+            return None
+        self.forward.discard_factorisation()
+        statics = self.forward.solve(problem.with_rod_lengths(lengths))
+        if not statics.success:
+            return None
+        curvature = self.curvature
+        outcome = self.reduced.solve(problem, target, bounds, lengths, statics.solution, self.position_tolerance,
+                                     self.orientation_tolerance, self.regularisation, max_iterations,
+                                     self.reuse_within, INITIAL_TRUST_RADIUS,
+                                     lambda l, x, p, j: curvature(problem, target, l, x, p, j))
+        result = self._reduced_result(problem, target, bounds, outcome, start)
+        result = replace(result, message=result.message + f"; from the constant-curvature configuration closest "
+                         f"to the target ({1e3 * distance:.4g} mm away in kinematics), with Newton's model")
+        if result.success or method != "nlp":
+            return result
+        nlp = self._solve_nlp(target, bounds, problem, result, start)
+        return replace(nlp, message=nlp.message + "; in the NLP after the reduced-space search from the "
+                       f"constant-curvature start ended: {outcome.message}")
+
+    @property
+    def curvature(self) -> ReducedCurvature:
+        """The exact second-order term of the reduced pose objective (needs the NLP method's optimiser)."""
+        if self._curvature is None:
+            self._curvature = ReducedCurvature(self.optimiser)
+        return self._curvature
 
     # ------------------------------------------------------------------ in the NLP
     def _solve_nlp(self, target: IKTarget, bounds: ActuationBounds, problem: Problem, warm_start: IKResult | None,

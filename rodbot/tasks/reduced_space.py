@@ -42,6 +42,7 @@ violation at the end is reported as a failure, never as an answer.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -199,7 +200,9 @@ class ReducedSpaceIK:
     def solve(self, problem: Problem, target: IKTarget, bounds: ActuationBounds, lengths: np.ndarray,
               state: np.ndarray, position_tolerance: float, orientation_tolerance: float,
               regularisation: float = 1e-8, max_iterations: int = 50, reuse_within: float = 1.0,
-              radius: float = INITIAL_TRUST_RADIUS) -> ReducedOutcome:
+              radius: float = INITIAL_TRUST_RADIUS,
+              curvature: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None
+              ) -> ReducedOutcome:
         """Rod lengths minimising the tip error within every limit, from a solved `state` at `lengths`.
 
         Parameters
@@ -223,6 +226,15 @@ class ReducedSpaceIK:
             rejected step).
         radius : float
             Initial trust region [m].
+        curvature : callable, optional
+            ``curvature(lengths, state, params, jacobian)`` (rod lengths [m], the solved scaled state,
+            its NLP parameters, the tip position Jacobian (3, rods) [m/m]): the second-order term of
+            the Hessian of ``|e / 1 mm|^2 / 2`` by the rod lengths in mm (the Hessian minus
+            ``J^T J``), shape (rods, rods); e.g. :class:`rodbot.tasks.closest_pose.ReducedCurvature`.
+            Gauss-Newton alone leaves it out, which is fine for small
+            errors but makes the search crawl towards the closest pose of an unreachable target
+            (an error of 100 mm, a tip Jacobian of rank 2 along the workspace's boundary); with it
+            the model is Newton's, its Hessian made positive definite by raising its eigenvalues.
         """
         reference = np.array(lengths, dtype=float)
         lengths = reference.copy()
@@ -242,13 +254,26 @@ class ReducedSpaceIK:
                 linear = self._linearise(state, params, rows, reuse, target)
                 exact = reuse == 0.0
             error, jacobian, row_jacobian = linear
+            extra = None if curvature is None else _convexified(
+                jacobian, curvature(lengths, state, params, jacobian[:3]), regularisation)
             step, inside, linear_violation = self._step(error, jacobian, rows, row_jacobian, lengths, reference,
-                                                        bounds, regularisation, scale, radius)
+                                                        bounds, regularisation, scale, radius, extra)
             size = float(np.abs(step).max(initial=0.0))
             merit = phi + _penalty(violation)
-            predicted = (self._predicted(error, jacobian, lengths, reference, step, regularisation, scale)
+            predicted = (self._predicted(error, jacobian, lengths, reference, step, regularisation, scale, extra)
                          + _penalty(violation) - _penalty(linear_violation))
-            if violation <= FEASIBLE and ((inside and size < STATIONARY_STEP) or predicted <= 1e-15 * merit):
+            # with the exact curvature (Newton's model) the forward solves' own tolerance bounds how far
+            # the decrease can be resolved: 1e-10 of the merit; Gauss-Newton's linear model resolves 1e-15
+            resolved = (1e-10 if extra is not None else 1e-15) * merit
+            if extra is not None and predicted < 0:
+                # Newton's QP gave no descent (its model, made convex, is poor here): a Gauss-Newton step
+                extra, resolved = None, 1e-15 * merit
+                step, inside, linear_violation = self._step(error, jacobian, rows, row_jacobian, lengths, reference,
+                                                            bounds, regularisation, scale, radius)
+                size = float(np.abs(step).max(initial=0.0))
+                predicted = (self._predicted(error, jacobian, lengths, reference, step, regularisation, scale)
+                             + _penalty(violation) - _penalty(linear_violation))
+            if violation <= FEASIBLE and ((inside and size < STATIONARY_STEP) or predicted <= resolved):
                 if not exact:  # a stored factorisation's Jacobian: stationary only if the exact one agrees
                     linear, exact_next = None, True
                     continue
@@ -259,7 +284,7 @@ class ReducedSpaceIK:
                 # rejected: a second-order correction of the rows (their curvature along the step) first
                 shifted = replace(rows, values=trial[3].values - row_jacobian @ step)
                 corrected, _, _ = self._step(error, jacobian, shifted, row_jacobian, lengths, reference, bounds,
-                                             regularisation, scale, radius)
+                                             regularisation, scale, radius, extra)
                 second = self._trial(problem, target, bounds, lengths, state, corrected, reference, regularisation,
                                      scale)
                 accepted = second is not None and second[4] + _penalty(second[3].violation()) <= (
@@ -322,11 +347,12 @@ class ReducedSpaceIK:
         return 0.5 * float(error @ error) / scale
 
     def _predicted(self, error: np.ndarray, jacobian: np.ndarray, lengths: np.ndarray, reference: np.ndarray,
-                   step: np.ndarray, regularisation: float, scale: float) -> float:
-        """Decrease of phi that the Gauss-Newton model predicts for `step` [m]."""
+                   step: np.ndarray, regularisation: float, scale: float, extra: np.ndarray | None = None) -> float:
+        """Decrease of phi that the Gauss-Newton model (plus the `extra` Hessian term) predicts for `step` [m]."""
         e, y = error / LENGTH_SCALE, step / LENGTH_SCALE
         after = e - jacobian @ y
-        return 0.5 * (float(e @ e) - float(after @ after)) / scale
+        second = 0.0 if extra is None else 0.5 * float(y @ extra @ y)
+        return (0.5 * (float(e @ e) - float(after @ after)) - second) / scale
 
     def _linearise(self, state: np.ndarray, params: np.ndarray, rows: _Rows, reuse_within: float,
                    target: IKTarget) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -343,12 +369,17 @@ class ReducedSpaceIK:
 
     def _step(self, error: np.ndarray, jacobian: np.ndarray, rows: _Rows, row_jacobian: np.ndarray,
               lengths: np.ndarray, reference: np.ndarray, bounds: ActuationBounds, regularisation: float,
-              scale: float, radius: float) -> tuple[np.ndarray, bool, float]:
-        """The QP step [m], whether it lies strictly inside the trust region, and the rows' linearised violation."""
+              scale: float, radius: float, extra: np.ndarray | None = None) -> tuple[np.ndarray, bool, float]:
+        """The QP step [m], whether it lies strictly inside the trust region, and the rows' linearised violation.
+
+        `extra`: a further (positive semi-definite) Hessian term of the model, per mm^2 of step.
+        """
         count = lengths.size
         a = jacobian  # (mm of error) per (mm of rod length)
         e = error / LENGTH_SCALE
         hessian = (a.T @ a + regularisation * np.eye(count)) / scale  # mu: minimum-norm steps
+        if extra is not None:
+            hessian = hessian + extra / scale
         gradient = -a.T @ e / scale
         low = np.maximum(bounds.length_lower - lengths, -radius) / LENGTH_SCALE
         high = np.minimum(bounds.length_upper - lengths, radius) / LENGTH_SCALE
@@ -371,7 +402,7 @@ class ReducedSpaceIK:
                 and np.all(values + slope @ unconstrained <= upper) and np.all(values + slope @ unconstrained >= lower)):
             return out(unconstrained)
         has_upper, has_lower = np.isfinite(upper), np.isfinite(lower)
-        if not has_upper.any() and not has_lower.any():
+        if not has_upper.any() and not has_lower.any() and extra is None:
             # the box alone: bounded least squares on the stacked residuals [A; sqrt(mu) I] y = [e; -sqrt(mu) l],
             # without the QP's Hessian floor (which would slow the stiffest tip direction down)
             root = np.sqrt(regularisation)
@@ -412,6 +443,16 @@ class ReducedSpaceIK:
                 index = rows.rod[i] if rows.kind[i] == "force" else int(i) - count
                 out.append((rows.kind[i], index, side, float(rows.values[i]), float(bound[i])))
         return tuple(out)
+
+
+def _convexified(jacobian: np.ndarray, curvature: np.ndarray, regularisation: float) -> np.ndarray:
+    """The Hessian term to add to Gauss-Newton's ``A^T A + mu I`` (per mm^2 of step) so that the model's
+    Hessian is ``A^T A + mu I + curvature`` with its eigenvalues raised to at least 1e-6 of their largest."""
+    count = jacobian.shape[1]
+    base = jacobian.T @ jacobian + regularisation * np.eye(count)
+    values, vectors = np.linalg.eigh(base + 0.5 * (curvature + curvature.T))
+    values = np.maximum(values, 1e-6 * max(float(np.abs(values).max()), 1e-12))
+    return np.asarray((vectors * values) @ vectors.T - base)
 
 
 def ca_dense(matrix: object) -> np.ndarray:
