@@ -466,6 +466,26 @@ def test_least_compliant_configuration_in_the_nlp_is_the_minimum_along_the_trace
     assert np.all(np.abs(offset) <= 0.005 * (1 + LIMIT_TOLERANCE))
 
 
+@pytest.mark.slow  # the configuration NLP of the paper's robot (coarse) and a few members
+def test_family_from_the_file_far_c_shape_finds_its_first_member_for_an_off_plane_target() -> None:
+    """From the paper file's C shape the first IK to an off-plane target can fail; the family then
+    starts from the constant-curvature configuration closest to the target: every member found,
+    forward-solved independently at its configuration, puts the tip on the target."""
+    overrides = ["modules[0].disks=2", "modules[1].disks=2", "friction.enabled=false",
+                 "discretization={degree=2, elements_per_length=4}"]
+    problem = load_problem(PROBLEMS / "paper_robot.toml", overrides)
+    solver = BestConfigurationSolver(problem, direction=np.array([1.0, 1.0, 0.0]) / np.sqrt(2.0))
+    forward = solver.forward
+    off_plane = np.array([[0.5, 0.4], [0.3, -0.6]])
+    target = forward.solve(problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot, off_plane))).tip_position
+    family = solver.family(target, None, step=0.15, members=3)
+    assert family, "no first member"
+    for member in family:
+        pose = forward.solve(problem.with_rod_lengths(configuration_to_rod_lengths(
+            problem.robot, member.configuration.reshape(2, 2))))
+        assert np.linalg.norm(pose.tip_position - target) < 1e-6
+
+
 @pytest.mark.slow  # two optimisation NLPs of the paper's robot (coarse), then a family of IK and capacity solves
 def test_best_configuration_command_rates_a_family_that_reaches_the_target(tmp_path) -> None:
     out = tmp_path / "best.json"

@@ -115,12 +115,11 @@ def constant_curvature_tip(robot: Robot, planar: np.ndarray) -> np.ndarray:
 
 
 def closest_constant_curvature(robot: Robot, target: np.ndarray, length_lower: np.ndarray,
-                               length_upper: np.ndarray, offset: np.ndarray | None = None,
-                               starts: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+                               length_upper: np.ndarray) -> tuple[np.ndarray, float]:
     """The constant-curvature configuration whose tip comes closest to `target`, within rod length bounds.
 
     Pure kinematics (no statics), solved by SLSQP from a few starts in the target's
-    bending plane and from `starts`; the rod lengths ``L_ref + A planar`` (:func:`length_change_matrix`)
+    bending plane; the rod lengths ``L_ref + A planar`` (:func:`length_change_matrix`)
     must lie within the bounds (linear rows).
 
     Parameters
@@ -130,11 +129,6 @@ def closest_constant_curvature(robot: Robot, target: np.ndarray, length_lower: n
         Tip position [m], shape (3,).
     length_lower, length_upper : numpy.ndarray
         Rod length bounds [m], shape (rod_count,).
-    offset : numpy.ndarray, optional
-        Added to the kinematic tip [m], shape (3,): e.g. the statics' deflection measured at a
-        forward solve, so that the kinematic model aims the deflected tip.
-    starts : numpy.ndarray, optional
-        Further starting planar configurations, shape (k, 2 W).
 
     Returns
     -------
@@ -143,28 +137,24 @@ def closest_constant_curvature(robot: Robot, target: np.ndarray, length_lower: n
     distance : float
         Its tip's distance from the target [m].
     """
-    from scipy.optimize import minimize
+    from scipy.optimize import minimize  # here: the problem-file reader imports this module
 
     target = np.asarray(target, dtype=float)
-    shift = np.zeros(3) if offset is None else np.asarray(offset, dtype=float)
     a = length_change_matrix(robot)
     reference = robot.reference_rod_lengths()
     count = 2 * len(robot.modules)
     scale = robot.length
 
     def objective(k: np.ndarray) -> float:
-        return 0.5 * float(np.sum((constant_curvature_tip(robot, k) + shift - target) ** 2)) / scale**2
+        return 0.5 * float(np.sum((constant_curvature_tip(robot, k) - target) ** 2)) / scale**2
 
     rows = np.vstack([a, -a])
     room = np.concatenate([length_upper - reference, reference - length_lower])
     constraints = {"type": "ineq", "fun": lambda k: room - rows @ k, "jac": lambda k: -rows}
-    aim = target - shift
-    phi = float(np.arctan2(aim[1], aim[0]))
-    tilt = float(np.arctan2(np.hypot(aim[0], aim[1]), aim[2]))
+    phi = float(np.arctan2(target[1], target[0]))
+    tilt = float(np.arctan2(np.hypot(target[0], target[1]), target[2]))
     guesses = [np.tile([b * np.cos(phi), b * np.sin(phi)], len(robot.modules))
                for b in (tilt / len(robot.modules), 0.5 * tilt / len(robot.modules), np.pi / 4)]
-    if starts is not None:
-        guesses += list(np.atleast_2d(starts))
     best, value = np.zeros(count), np.inf
     for guess in guesses:
         guess = np.asarray(guess, dtype=float)
@@ -173,5 +163,5 @@ def closest_constant_curvature(robot: Robot, target: np.ndarray, length_lower: n
         k = solution.x if np.all(rows @ solution.x <= room + 1e-12) else guess
         if objective(k) < value:
             best, value = np.array(k, dtype=float), objective(k)
-    return best, float(np.linalg.norm(constant_curvature_tip(robot, best) + shift - target))
+    return best, float(np.linalg.norm(constant_curvature_tip(robot, best) - target))
 

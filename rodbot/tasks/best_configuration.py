@@ -48,8 +48,8 @@ from typing import Literal
 
 import numpy as np
 
-from rodbot.description.configuration import (configuration_to_rod_lengths, length_change_matrix,
-                                              rod_lengths_to_configuration)
+from rodbot.description.configuration import (closest_constant_curvature, configuration_to_rod_lengths,
+                                             length_change_matrix, rod_lengths_to_configuration)
 from rodbot.description.errors import ProblemError
 from rodbot.description.problem import Problem
 from rodbot.formulation.optimisation import POSE_SCALE
@@ -166,6 +166,17 @@ class BestConfigurationSolver:
             return None  # outside the workspace
         return outcome.statics
 
+    def _closest_configuration(self, problem: Problem, target: np.ndarray) -> np.ndarray:
+        """``[[beta, phi], ...]`` of the constant-curvature configuration closest to `target` [m] (kinematics,
+        rod lengths within ``beta <= pi/2`` per module crossed), shape (W, 2)."""
+        robot = problem.robot
+        reference = robot.reference_rod_lengths()
+        change = length_change_matrix(robot).reshape(robot.rod_count, -1, 2)
+        stroke = BETA_UPPER * np.linalg.norm(change, axis=2).sum(axis=1)  # r pi/2 per module crossed
+        planar, _ = closest_constant_curvature(robot, target, reference - stroke, reference + stroke)
+        planar = planar.reshape(-1, 2)
+        return np.column_stack([np.hypot(planar[:, 0], planar[:, 1]), np.arctan2(planar[:, 1], planar[:, 0])])
+
     def tangent(self, problem: Problem, statics: StaticsResult, configuration: np.ndarray) -> np.ndarray:
         """Unit tangent of the family at a member: the null vector of d p_tip / d c, shape (4,)."""
         robot = problem.robot
@@ -208,9 +219,16 @@ class BestConfigurationSolver:
             raise ProblemError("step", f"must be a finite number > 0 [rad], got {step!r}")
         problem = problem or self.problem
         ik_target = IKTarget(np.asarray(target, dtype=float))
-        guess = rod_lengths_to_configuration(problem.robot, problem.rod_lengths)
-        guess[:, 1] += SYMMETRY_BREAK * np.array([1.0, -1.0])
-        first = self._ik(problem, ik_target, guess.ravel(), None, None)
+        first = None
+        # from the problem's own configuration, else (a start whose IK fails, e.g. the paper file's
+        # far C shape for an off-plane target) from the constant-curvature configuration closest
+        # to the target (kinematics, within the workspace's strokes)
+        for guess in (rod_lengths_to_configuration(problem.robot, problem.rod_lengths),
+                      self._closest_configuration(problem, ik_target.position)):
+            guess[:, 1] += SYMMETRY_BREAK * np.array([1.0, -1.0])
+            first = self._ik(problem, ik_target, guess.ravel(), None, None)
+            if first is not None:
+                break
         if first is None:
             return []
         origin = rod_lengths_to_configuration(problem.robot, first.rod_lengths).ravel()

@@ -59,7 +59,7 @@ class ReducedCurvature:
         self.slice = optimiser.opt.unknown_slices["rod_lengths"]
 
     def __call__(self, problem: Problem, target: IKTarget, lengths: np.ndarray, state: np.ndarray,
-                 params: np.ndarray, jacobian: np.ndarray) -> np.ndarray:
+                 params: np.ndarray, jacobian: np.ndarray, reuse_within: float = 0.0) -> np.ndarray:
         """``H - J^T J`` of ``|e / 1 mm|^2 / 2`` by the rod lengths in mm, at a solved `state` at `lengths` [m].
 
         Parameters
@@ -76,6 +76,10 @@ class ReducedCurvature:
             The forward NLP's parameters at `lengths`.
         jacobian : numpy.ndarray
             Tip position Jacobian by the rod lengths [m/m], shape (3, rods) (``J^T J`` is subtracted).
+        reuse_within : float
+            Use the forward solver's stored factorisation of dg/dx when it was made within this
+            distance (max norm, scaled state) of `state` (e.g. the one the tip Jacobian was just
+            taken with); 0 factorises afresh (the exact curvature).
 
         Returns
         -------
@@ -92,7 +96,7 @@ class ReducedCurvature:
         w[:n] = state
         w[self.slice] = (lengths - problem.robot.reference_rod_lengths()) / LENGTH_SCALE
         gradient = np.asarray(self._gradient(w, p)[1]).ravel()
-        lu = equilibrium_factorisation(forward, state, params, 0.0)
+        lu = equilibrium_factorisation(forward, state, params, reuse_within)
         adjoint = -lu.solve(gradient[:n], trans="T")
         lam_g = np.zeros(optimiser.opt.g.numel())
         lam_g[:n] = adjoint

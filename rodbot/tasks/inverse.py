@@ -193,7 +193,9 @@ class InverseSolver:
         start = time.perf_counter()
         problem = problem or self.problem
         bounds = bounds or self.default_bounds(problem)
-        if warm_start is None and not problem.robot.tendon_count and target.rotation is None:
+        # (frictionless only: with friction the equilibrium depends on the path from the start)
+        if (warm_start is None and not problem.robot.tendon_count and target.rotation is None
+                and not self.forward.nlp.friction_crossings):
             far = self._solve_far(target, bounds, problem, method or self.method, max_iterations, start)
             if far is not None:
                 return far
@@ -271,7 +273,7 @@ class InverseSolver:
         outcome = self.reduced.solve(problem, target, bounds, lengths, statics.solution, self.position_tolerance,
                                      self.orientation_tolerance, self.regularisation, max_iterations,
                                      self.reuse_within, INITIAL_TRUST_RADIUS,
-                                     lambda l, x, p, j: curvature(problem, target, l, x, p, j))
+                                     lambda l, x, p, j: curvature(problem, target, l, x, p, j, self.reuse_within))
         result = self._reduced_result(problem, target, bounds, outcome, start)
         result = replace(result, message=result.message + f"; from the constant-curvature configuration closest "
                          f"to the target ({1e3 * distance:.4g} mm away in kinematics), with Newton's model")
