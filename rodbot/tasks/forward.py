@@ -22,7 +22,8 @@ import scipy.sparse.linalg as spla
 from rodbot.description.configuration import rod_lengths_to_configuration
 from rodbot.description.problem import Problem
 from rodbot.formulation.assembly import assemble_result
-from rodbot.formulation.build_cache import cache_enabled, cached_build
+from rodbot.formulation.build_cache import DeferredFunction, cache_enabled, cache_key, cached_build
+from rodbot.formulation.compiled import load_compiled, start_compiling
 from rodbot.formulation.chord_newton import ChordNewton, NewtonTimings
 from rodbot.formulation.initial_guess import constant_curvature_guess, friction_start
 from rodbot.formulation.problem_values import parameter_values, slip_references, with_relaxation
@@ -115,6 +116,16 @@ class SolverOptions:
         (:mod:`rodbot.formulation.build_cache`; tuned settings only): a robot
         built once starts solving at once in the next process. False builds
         afresh and stores nothing (so does ``RODBOT_NO_CACHE=1``).
+    compiled : bool
+        Evaluate the constraint Jacobian and the residual with the compiled
+        library kept beside the cache entry when there is one (:mod:`rodbot.formulation.compiled`:
+        it loads in milliseconds where CasADi deserialises its function in
+        about half a second, gives the same numbers and evaluates about 1.5
+        times faster), and start compiling it in the background when there is
+        none (minutes of CPU at the lowest priority, once per build). On in
+        the command line's ``rodbot solve``; the default False keeps CasADi's
+        virtual machine, so that timings do not depend on whether a compile
+        has finished.
     """
 
     tolerance: float = 1e-10
@@ -129,6 +140,7 @@ class SolverOptions:
     cold_newton: bool | None = None
     cold_newton_iterations: int = 10
     cache: bool = True
+    compiled: bool = False
 
 
 # the cold chord Newton iterates towards this fraction of the tolerance (ForwardSolver._cold_newton)
@@ -215,6 +227,10 @@ class ForwardSolver:
     last_stats : dict
         CasADi/Ipopt statistics of the last Ipopt call (iterations, timings
         of function evaluations ``t_wall_nlp_*`` and in total ``t_wall_total``).
+    from_cache : bool
+        Whether the build came from the build cache.
+    compiled : bool
+        Whether the constraint Jacobian and the residual are the compiled library's (``options.compiled``).
 
     Examples
     --------
@@ -238,8 +254,7 @@ class ForwardSolver:
             entry = self._build_functions(problem, progress, keep_solver=True)
         self.nlp: StaticsNLP = entry["nlp"]
         self.topology = self.nlp.topology
-        self._residual: ca.Function = entry["residual"]
-        jacobian: ca.Function = entry["jacobian"]
+        self._residual, jacobian = self._functions(problem, entry)
         # tuned: built from the functions whether they come from the cache or not, so both solve alike
         self._solver = entry.get("solver") or ipopt_solver(self.nlp, self._residual, jacobian, self.options)
         self._newton = ChordNewton(self._residual, jacobian, self.options.tolerance)
@@ -248,6 +263,22 @@ class ForwardSolver:
             progress("derivatives", 1.0)
         self.build_time = time.perf_counter() - start
         self.last_stats: dict = {}
+
+    def _functions(self, problem: Problem, entry: dict) -> tuple[ca.Function, ca.Function]:
+        """The residual and the constraint Jacobian: the entry's own, or with ``options.compiled`` the
+        compiled library beside the cache entry if it is there (else its compile is started in the background)."""
+        self.compiled = False
+        residual, jacobian = entry["residual"], entry["jacobian"]
+        if not isinstance(jacobian, DeferredFunction):  # the baseline's, from Ipopt on the symbolic NLP
+            return residual, jacobian
+        if self.options.compiled and self.options.cache and cache_enabled():
+            key = cache_key(model_key(problem))
+            library = load_compiled(key, self.nlp.variable_count, self.nlp.p.numel()) if self.from_cache else None
+            if library is not None:
+                self.compiled = True
+                return library[1], library[0]
+            start_compiling(key)
+        return residual.function(), jacobian.function()
 
     def _build_functions(self, problem: Problem, progress: BuildProgress | None, keep_solver: bool = False) -> dict:
         """Build the NLP and its residual and Jacobian functions (the build cache's entry), and Ipopt's
@@ -267,7 +298,8 @@ class ForwardSolver:
         # the same function as the one Ipopt derives on the symbolic NLP (same instructions), made directly
         jacobian = ca.Function("nlp_jac_g", [nlp.x, nlp.p], [nlp.g, ca.jacobian(nlp.g, nlp.x)], ["x", "p"],
                                ["g", "jac_g_x"])
-        entry = {"nlp": nlp, "residual": residual, "jacobian": jacobian}
+        # the bulk of a cache entry's load: last in its stream, read only if used (not with a compiled library)
+        entry = {"nlp": nlp, "residual": DeferredFunction(residual), "jacobian": DeferredFunction(jacobian)}
         if self.options.cache and cache_enabled():
             # sensitivities and stability: built now, so that the cache has them
             nlp.parameter_jacobian  # noqa: B018
