@@ -123,6 +123,25 @@ def test_in_nlp_and_reduced_space_ik_agree_on_a_reachable_target(module_ik: Inve
     assert not nlp.limits
 
 
+def test_an_nlp_ik_that_just_misses_a_reachable_target_is_finished_in_the_reduced_space(
+        module_ik: InverseSolver, monkeypatch) -> None:
+    """A strong regulariser pulls the NLP's optimum microns off a reachable target; the finish reaches it."""
+    import rodbot.tasks.inverse as inverse
+
+    pose = _pose_at(module_ik, [2.0, -1.5, 0.5])
+    target = IKTarget(pose.tip_position)
+    monkeypatch.setattr(module_ik, "regularisation", 1e-3)
+    monkeypatch.setattr(inverse, "POLISH_DISTANCE", 0.0)
+    unfinished = module_ik.solve(target)
+    assert unfinished.success and not unfinished.reached and unfinished.position_error > 1e-7
+    monkeypatch.setattr(inverse, "POLISH_DISTANCE", 1e-4)
+    finished = module_ik.solve(target)
+    assert finished.reached and finished.success, finished.message
+    # checked by a forward solve of the rod lengths found, not by the IK's own equilibrium
+    check = module_ik.forward.solve(module_ik.problem.with_rod_lengths(finished.rod_lengths))
+    assert check.success and np.linalg.norm(check.tip_position - pose.tip_position) < 1e-7
+
+
 # the reduced space's limits are exact too: a start beyond the force limits (the file's actuation at
 # half the unlimited peak), a far target with its strokes and 5 N, and the material limit's target
 @pytest.mark.parametrize("case", ["force", pytest.param("far", marks=pytest.mark.slow), "material"])

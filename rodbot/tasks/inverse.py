@@ -62,6 +62,10 @@ TARGET_STEPS = 4
 # a cold IK to a target farther than this many robot lengths from the constant-curvature workspace
 # (kinematics) starts there, by the reduced space with Newton's model (InverseSolver._solve_far)
 FAR_TARGET = 0.05
+# an in-NLP IK that converges within this many robot lengths of the target but outside the position
+# tolerance (the regulariser's pull, or Ipopt's stopping test) is finished by the reduced space,
+# whose damping does not pull the solution off the target
+POLISH_DISTANCE = 1e-4
 # default largest tendon tension of IK on a tension-controlled tendon robot [N] (an assumed actuator rating)
 DEFAULT_TENSION_LIMIT = 20.0
 
@@ -200,7 +204,8 @@ class InverseSolver:
             if far is not None:
                 return far
         if (method or self.method) == "nlp":
-            return self._solve_nlp(target, bounds, problem, warm_start, start)
+            return self._polished(self._solve_nlp(target, bounds, problem, warm_start, start), target, bounds,
+                                  problem, max_iterations, start)
         iterate = self._start(problem, bounds, warm_start)
         if isinstance(iterate, StaticsResult):
             return self._result(problem, target, bounds, iterate.rod_lengths, iterate, False, 0, start,
@@ -342,6 +347,26 @@ class InverseSolver:
             outcome = replace(outcome, iterations=iterations, message=outcome.message
                               + f"; after the direct solve failed, by a target homotopy in {taken} of {steps} steps")
         return self._nlp_result(problem, target, bounds, outcome, start)
+
+    def _polished(self, result: IKResult, target: IKTarget, bounds: ActuationBounds, problem: Problem,
+                  max_iterations: int, start: float) -> IKResult:
+        """`result`, or its reduced-space continuation when that reaches a target `result` just misses.
+
+        The in-NLP objective's regulariser (``regularisation |dL / 1 mm|^2 / 2``) moves its optimum by
+        about that weight in millimetres, which can exceed the position tolerance; the reduced space,
+        started at the NLP's equilibrium, takes one or two Gauss-Newton steps with every limit kept.
+        """
+        if (result.reached or not result.success or result.method != "nlp"
+                or result.position_error > POLISH_DISTANCE * problem.robot.length):
+            return result
+        polished = self.solve(target, bounds, problem, warm_start=result, max_iterations=max_iterations,
+                              method="reduced_space")
+        if not polished.reached:
+            return result
+        return replace(polished, iterations=result.iterations + polished.iterations,
+                       solve_time=time.perf_counter() - start,
+                       message=polished.message + f"; finished in the reduced space after the NLP ended "
+                       f"{1e9 * result.position_error:.3g} nm from the target")
 
     def _objective(self, position: np.ndarray, target: IKTarget) -> Objective:
         """The pose objective divided by its value at the tip `position` [m] (when above 1).
