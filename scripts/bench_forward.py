@@ -14,6 +14,7 @@ rodbot.tasks.shooting) on the same problems, cold and warm, against collocation.
     python scripts/bench_forward.py --no-shooting
     python scripts/bench_forward.py --ipopt-timing 8     # Ipopt's own timing split of one cold solve
     python scripts/bench_forward.py --breakdown 8        # where the time of each kind of solve goes
+    python scripts/bench_forward.py --disks 8 --no-baseline --no-shooting --cold-newton --broyden   # Broyden steps or not
     python scripts/bench_forward.py --compiled 4 -O0     # generated C against CasADi's virtual machine
 """
 
@@ -49,10 +50,11 @@ def _problems(disks: int, friction: bool = False):
     return problem, problem.with_loads((DiskLoad(tip, problem.loads[0].force * 1.1),))
 
 
-def measure(disks: int, repeats: int, tuned: bool, friction: bool = False, cold_newton: bool | None = False) -> dict:
+def measure(disks: int, repeats: int, tuned: bool, friction: bool = False, cold_newton: bool | None = False,
+            broyden: bool = False) -> dict:
     problem, heavier = _problems(disks, friction)
     solver = ForwardSolver(problem, SolverOptions(verify=False, tuned=tuned, continuation=False,
-                                                  warm_newton=tuned, cold_newton=cold_newton))
+                                                  warm_newton=tuned, cold_newton=cold_newton, broyden=broyden))
     cold, cold_eval, warm_fresh, warm_stored = [], [], [], []
     for _ in range(repeats):
         result = solver.solve(problem)
@@ -232,10 +234,15 @@ def _superlu_ordering_share(solver: ForwardSolver, result, repeats: int) -> tupl
     return full_median, kept_median, max(0.0, 1 - kept_median / full_median)
 
 
-def _timed_ipopt(solve: Callable[[], object]) -> dict[str, float]:
+def _timed_cold(solver: ForwardSolver, solve: Callable[[], object]) -> dict[str, float]:
+    """A cold solve split by Ipopt's statistics, or by chord Newton's counters when chord Newton alone solved it."""
+    solver.newton_timings.reset()
     result, text = _with_captured_stdout(solve)
-    return _ipopt_parts(result.solve_time, _ipopt_timing(text)) | {"total": result.solve_time,
-                                                                   "iterations": result.iterations}
+    if "Ipopt" in result.message:
+        return _ipopt_parts(result.solve_time, _ipopt_timing(text)) | {"total": result.solve_time,
+                                                                       "iterations": result.iterations}
+    return _newton_parts(result.solve_time, dict(solver.newton_timings.seconds)) | {
+        "total": result.solve_time, "iterations": result.iterations}
 
 
 def _timed_newton(solver: ForwardSolver, solve: Callable[[], object]) -> dict[str, float]:
@@ -259,7 +266,7 @@ def breakdown(disks: int, repeats: int) -> None:
         label = " (friction)" if friction else ""
         for _ in range(repeats):
             cold, _ = _with_captured_stdout(lambda: solver.solve(problem))  # untimed: the warm solves start here
-            rows.setdefault(f"cold{label}", []).append(_timed_ipopt(lambda: solver.solve(problem)))
+            rows.setdefault(f"cold{label}", []).append(_timed_cold(solver, lambda: solver.solve(problem)))
             solver.discard_factorisation()
             rows.setdefault(f"warm1{label}", []).append(
                 _timed_newton(solver, lambda: solver.solve(heavier, warm_start=cold)))
@@ -268,11 +275,8 @@ def breakdown(disks: int, repeats: int) -> None:
         if not friction:
             full, kept, share = _superlu_ordering_share(solver, cold, repeats)
     rows["IK (reduced space, warm)"] = _ik_rows(disks, repeats)
-    for values in rows.values():  # SuperLU's one call split by the share of its ordering measured above
-        for row in values:
-            if row["rest of Ipopt"] == 0.0:
-                row["symbolic analysis"] = share * row["numeric factorisation"]
-                row["numeric factorisation"] *= 1 - share
+    # chord Newton keeps COLAMD's column order after its first factorisation, so its SuperLU calls (after
+    # the untimed first solve) are numeric factorisations with no ordering: nothing to split off
     header = f"{'solve kind':>26} {'total ms':>9} {'it':>3} " + " ".join(f"{p:>12.12}" for p in PARTS)
     print(f"time breakdown, {disks} disks per module, medians of {repeats} (ms)\n")
     print(header)
@@ -282,13 +286,14 @@ def breakdown(disks: int, repeats: int) -> None:
         print(f"{name:>26} {1e3 * median['total']:>9.1f} {median['iterations']:>3.0f} "
               + " ".join(f"{1e3 * median[p]:>12.2f}" for p in PARTS))
     print(f"\nSuperLU at the solution: {1e3 * full:.1f} ms with COLAMD, {1e3 * kept:.1f} ms with that column "
-          f"ordering kept (NATURAL on the permuted matrix):\nthe ordering and symbolic analysis are "
-          f"{100 * share:.0f} % of a factorisation.\n"
-          "cold: Ipopt from the constant-curvature guess, split by Ipopt's wall-clock timing statistics; its "
+          f"ordering kept (NATURAL on the permuted matrix, as chord Newton factorises after its first):\nkeeping "
+          f"the ordering saves {100 * share:.0f} % of a factorisation.\n"
+          "cold: chord Newton from the constant-curvature guess (the frictionless default), split by its counters "
+          "as warm1;\nwith friction Ipopt, split by Ipopt's wall-clock timing statistics; its "
           "numeric\nfactorisation (MUMPS) is the augmented-system solve time less analysis, back-solves and "
           "scaling, and\nfunction evaluation includes CasADi filling Ipopt's Jacobian values. warm1 / warm: chord "
-          "Newton after a\n10 g change with a fresh / the kept SuperLU factorisation; the SuperLU call is split "
-          "into ordering\n(symbolic) and numeric by the share measured above. Python overhead: the rest of the "
+          "Newton after a\n10 g change with a fresh / the kept SuperLU factorisation (numeric only: the column "
+          "order is kept). Python overhead: the rest of the "
           "solve's time\n(the guess, parameter packing, residual checks, the Ipopt call through CasADi; for IK "
           "also its\nsensitivity solves and least-squares steps).")
 
@@ -383,6 +388,9 @@ def main() -> None:
                         help="print Ipopt's timing statistics of one cold solve (tuned, then default) and stop")
     parser.add_argument("--cold-newton", action="store_true",
                         help="add rows whose cold solves try chord Newton before Ipopt (SolverOptions.cold_newton)")
+    parser.add_argument("--broyden", action="store_true",
+                        help="add a row of cold chord Newton whose warm solves take Broyden steps "
+                             "(SolverOptions(broyden=True))")
     parser.add_argument("--breakdown", type=int, metavar="DISKS",
                         help="print where the time of each kind of solve goes and stop")
     parser.add_argument("--compiled", type=int, metavar="DISKS",
@@ -408,7 +416,8 @@ def main() -> None:
                                     ipopt={"print_timing_statistics": "yes"})
             ForwardSolver(problem, options).solve()
         return
-    print(f"machine: {platform.machine()}, {platform.processor() or 'cpu'}, python {platform.python_version()}")
+    print(f"machine: {platform.machine()}, {platform.processor() or 'cpu'}, python {platform.python_version()}; "
+          f"load average at the start: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     print(f"problem: {PROBLEM.name} (Conf1, gravity +x, 100 g tip weight); medians of {args.repeats} repeats\n")
     header = (f"{'disks/mod':>9} {'settings':>9} {'vars':>6} {'jac nnz':>8} {'build s':>8} {'cold ms':>8} "
               f"{'it':>3} {'eval %':>6} {'warm1 ms':>9} {'warm ms':>8} {'it':>3} {'warm solver':>16} {'ok':>3}")
@@ -425,6 +434,8 @@ def main() -> None:
         if args.cold_newton:
             rows.append(("newton", measure(disks, args.repeats, tuned=True, cold_newton=True)))
             frictionless_rows[disks] = rows[-1][1]
+        if args.broyden:
+            rows.append(("broyden", measure(disks, args.repeats, tuned=True, cold_newton=True, broyden=True)))
         if not args.no_friction:
             rows.append(("friction", measure(disks, args.repeats, tuned=True, friction=True)))
             friction_rows[disks] = {"friction": rows[-1][1]}
@@ -478,4 +489,5 @@ def main() -> None:
 if __name__ == "__main__":
     start = time.perf_counter()
     main()
-    print(f"benchmark wall time: {time.perf_counter() - start:.0f} s")
+    print(f"benchmark wall time: {time.perf_counter() - start:.0f} s; load average at the end: "
+          f"{' '.join(f'{v:.2f}' for v in os.getloadavg())}")

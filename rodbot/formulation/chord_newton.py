@@ -11,6 +11,12 @@ when the residual stops contracting fast.
 
 Since g(x_prev; p_prev) = 0, the first step from a previous solution with new
 parameters is the first-order (implicit function theorem) predictor.
+
+The sparsity of dg/dx never changes, so the column order that COLAMD finds at
+the first factorisation is kept: later factorisations hand SuperLU the
+columns already in that order (``permc_spec="NATURAL"``), which gives the
+same factors without the ordering and its symbolic set-up (a quarter of a
+factorisation on the paper's robot, docs/benchmarks.md).
 """
 
 from __future__ import annotations
@@ -24,6 +30,98 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 
+class OrderedLU:
+    """LU factors of dg/dx whose columns were put in a kept order before SuperLU factorised them.
+
+    SuperLU factorised ``A[:, order]`` (or A itself when `order` is None);
+    :meth:`solve` solves with A.
+
+    Parameters
+    ----------
+    lu : scipy.sparse.linalg.SuperLU
+        The factors of ``A[:, order]``.
+    order : numpy.ndarray or None
+        Column order, shape (n,), or None for none.
+    """
+
+    def __init__(self, lu: spla.SuperLU, order: np.ndarray | None) -> None:
+        self.lu = lu
+        self.order = order
+        self._inverse = None if order is None else np.argsort(order)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Shape of A, (n, n)."""
+        return self.lu.shape
+
+    @property
+    def nnz(self) -> int:
+        """Non-zeros of L and U together."""
+        return int(self.lu.nnz)
+
+    def solve(self, rhs: np.ndarray, trans: str = "N") -> np.ndarray:
+        """Solve A x = `rhs` (or A^T x = `rhs` with ``trans="T"``); `rhs` of shape (n,) or (n, k)."""
+        if self.order is None or self._inverse is None:
+            return self.lu.solve(rhs, trans=trans)
+        if trans == "N":  # x[order] = y, as a gather in the layout SuperLU returns
+            return np.take(self.lu.solve(rhs), self._inverse, axis=0)
+        return self.lu.solve(np.take(np.asarray(rhs, dtype=float), self.order, axis=0), trans=trans)
+
+
+def colamd_order(matrix: sp.csc_matrix) -> tuple[OrderedLU, np.ndarray]:
+    """SuperLU with COLAMD of `matrix`, and the column order it chose (COLAMD and its elimination-tree
+    postorder), shape (n,): ``splu(matrix[:, order], permc_spec="NATURAL")`` gives the same factors."""
+    lu = spla.splu(matrix, permc_spec="COLAMD")
+    return OrderedLU(lu, None), np.argsort(lu.perm_c)
+
+
+class BroydenSteps:
+    """Broyden's (good) method on a stored LU: the steps taken since the factorisation, and the next step.
+
+    With H0 the inverse of the factorised Jacobian and s_0 .. s_n the full
+    steps taken from it, Broyden's rank-one updates of H0 give the next step
+    from z = -H0 g(x) alone (Kelley, *Iterative Methods for Linear and
+    Nonlinear Equations*, SIAM 1995, section 7.3, algorithm brsol):
+    z += s_{j+1} (s_j . z) / |s_j|^2 for j < n, then s_{n+1} = z / (1 - s_n . z / |s_n|^2).
+    One back-substitution per step, as the chord step, and a few dot
+    products. A chord iteration contracts linearly; this one superlinearly
+    where the Jacobian's change acts on few directions.
+
+    Parameters
+    ----------
+    memory : int
+        Steps kept; past that the history starts again from the chord step.
+    """
+
+    def __init__(self, memory: int = 10) -> None:
+        self.memory = memory
+        self._steps: list[np.ndarray] = []
+
+    def clear(self) -> None:
+        """Forget the steps (a new factorisation, or a step that was not taken in full)."""
+        self._steps.clear()
+
+    def step(self, chord_step: np.ndarray) -> np.ndarray:
+        """The next step x_new - x from the chord step -H0 g(x), shape (n,)."""
+        steps = self._steps
+        if not steps or len(steps) >= self.memory:
+            steps.clear()
+            return chord_step
+        z = chord_step.copy()
+        for before, after in zip(steps[:-1], steps[1:]):
+            z += after * (before @ z) / (before @ before)
+        last = steps[-1]
+        denominator = 1.0 - (last @ z) / (last @ last)
+        if abs(denominator) < 0.1:  # a near-singular update: start again from the chord step
+            steps.clear()
+            return chord_step
+        return z / denominator
+
+    def taken(self, step: np.ndarray) -> None:
+        """Record that the full `step` was taken."""
+        self._steps.append(step)
+
+
 @dataclass(frozen=True)
 class NewtonOutcome:
     """Result of :meth:`ChordNewton.solve`."""
@@ -33,6 +131,7 @@ class NewtonOutcome:
     iterations: int
     factorisations: int
     residual: float
+    g: np.ndarray  # the equations at x, shape (n,) (max |g| is `residual`)
 
 
 @dataclass
@@ -78,11 +177,17 @@ class ChordNewton:
     growth : float
         An exact Newton step may raise max |g| by up to this factor before the
         next step decides whether to keep it (see :meth:`solve`).
+    broyden : bool
+        Correct each step after the first on a factorisation by Broyden's
+        (good) rank-one updates of the factorisation's inverse, from the steps
+        taken on it (:class:`BroydenSteps`); False (default) gives plain chord
+        steps.
     """
 
     def __init__(self, residual: ca.Function, jacobian: ca.Function, tolerance: float,
-                 contraction: float = 0.3, growth: float = 1e3) -> None:
+                 contraction: float = 0.3, growth: float = 1e3, broyden: bool = False) -> None:
         self.tolerance = tolerance
+        self.broyden = broyden
         self.jacobian = jacobian
         self.contraction = contraction
         self.growth = growth
@@ -103,7 +208,10 @@ class ChordNewton:
         self._residual_buffer.set_res(0, memoryview(self._g))  # type: ignore[call-arg, arg-type]
         self._jacobian_buffer.set_res(0, memoryview(self._g))  # type: ignore[call-arg, arg-type]
         self._jacobian_buffer.set_res(1, memoryview(self._jac_values))  # type: ignore[call-arg, arg-type]
-        self._lu: spla.SuperLU | None = None
+        self._lu: OrderedLU | None = None
+        # the kept column order, and the CSC pattern of the Jacobian with its columns in that order
+        self._order: np.ndarray | None = None
+        self._ordered: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (gather, rows, colind)
         self._factorised_at: np.ndarray | None = None  # the x of the stored factorisation
         self.timings = NewtonTimings()
 
@@ -118,7 +226,7 @@ class ChordNewton:
         """Forget the stored factorisation; the next solve factorises afresh."""
         self._lu, self._factorised_at = None, None
 
-    def factorise(self, x: np.ndarray, p: np.ndarray, reuse_within: float = 0.0) -> spla.SuperLU | None:
+    def factorise(self, x: np.ndarray, p: np.ndarray, reuse_within: float = 0.0) -> OrderedLU | None:
         """Factorise dg/dx at (`x`, `p`) and keep it for the next :meth:`solve`.
 
         Returns the LU factorisation (None if the Jacobian is exactly
@@ -156,15 +264,34 @@ class ChordNewton:
         self._x[:] = x
         self._evaluate_jacobian()
         evaluated = time.perf_counter()
-        matrix = sp.csc_matrix((self._jac_values.copy(), *self._pattern), shape=(self._size, self._size))
+        shape = (self._size, self._size)
+        if self._ordered is None:
+            matrix = sp.csc_matrix((self._jac_values.copy(), *self._pattern), shape=shape)
+        else:
+            gather, rows, colind = self._ordered
+            matrix = sp.csc_matrix((self._jac_values[gather], rows, colind), shape=shape)
         assembled = time.perf_counter()
         try:
-            self._lu, self._factorised_at = spla.splu(matrix, permc_spec="COLAMD"), self._x.copy()
+            if self._ordered is None:
+                self._lu, order = colamd_order(matrix)
+                self._keep_order(order)
+            else:
+                self._lu = OrderedLU(spla.splu(matrix, permc_spec="NATURAL"), self._order)
+            self._factorised_at = self._x.copy()
         except RuntimeError:  # exactly singular Jacobian
             self._lu, self._factorised_at = None, None
         self.timings.add("jacobian", evaluated - start)
         self.timings.add("assembly", assembled - evaluated)
         self.timings.add("factorisation", time.perf_counter() - assembled)
+
+    def _keep_order(self, order: np.ndarray) -> None:
+        """Keep the column `order` and the Jacobian's CSC pattern with its columns in that order."""
+        rows, colind = self._pattern
+        counts = np.diff(colind)[order]
+        starts = colind[order]
+        gather = np.repeat(starts - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts) + np.arange(counts.sum())
+        self._order = order
+        self._ordered = (gather, rows[gather], np.concatenate([[0], np.cumsum(counts)]))
 
     def _damped(self, x: np.ndarray, step: np.ndarray, error: float,
                 halvings: int = 8) -> tuple[np.ndarray, np.ndarray, float]:
@@ -191,11 +318,13 @@ class ChordNewton:
         return (second, g_second, error_second) if error_second < error else None
 
     def solve(self, x0: np.ndarray, p: np.ndarray, max_iterations: int = 30,
-              tolerance: float | None = None, max_factorisations: int | None = None) -> NewtonOutcome:
+              tolerance: float | None = None, max_factorisations: int | None = None,
+              broyden: bool | None = None) -> NewtonOutcome:
         """Iterate from `x0` with parameters `p` until max |g| <= `tolerance` (default: the solver's).
 
         With `max_factorisations`, it gives up (not converged) once it has factorised more than
-        that many times: a bound on the cost of an attempt that fails.
+        that many times: a bound on the cost of an attempt that fails. `broyden` overrides
+        :attr:`broyden` for this solve (None: keep it).
 
         The returned state is the one of the smallest max |g| reached, so a
         tighter `tolerance` than needed can be asked for and the outcome's
@@ -216,16 +345,22 @@ class ChordNewton:
         g = self._residual(x)
         error = float(np.abs(g).max(initial=0.0))
         factorisations, iteration = 0, 0
+        secant = BroydenSteps()
         if self._lu is None:
             self._factorise(x)
             factorisations = 1
+        secant_base = factorisations
+        use_broyden = self.broyden if broyden is None else broyden
         for iteration in range(max_iterations):
             if error <= tolerance:
-                return NewtonOutcome(x, True, iteration, factorisations, error)
+                return NewtonOutcome(x, True, iteration, factorisations, error, g)
             if self._lu is None or (max_factorisations is not None and factorisations > max_factorisations):
                 break
             exact = self._factorised_at is not None and np.array_equal(self._factorised_at, x)
-            step = self._back_substitute(g)
+            if exact or not use_broyden or factorisations != secant_base:
+                secant.clear()  # Broyden's steps belong to one factorisation
+                secant_base = factorisations
+            step = -secant.step(-self._back_substitute(g))
             candidate = x - step
             g_candidate = self._residual(candidate)
             error_candidate = float(np.abs(g_candidate).max(initial=0.0))
@@ -252,5 +387,7 @@ class ChordNewton:
             if error_candidate > self.contraction * error:
                 self._factorise(candidate)
                 factorisations += 1
+            elif np.array_equal(candidate, x - step):  # a full step on this factorisation
+                secant.taken(-step)
             x, g, error = candidate, g_candidate, error_candidate
-        return NewtonOutcome(x, error <= tolerance, iteration, factorisations, error)
+        return NewtonOutcome(x, error <= tolerance, iteration, factorisations, error, g)

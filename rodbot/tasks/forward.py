@@ -17,14 +17,13 @@ from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
-import scipy.sparse.linalg as spla
 
 from rodbot.description.configuration import rod_lengths_to_configuration
 from rodbot.description.problem import Problem
 from rodbot.formulation.assembly import assemble_result
 from rodbot.formulation.build_cache import DeferredFunction, cache_enabled, cache_key, cached_build
+from rodbot.formulation.chord_newton import ChordNewton, NewtonTimings, OrderedLU
 from rodbot.formulation.compiled import load_compiled, start_compiling
-from rodbot.formulation.chord_newton import ChordNewton, NewtonTimings
 from rodbot.formulation.initial_guess import constant_curvature_guess, friction_start
 from rodbot.formulation.problem_values import parameter_values, slip_references, with_relaxation
 from rodbot.formulation.statics_nlp import PREBUILT_BLOCKS, BuildProgress, StaticsNLP
@@ -64,6 +63,8 @@ class _Attempt:
     iterations: int
     status: SolveStatus
     message: str
+    # the parameters and the equations g(x, parameters) where the solve evaluated them at x (chord Newton)
+    residual_at: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass(frozen=True)
@@ -111,6 +112,17 @@ class SolverOptions:
         sends cold solves to Ipopt.
     cold_newton_iterations : int
         Iteration limit of the cold chord Newton attempt.
+    broyden : bool
+        Warm chord Newton solves correct their steps on a stored factorisation
+        by Broyden's rank-one updates
+        (:class:`rodbot.formulation.chord_newton.BroydenSteps`): a warm solve
+        after a 10 g load change on the paper's robot takes 5 iterations
+        instead of 6 to the same tolerance (0.85 times the time with the kept
+        factorisation). Off by default: the converged state then moves within
+        the tolerance along nearly neutral directions, which flips the sign of
+        the stability check on an exactly neutral mode (the perfect buckled
+        column of ``tests/test_stability.py``; docs/benchmarks.md). Cold chord
+        Newton attempts (with or without friction) always take plain steps.
     cache : bool
         Read and write built NLPs in the on-disk build cache
         (:mod:`rodbot.formulation.build_cache`; tuned settings only): a robot
@@ -139,6 +151,7 @@ class SolverOptions:
     ipopt: dict = field(default_factory=dict)
     cold_newton: bool | None = None
     cold_newton_iterations: int = 10
+    broyden: bool = False
     cache: bool = True
     compiled: bool = False
 
@@ -257,7 +270,7 @@ class ForwardSolver:
         self._residual, jacobian = self._functions(problem, entry)
         # tuned: built from the functions whether they come from the cache or not, so both solve alike
         self._solver = entry.get("solver") or ipopt_solver(self.nlp, self._residual, jacobian, self.options)
-        self._newton = ChordNewton(self._residual, jacobian, self.options.tolerance)
+        self._newton = ChordNewton(self._residual, jacobian, self.options.tolerance, broyden=self.options.broyden)
         self._relaxed_solver: ca.Function | None = None  # Ipopt to RELAXED_START_TOLERANCE (_cold_friction)
         if progress is not None:
             progress("derivatives", 1.0)
@@ -378,7 +391,10 @@ class ForwardSolver:
             attempt, steps = self._continue(problem, references, attempt)
         if not attempt.success:
             attempt = replace(attempt, message=attempt.message + _jamming_hint(problem))
-        residual = self._newton.residual(attempt.x, params)
+        if attempt.residual_at is not None and attempt.residual_at[0] is params:
+            residual = attempt.residual_at[1]  # chord Newton's last evaluation, at this x and these parameters
+        else:
+            residual = self._newton.residual(attempt.x, params)
         status = attempt.status
         if status.converged and not residual_is_small(residual, self.options.tolerance):
             # the solver's own stopping test passed but the equations do not hold: not an answer
@@ -451,7 +467,7 @@ class ForwardSolver:
         """(x, p) -> (g, dg/dx): the scaled equations and their Jacobian, as Ipopt uses them."""
         return self._newton.jacobian
 
-    def factorise(self, state: np.ndarray, params: np.ndarray, reuse_within: float = 0.0) -> spla.SuperLU | None:
+    def factorise(self, state: np.ndarray, params: np.ndarray, reuse_within: float = 0.0) -> OrderedLU | None:
         """LU of dg/dx at the scaled state `state` and parameters `params`, kept for the next warm solve.
 
         None if the Jacobian is exactly singular. Sensitivities (implicit
@@ -543,9 +559,11 @@ class ForwardSolver:
         any solution) and is returned for the caller to go on from the guess.
         """
         self._newton.reset()
+        # plain chord steps: Broyden's updates saved none of the 7 iterations of the paper's robot
+        # from its guess (two factorisations either way), and the cold solution stays chord Newton's
         attempt = self._newton_attempt(friction_start(self.nlp, guess, params), params,
                                        self.options.cold_newton_iterations, start="cold start",
-                                       tolerance=COLD_NEWTON_POLISH * self.options.tolerance)
+                                       tolerance=COLD_NEWTON_POLISH * self.options.tolerance, broyden=False)
         if not attempt.success:
             self._newton.reset()
         return attempt
@@ -569,7 +587,7 @@ class ForwardSolver:
 
         def newton(x: np.ndarray, start: str) -> "_Attempt":
             attempt = self._newton_attempt(friction_start(self.nlp, x, params), params, iterations, start, polish,
-                                           factorisations)
+                                           factorisations, broyden=False)  # cold: plain chord steps
             if not attempt.success:
                 self._newton.reset()
             return attempt
@@ -604,9 +622,10 @@ class ForwardSolver:
 
     def _newton_attempt(self, x0: np.ndarray, params: np.ndarray, max_iterations: int = 30,
                         start: str = "warm start", tolerance: float | None = None,
-                        max_factorisations: int | None = None) -> "_Attempt":
-        """Chord Newton alone from `x0` (towards `tolerance`; converged if within the solver's tolerance)."""
-        outcome = self._newton.solve(x0, params, max_iterations, tolerance, max_factorisations)
+                        max_factorisations: int | None = None, broyden: bool | None = None) -> "_Attempt":
+        """Chord Newton alone from `x0` (towards `tolerance`; converged if within the solver's tolerance;
+        `broyden` None: ``SolverOptions.broyden``)."""
+        outcome = self._newton.solve(x0, params, max_iterations, tolerance, max_factorisations, broyden=broyden)
         converged = outcome.residual <= self.options.tolerance  # False for a non-finite residual
         message = f"{start}: chord Newton, {outcome.iterations} iterations, {outcome.factorisations} factorisations"
         if not converged:
@@ -614,7 +633,7 @@ class ForwardSolver:
         # with a zero objective the multipliers of the square system are zero
         status = SolveStatus.CONVERGED if converged else SolveStatus.FAILED
         return _Attempt(outcome.x, np.zeros(self.nlp.variable_count), converged, outcome.iterations,
-                        status, message)
+                        status, message, (params, outcome.g))
 
     def _single(self, x0: np.ndarray, params: np.ndarray, newton_first: bool) -> "_Attempt":
         """One solve at fixed parameters: chord Newton (if asked), Ipopt if that fails."""
