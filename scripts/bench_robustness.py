@@ -8,7 +8,8 @@ share that converges, how many needed continuation, and the median and largest
 solve time. Columns: collocation (Ipopt for cold solves) and shooting on the frictionless model, and
 collocation with the problem file's friction (docs/friction.md), also with the
 normal force from the rope's clamping only (the file's reading), and with the earlier default
-reading (contact reaction plus the clamping of T = 0.5 N, springs folded: column "contact"). Columns "newton" and
+reading (contact reaction plus the clamping of T = 0.5 N, springs folded: column "contact"), the contact reaction
+alone ("contact-only") and the rope alone at T = 2 N ("rope-2N"), all at the file's mu. Columns "newton" and
 "fr-newton" are "collocation" and "friction" with chord Newton first from the guess (SolverOptions.cold_newton),
 compared case by case with them (largest distance between the rods' centrelines, in robot lengths); column
 "fr-default" is the default with friction (SolverOptions.cold_newton = None): chord Newton bounded in iterations
@@ -80,6 +81,12 @@ COLUMNS = {
     # the earlier default reading: contact reaction plus the clamping of T = 0.5 N, springs folded
     "contact": _collocation(lambda problem: replace(problem.friction, contact_friction=True, spring_tension=0.5,
                                                     spring_anchors="folded"), cold_newton=False),
+    # the extremes of the other readings of docs/friction.md at the paper's mu = 1.5: the contact
+    # reaction alone, and the rope alone at the largest clamping of the study (T = 2 N)
+    "contact-only": _collocation(lambda problem: replace(problem.friction, contact_friction=True, spring_tension=0.0),
+                                 cold_newton=False),
+    "rope-2N": _collocation(lambda problem: replace(problem.friction, contact_friction=False, spring_tension=2.0),
+                            cold_newton=False),
     "shooting": shooting_column,
 }
 
