@@ -279,6 +279,12 @@ class InverseSolver:
                                      self.orientation_tolerance, self.regularisation, max_iterations,
                                      self.reuse_within, INITIAL_TRUST_RADIUS,
                                      lambda l, x, p, j: curvature(problem, target, l, x, p, j, self.reuse_within))
+        if outcome.iterations >= max_iterations:
+            # a search that used up its iterations crawled, e.g. towards limits that bind at the
+            # closest pose (one module at the paper's strokes: 166.5 mm after 50 iterations with a rod
+            # 10 um from its stroke, where the method's own path from the file's actuation ends on
+            # the strokes at 153.5 mm in 16): the method's own path from the problem's actuation
+            return None
         result = self._reduced_result(problem, target, bounds, outcome, start)
         result = replace(result, message=result.message + f"; from the constant-curvature configuration closest "
                          f"to the target ({1e3 * distance:.4g} mm away in kinematics), with Newton's model")
