@@ -548,8 +548,10 @@ class ForwardSolver:
         chosen = self.options.cold_newton
         return not self.nlp.friction_crossings if chosen is None else chosen
 
-    def _cold_newton(self, guess: np.ndarray, params: np.ndarray) -> "_Attempt":
-        """Chord Newton from the cold `guess`, at most ``cold_newton_iterations`` iterations.
+    def _cold_newton(self, guess: np.ndarray, params: np.ndarray, iterations: int | None = None,
+                     factorisations: int | None = None, start: str = "cold start") -> "_Attempt":
+        """Chord Newton from the cold `guess`, at most `iterations` (default ``cold_newton_iterations``)
+        iterations and `factorisations` factorisations (default unbounded).
 
         It iterates towards a hundredth of the tolerance and succeeds if it
         ends within the tolerance: a chord iteration contracts only linearly,
@@ -562,8 +564,8 @@ class ForwardSolver:
         # plain chord steps: Broyden's updates saved none of the 7 iterations of the paper's robot
         # from its guess (two factorisations either way), and the cold solution stays chord Newton's
         attempt = self._newton_attempt(friction_start(self.nlp, guess, params), params,
-                                       self.options.cold_newton_iterations, start="cold start",
-                                       tolerance=COLD_NEWTON_POLISH * self.options.tolerance, broyden=False)
+                                       iterations or self.options.cold_newton_iterations, start,
+                                       COLD_NEWTON_POLISH * self.options.tolerance, factorisations, broyden=False)
         if not attempt.success:
             self._newton.reset()
         return attempt
@@ -583,17 +585,7 @@ class ForwardSolver:
         relaxation ladder, continuation), as after :meth:`_cold_newton`.
         """
         iterations, factorisations = FRICTION_COLD_NEWTON_LIMITS
-        polish = COLD_NEWTON_POLISH * self.options.tolerance
-
-        def newton(x: np.ndarray, start: str) -> "_Attempt":
-            attempt = self._newton_attempt(friction_start(self.nlp, x, params), params, iterations, start, polish,
-                                           factorisations, broyden=False)  # cold: plain chord steps
-            if not attempt.success:
-                self._newton.reset()
-            return attempt
-
-        self._newton.reset()
-        first = newton(guess, "cold start")
+        first = self._cold_newton(guess, params, iterations, factorisations)
         levels = self._relaxation_levels(params)
         if first.success or len(levels) == 1:  # converged, or the requested relaxation is the loosest
             return first
@@ -604,7 +596,7 @@ class ForwardSolver:
                    f"{RELAXED_START_TOLERANCE:g}: {stats['return_status']}")
         if not stats["success"]:
             return _Attempt(x, lam, False, total, SolveStatus.of_ipopt(str(stats["return_status"])), message)
-        attempt = newton(x, "then at the requested relaxation")
+        attempt = self._cold_newton(x, params, iterations, factorisations, "then at the requested relaxation")
         if not attempt.success:
             fallback = self._single(friction_start(self.nlp, x, params), params, newton_first=False)
             attempt = replace(fallback, iterations=attempt.iterations + fallback.iterations,
