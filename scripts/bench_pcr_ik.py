@@ -28,11 +28,12 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from rodbot import SolverOptions, load_problem
+from rodbot.formulation.chord_newton import NewtonTimings
 from rodbot.results.inverse import IKResult
 from rodbot.tasks.inverse import IKTarget, InverseSolver
 
 PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "parallel_robot.toml"
-METHODS = ("reduced_space", "nlp")
+METHODS = ("reduced_space", "square", "nlp")
 CENTRE = np.array([0.0, 0.0, 0.4])
 TILT = Rotation.from_rotvec([0.0, np.radians(10.0), 0.0]).as_matrix()
 
@@ -44,13 +45,45 @@ def trajectory(points: int, step: float, radius: float) -> list[IKTarget]:
 
 
 def follow(solver: InverseSolver, method: str, targets: list[IKTarget]) -> tuple[list[IKResult], float]:
-    """Warm IK along `targets`; returns the results and the time of the first (cold) IK [s]."""
+    """Warm IK along `targets`; returns the results and the time of the first (cold) IK [s].
+
+    The chord Newton timings are reset after the first IK, so that they count the warm points only.
+    """
     first = solver.solve(IKTarget(CENTRE, TILT), method=method)  # type: ignore[arg-type]
+    for timings in newton_timings(solver, targets[0]):
+        timings.reset()
     results, previous = [], first
     for target in targets:
         previous = solver.solve(target, warm_start=previous, method=method)  # type: ignore[arg-type]
         results.append(previous)
     return results, first.solve_time
+
+
+def newton_timings(solver: InverseSolver, target: IKTarget) -> list[NewtonTimings]:
+    """The chord Newton timings of the forward solver and (where the IK is square) of the square system."""
+    timings = [solver.forward.newton_timings]
+    if solver.square_applies(target):
+        timings.append(solver.square(target).timings)
+    return timings
+
+
+def breakdown(name: str, timings: list[NewtonTimings], results: list[IKResult]) -> str:
+    """One line: ms per warm point in each part of the chord Newton solves (calls per point), and the rest."""
+    count = len(results)
+    total = sum(r.solve_time for r in results)
+    seconds: dict[str, float] = {}
+    calls: dict[str, int] = {}
+    for part in timings:
+        for key, value in part.seconds.items():
+            seconds[key] = seconds.get(key, 0.0) + value
+            calls[key] = calls.get(key, 0) + part.calls[key]
+    seconds["factorisation"] = sum(seconds.pop(key, 0.0) for key in ("jacobian", "assembly", "factorisation"))
+    calls["factorisation"] = calls.pop("factorisation", 0)
+    calls.pop("jacobian", None), calls.pop("assembly", None)
+    counted = sum(seconds.values())
+    parts = "  ".join(f"{key} {1e3 * seconds.get(key, 0.0) / count:.2f} ({calls.get(key, 0) / count:.2f})"
+                      for key in ("residual", "back_substitution", "factorisation"))
+    return f"{name:>14}  {parts}  rest {1e3 * (total - counted) / count:.2f}  (mean {1e3 * total / count:.2f})"
 
 
 def forward_baseline(solver: InverseSolver, results: list[IKResult]) -> list[float]:
@@ -69,7 +102,7 @@ def main() -> None:
     parser.add_argument("--points", type=int, default=50)
     parser.add_argument("--step", type=float, default=1e-3, help="distance between poses [m]")
     parser.add_argument("--radius", type=float, default=0.02, help="radius of the circle [m]")
-    parser.add_argument("--methods", default="reduced_space", help=f"comma-separated, of {', '.join(METHODS)}")
+    parser.add_argument("--methods", default="reduced_space,square", help=f"comma-separated, of {', '.join(METHODS)}")
     parser.add_argument("--profile", action="store_true", help="profile the reduced-space trajectory")
     parser.add_argument("--broyden", action="store_true",
                         help="add reduced-space rows whose chord Newton takes Broyden steps, in turn")
@@ -85,6 +118,7 @@ def main() -> None:
     print(f"{'method':>14} {'build s':>8} {'first ms':>9} {'reached':>8} {'iters':>6} {'median ms':>10} "
           f"{'worst ms':>9} {'fwd ms':>7} {'IK/fwd':>7}")
     runs = [(method, False) for method in methods]
+    lines = []
     if args.broyden and "reduced_space" in methods:
         runs += [("reduced_space", True), ("reduced_space", False), ("reduced_space", True)]
     for method, broyden in runs:
@@ -99,19 +133,26 @@ def main() -> None:
         if args.profile and method == "reduced_space":
             profiler.disable()
         times = np.array([r.solve_time for r in results])
+        name = "rs, Broyden" if broyden else method
+        lines.append(breakdown(name, newton_timings(solver, targets[0]), results))
+        fallbacks = sum("the square solve" in r.message for r in results)
         forward = float(np.median(forward_baseline(solver, results)))
         reached = sum(r.reached for r in results)
         iterations = float(np.median([r.iterations for r in results]))
-        name = "rs, Broyden" if broyden else method
         print(f"{name:>14} {build:8.2f} {1e3 * first:9.1f} {reached:>4}/{len(results):<3} {iterations:6.0f} "
               f"{1e3 * np.median(times):10.2f} {1e3 * times.max():9.2f} {1e3 * forward:7.2f} "
-              f"{np.median(times) / forward:7.2f}", flush=True)
+              f"{np.median(times) / forward:7.2f}" + (f"  ({fallbacks} points by a fallback)" if fallbacks else ""),
+              flush=True)
         if args.profile and method == "reduced_space":
             stream = io.StringIO()
             pstats.Stats(profiler, stream=stream).sort_stats("tottime").print_stats(18)
             print(stream.getvalue())
     print("\nfwd ms: warm forward solves along the IK's rod lengths (the baseline, this process); target <= 2 ms "
           "per point")
+    print("\nper warm point, ms (calls): chord Newton parts of the forward and square solves (factorisation: with "
+          "the Jacobian's evaluation and assembly); rest: Python, limit checks, results")
+    for line in lines:
+        print(line)
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ from rodbot.results.result import StaticsResult
 from rodbot.results.serialisation import JsonResult
 from rodbot.results.stability import StabilityReport
 
-IKMethod = Literal["nlp", "reduced_space"]
+IKMethod = Literal["nlp", "reduced_space", "square"]
 
 # trust region of the reduced-space IK's first rod-length step [m] (max norm), and the largest one carried along
 INITIAL_TRUST_RADIUS = 5e-3
@@ -50,8 +50,9 @@ class IKResult(JsonResult):
     trust_radius : float
         Trust region of the rod-length step at the end [m] (reduced space); a warm start from
         this result starts from it (at most ``INITIAL_TRUST_RADIUS``).
-    method : {"nlp", "reduced_space"}
-        IK inside the statics NLP (Ipopt, exact Hessian), or reduced-space Gauss-Newton.
+    method : {"nlp", "reduced_space", "square"}
+        IK inside the statics NLP (Ipopt, exact Hessian), reduced-space Gauss-Newton, or chord Newton on
+        the square system of the statics and the pose error (:mod:`rodbot.tasks.square_ik`).
     limits : tuple of ActiveLimit
         With ``method = "nlp"``: the active limits with where they act and their multipliers.
     limit_violation : float

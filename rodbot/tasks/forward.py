@@ -360,6 +360,32 @@ class ForwardSolver:
         return self._solve(self.problem.require_same_model(problem), np.asarray(state, dtype=float),
                            time.perf_counter(), slip_references(self.nlp, None))
 
+    def result_at(self, problem: Problem, state: np.ndarray, residual: np.ndarray, message: str,
+                  iterations: int, solve_time: float) -> StaticsResult:
+        """The result of a state another solve converged (frictionless), without solving again.
+
+        Parameters
+        ----------
+        problem : Problem
+            The problem `state` solves (its rod lengths are the solve's).
+        state : numpy.ndarray
+            Scaled NLP state, shape (nlp.variable_count,).
+        residual : numpy.ndarray
+            g(`state`; parameters of `problem`), shape (nlp.variable_count,): the status is
+            converged only if it is within the tolerance.
+        message : str
+        iterations : int
+        solve_time : float
+            [s]
+        """
+        problem = self.problem.require_same_model(problem)
+        params = parameter_values(self.nlp, problem, slip_references(self.nlp, None))
+        converged = bool(np.all(np.isfinite(residual)) and np.abs(residual).max(initial=0.0) <= self.options.tolerance)
+        outcome = SolveOutcome(SolveStatus.CONVERGED if converged else SolveStatus.RESIDUAL_TOO_LARGE, message,
+                               iterations, solve_time)
+        return assemble_result(self.nlp, problem, np.asarray(state, dtype=float), np.zeros(self.nlp.variable_count),
+                               params, residual, outcome, self.build_time, self.options.verify)
+
     def _solve(self, problem: Problem, x0: np.ndarray | None, start: float,
                references: np.ndarray) -> StaticsResult:
         params = parameter_values(self.nlp, problem, references)

@@ -31,6 +31,17 @@ force and material limits to 1e-7 of their scale at the end, checked at the
 final equilibrium (a violation is reported as a failure). Per iteration it
 costs about one warm forward solve, so along smooth trajectories it is the
 faster method (docs/benchmarks.md).
+
+``"square"``: when the rod lengths are as many as the target's equations (six rods
+and a pose target, three and a position), the statics and the pose error together
+are a square system in the state and the rod lengths, solved by one chord Newton
+solve (:mod:`rodbot.tasks.square_ik`), its factorisation kept across the points of
+a trajectory: about one warm forward solve per point. It knows no limits: the
+strokes (exactly), the force limits and the material rows (at most zero) are
+checked at its solution, and a point where one is violated, or where the square
+solve does not converge (an unreachable target, a jump too far), is solved again
+by the reduced space, which says so in its message. :meth:`InverseSolver.trajectory`
+chooses it for the warm points when the problem is square (frictionless, no tendons).
 """
 
 from __future__ import annotations
@@ -52,6 +63,7 @@ from rodbot.tasks.closest_pose import ReducedCurvature, constant_curvature_start
 from rodbot.tasks.forward import ForwardSolver, SolverOptions
 from rodbot.tasks.optimise import Limits, Objective, OptimiserOptions, StaticsOptimiser
 from rodbot.tasks.reduced_space import ReducedOutcome, ReducedSpaceIK
+from rodbot.tasks.square_ik import SquareIK, SquareOutcome, target_equations
 from rodbot.tasks.targets import ActuationBounds, IKTarget
 
 LENGTH_SCALE = 1e-3  # m
@@ -89,7 +101,7 @@ class InverseSolver:
         the current equilibrium, instead of factorising afresh (an approximate
         tip Jacobian; a step it spoils is redone with the exact one). 0 always
         factorises (reduced space only).
-    method : {"nlp", "reduced_space"}
+    method : {"nlp", "reduced_space", "square"}
         Default method of :meth:`solve` (see the module docstring).
     regularisation : float
         Weight ``mu`` of the distance from the starting actuation (``"nlp"``).
@@ -117,8 +129,10 @@ class InverseSolver:
         self.method: IKMethod = method
         self.regularisation = regularisation
         self.tension_limit = tension_limit
-        if problem.robot.tendon_count and method == "reduced_space":
-            raise ProblemError("method", "the reduced-space IK moves rod lengths only; tendon robots use 'nlp'")
+        if problem.robot.tendon_count and method in ("reduced_space", "square"):
+            raise ProblemError("method", f"the {'reduced-space' if method == 'reduced_space' else 'square'} IK "
+                               f"moves rod lengths only; tendon robots use 'nlp'")
+        self._square: dict[bool, SquareIK] = {}  # by whether the target has an orientation
         self._optimiser_options = optimiser_options
         self._optimiser: StaticsOptimiser | None = None
         self.forward = ForwardSolver(problem, options or SolverOptions(verify=False))
@@ -139,6 +153,19 @@ class InverseSolver:
         if self._reduced is None:
             self._reduced = ReducedSpaceIK(self.forward)
         return self._reduced
+
+    def square(self, target: IKTarget) -> SquareIK:
+        """The square IK for targets like `target` (built on first use, in milliseconds; raises
+        :class:`ProblemError` where the IK is not square, see :meth:`square_applies`)."""
+        orientation = target.rotation is not None
+        if orientation not in self._square:
+            self._square[orientation] = SquareIK(self.forward, orientation)
+        return self._square[orientation]
+
+    def square_applies(self, target: IKTarget) -> bool:
+        """Whether the IK to `target` is square: as many rod lengths as target equations, no tendons, no friction."""
+        return (not self.forward.topology.tendons and not self.forward.nlp.friction_crossings
+                and len(self.names) == target_equations(target))
 
     @property
     def optimiser(self) -> StaticsOptimiser:
@@ -191,7 +218,7 @@ class InverseSolver:
             A previous result, e.g. the previous point of a trajectory.
         max_iterations : int
             Gauss-Newton iteration limit (reduced space).
-        method : {"nlp", "reduced_space"}, optional
+        method : {"nlp", "reduced_space", "square"}, optional
             Default: the solver's.
         """
         start = time.perf_counter()
@@ -203,6 +230,8 @@ class InverseSolver:
             far = self._solve_far(target, bounds, problem, method or self.method, max_iterations, start)
             if far is not None:
                 return far
+        if (method or self.method) == "square":
+            return self._solve_square(target, bounds, problem, warm_start, max_iterations, start)
         if (method or self.method) == "nlp":
             return self._polished(self._solve_nlp(target, bounds, problem, warm_start, start), target, bounds,
                                   problem, max_iterations, start)
@@ -219,14 +248,16 @@ class InverseSolver:
 
     def trajectory(self, targets: Sequence[IKTarget], bounds: ActuationBounds | None = None,
                    problem: Problem | None = None, start: IKResult | None = None,
-                   method: IKMethod = "reduced_space") -> list[IKResult]:
+                   method: IKMethod | None = None) -> list[IKResult]:
         """IK along a sequence of targets, each solve warm from the previous point.
 
         The first target is solved by the solver's default method (warm from `start` if given),
-        the others by `method`: by default the reduced space, measured about 2 to 3 times a warm
-        forward solve per point on the paper's robot, with every limit exact (docs/benchmarks.md),
-        where a warm in-NLP IK costs 10 to 20 Ipopt iterations. A point that does not converge
-        that way is solved again in the NLP, from the previous point.
+        the others by `method`. By default (None) that is ``"square"`` where the IK is square
+        (:meth:`square_applies`: about one warm forward solve per point, a point outside the
+        limits solved again by the reduced space), else ``"reduced_space"``, measured about 2
+        to 3 times a warm forward solve per point on the paper's robot, with every limit exact
+        (docs/benchmarks.md), where a warm in-NLP IK costs 10 to 20 Ipopt iterations. A point
+        that does not converge that way is solved again in the NLP, from the previous point.
 
         Parameters
         ----------
@@ -237,8 +268,8 @@ class InverseSolver:
             Loads and gravity (same robot); default the solver's problem.
         start : IKResult, optional
             The point before the first target.
-        method : {"nlp", "reduced_space"}
-            Method of the warm solves.
+        method : {"nlp", "reduced_space", "square"}, optional
+            Method of the warm solves; None chooses as above.
 
         Returns
         -------
@@ -248,12 +279,76 @@ class InverseSolver:
         results: list[IKResult] = []
         previous = start
         for k, target in enumerate(targets):
-            result = self.solve(target, bounds, problem, previous, method=None if k == 0 else method)
+            warm: IKMethod = method or ("square" if self.square_applies(target) else "reduced_space")
+            result = self.solve(target, bounds, problem, previous, method=None if k == 0 else warm)
             if not result.success and result.method != "nlp":
                 result = self.solve(target, bounds, problem, previous, method="nlp")
             results.append(result)
             previous = result
         return results
+
+    # ------------------------------------------------------------------ square
+    def _solve_square(self, target: IKTarget, bounds: ActuationBounds, problem: Problem, warm_start: IKResult | None,
+                      max_iterations: int, start: float) -> IKResult:
+        """Chord Newton on the square system; the reduced space where it fails or ends outside a limit."""
+        square = self.square(target)
+        if warm_start is not None and warm_start.method != "square" and warm_start.active_bounds:
+            # the previous point sits on a limit: so will this one, most likely, and a square solve
+            # would only be paid for before the fallback
+            why = "was not tried: the previous point sits on a limit"
+        else:
+            iterate = self._start(problem, bounds, warm_start)
+            if isinstance(iterate, StaticsResult):
+                why = f"could not start: forward solve at the starting rod lengths failed ({iterate.message})"
+            else:
+                lengths, state = iterate
+                params = self.forward.parameter_values(problem.with_rod_lengths(lengths))
+                outcome = square.solve(params, target, lengths, state, max(max_iterations, 30))
+                done = self._square_result(problem, target, bounds, outcome, warm_start, start)
+                if isinstance(done, IKResult):
+                    return done
+                why = done
+        fallback = self.solve(target, bounds, problem, warm_start, max_iterations, method="reduced_space")
+        return replace(fallback, solve_time=time.perf_counter() - start,
+                       message=fallback.message + f"; by the reduced space: the square solve {why}")
+
+    def _square_result(self, problem: Problem, target: IKTarget, bounds: ActuationBounds, outcome: SquareOutcome,
+                       warm_start: IKResult | None, start: float) -> IKResult | str:
+        """The result of a square solve that converged within every limit, else why it cannot be one."""
+        if not outcome.converged:
+            return (f"did not converge (max |G| {outcome.residual:.1e} after {outcome.iterations} iterations, "
+                    f"{outcome.factorisations} factorisations)")
+        lengths = outcome.lengths
+        for j in np.flatnonzero((lengths < bounds.length_lower) | (lengths > bounds.length_upper)):
+            side, bound = (("lower", bounds.length_lower[j]) if lengths[j] < bounds.length_lower[j]
+                           else ("upper", bounds.length_upper[j]))
+            return (f"ended outside the strokes ({self.names[j]} at {1e3 * lengths[j]:.6g} mm, {side} limit "
+                    f"{1e3 * bound:.6g} mm)")
+        solved = problem.with_rod_lengths(lengths)
+        params = self.forward.parameter_values(solved)
+        if bounds.force_lower is not None or bounds.force_upper is not None:
+            forces = np.asarray(self.forward.nlp.actuation_force_values(outcome.state, params)[0]).ravel()
+            low = -np.inf if bounds.force_lower is None else bounds.force_lower
+            high = np.inf if bounds.force_upper is None else bounds.force_upper
+            for j in np.flatnonzero((forces < low) | (forces > high)):
+                return f"ended outside the force limits ({self.names[j]} at {forces[j]:.6g} N)"
+        material = self.reduced.material
+        if material is not None:
+            rows = np.asarray(material.function(outcome.state, params)).ravel()
+            if rows.max(initial=-np.inf) > 0:
+                rod = self.forward.topology.rods[int(material.rods[int(np.argmax(rows))])].name
+                return f"ended above the allowable stress ({rod})"
+        note = f"square chord Newton, {outcome.iterations} iterations, {outcome.factorisations} factorisations"
+        statics = self.forward.result_at(solved, outcome.state, outcome.statics_residual, note, outcome.iterations,
+                                         time.perf_counter() - start)
+        distance, angle = self._errors(target, statics.tip_position, statics.tip_rotation)
+        if not (statics.success and self._reached(target, statics.tip_position, statics.tip_rotation)):
+            return f"converged off the target ({1e3 * distance:.4g} mm and {angle:.3g} rad from it)"
+        return IKResult(True, True, f"target reached ({note}); tip {1e3 * distance:.4g} mm and {angle:.3g} rad from "
+                        f"the target", distance, angle, lengths.copy(), (), statics, outcome.iterations,
+                        time.perf_counter() - start, params,
+                        warm_start.trust_radius if warm_start is not None else INITIAL_TRUST_RADIUS,
+                        method="square", limit_violation=0.0)
 
     # ------------------------------------------------------------------ far targets
     def _solve_far(self, target: IKTarget, bounds: ActuationBounds, problem: Problem, method: IKMethod,

@@ -1,0 +1,192 @@
+"""Inverse kinematics as one square system: the statics and the pose error, solved together by chord Newton.
+
+When the robot has as many actuation unknowns as the target has equations (six rod lengths and a
+full pose target, as on the continuum Stewart-Gough robot; three and a position target), the IK is
+a square system of equations, as in Till's own solvers of that robot: the unknowns are the state x
+and the rod lengths L, the equations the statics and the tip's pose error,
+
+    G(x, u; p, tau) = [ g(x; L(u), p)                      ]
+                      [ (p_tip(x) - p_target) / l          ]  = 0,      L(u) = L_ref + 1 mm * u,
+                      [ 2 vec(q_target^* q_tip(x))         ]
+
+with ``l`` the robot length (the NLP's length scale, as for the statics' positions) and the last
+block, for a target with orientation, the vector part of the quaternion error (the rotation vector
+to first order, zero exactly when the tip is at the target orientation, for either sign of the
+stored quaternion). Its Jacobian is
+
+    [ dg/dx    1 mm * dg/dL ]
+    [ de/dx    0            ]
+
+whose blocks exist already: dg/dx is the forward solver's constraint Jacobian and dg/dL the
+NLP's rod-length block Jacobian (both built with the NLP and kept in the build cache), de/dx a
+function of the tip's seven unknowns. The square functions are CasADi MX functions that call
+those (with the rod-length parameters replaced by L(u)), so nothing is derived again: the build
+takes milliseconds, needs no cache entry of its own, and evaluates the forward solver's compiled
+library when that is in use.
+
+One chord Newton solve (:class:`~rodbot.formulation.chord_newton.ChordNewton`) of G = 0 from the
+previous point of a trajectory, with the factorisation of the augmented Jacobian kept across
+points, costs about one warm forward solve: its first step is the first-order (implicit function
+theorem) predictor of the new target. Nothing here knows the limits: the caller checks strokes,
+force and material limits at the solution and solves again by a method that imposes them when one
+is violated (:class:`rodbot.tasks.inverse.InverseSolver`, method ``"square"``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from rodbot.description.errors import ProblemError
+from rodbot.formulation.chord_newton import ChordNewton, NewtonTimings
+from rodbot.formulation.optimisation import LENGTH_SCALE
+from rodbot.model.quaternion import matrix_to_quaternion, quaternion_conjugate, quaternion_product
+from rodbot.tasks.forward import ForwardSolver
+from rodbot.tasks.targets import IKTarget
+
+# a failing square solve (an unreachable target, a jump too far for Newton) gives up after this many
+# factorisations, so that the fallback method is not kept waiting
+MAX_FACTORISATIONS = 4
+
+
+def target_equations(target: IKTarget) -> int:
+    """Number of equations of a tip target: 3 for a position, 6 for a position and orientation."""
+    return 3 if target.rotation is None else 6
+
+
+@dataclass(frozen=True)
+class SquareOutcome:
+    """End of a square solve.
+
+    Attributes
+    ----------
+    lengths : numpy.ndarray
+        Rod lengths [m], shape (rod_count,).
+    state : numpy.ndarray
+        Scaled NLP state, shape (n_x,).
+    converged : bool
+        max |G| within the forward solver's tolerance (statics and pose rows alike).
+    iterations, factorisations : int
+    residual : float
+        max |G| at the end.
+    statics_residual : numpy.ndarray
+        The statics equations g(x; L) at the end, shape (n_x,) (for the result, without a re-evaluation).
+    """
+
+    lengths: np.ndarray
+    state: np.ndarray
+    converged: bool
+    iterations: int
+    factorisations: int
+    residual: float
+    statics_residual: np.ndarray
+
+
+class SquareIK:
+    """Chord Newton on the statics and the pose error together, for one kind of target (see the module docstring).
+
+    Parameters
+    ----------
+    forward : ForwardSolver
+        The forward solver whose NLP, constraint Jacobian and residual are used.
+    orientation : bool
+        Targets with orientation (6 equations) or position only (3).
+
+    Raises
+    ------
+    ProblemError
+        ``method``, if the rod lengths are not as many as the target's equations, or the robot has
+        tendons or friction (their actuation and history are not rod lengths alone).
+    """
+
+    def __init__(self, forward: ForwardSolver, orientation: bool) -> None:
+        nlp = forward.nlp
+        self.forward = forward
+        self.orientation = orientation
+        lengths_slice = nlp.parameter_slices()["rod_lengths"]
+        rods = lengths_slice.stop - lengths_slice.start
+        equations = 6 if orientation else 3
+        if rods != equations:
+            raise ProblemError("method", f"the square IK needs as many rod lengths as target equations; this robot "
+                               f"has {rods} rods and a {'pose' if orientation else 'position'} target has "
+                               f"{equations} equations (use 'reduced_space' or 'nlp')")
+        if nlp.topology.tendons:
+            raise ProblemError("method", "the square IK moves rod lengths only; tendon robots use 'nlp'")
+        if nlp.friction_crossings:
+            raise ProblemError("method", "the square IK is for frictionless models (with friction the equilibrium "
+                               "depends on the path); use 'reduced_space' or 'nlp'")
+        self.reference = np.asarray(forward.problem.robot.reference_rod_lengths(), dtype=float)
+        n, n_p = nlp.variable_count, int(nlp.p.numel())
+        self.state_count = n
+        x, u = ca.MX.sym("x", n), ca.MX.sym("u", rods)
+        p, tau = ca.MX.sym("p", n_p), ca.MX.sym("target", 7 if orientation else 3)
+        promoted = ca.vertcat(p[:lengths_slice.start], ca.DM(self.reference) + LENGTH_SCALE * u, p[lengths_slice.stop:])
+        pose, pose_jacobian = self._pose_functions(orientation)
+        error, error_x = pose_jacobian(x, tau)
+        g, g_x = forward.constraint_jacobian()(x, promoted)
+        g_lengths = nlp.block_jacobian("rod_lengths")(x, promoted) * LENGTH_SCALE
+        w, parameters = ca.vertcat(x, u), ca.vertcat(p, tau)
+        residual = ca.Function("square_ik_residual", [w, parameters],
+                               [ca.vertcat(forward.residual_function()(x, promoted), pose(x, tau))])
+        jacobian = ca.Function("square_ik_jacobian", [w, parameters],
+                               [ca.vertcat(g, error), ca.blockcat([[g_x, g_lengths], [error_x, ca.MX(equations, rods)]])],
+                               ["x", "p"], ["g", "jac_g_x"])
+        self.newton = ChordNewton(residual, jacobian, forward.options.tolerance)
+
+    def _pose_functions(self, orientation: bool) -> tuple[ca.Function, ca.Function]:
+        """(x, tau) -> the pose rows, and (x, tau) -> (the rows, their Jacobian by x): small SX functions."""
+        nlp = self.forward.nlp
+        x = ca.SX.sym("x", nlp.variable_count)
+        tau = ca.SX.sym("target", 7 if orientation else 3)
+        p_slice, q_slice = nlp.disk_pose_slices(nlp.topology.disk_count - 1)
+        position = x[p_slice] * ca.DM(nlp.x_scale[p_slice])
+        rows = [(position - tau[:3]) / nlp.scales.length]
+        if orientation:
+            quaternion = x[q_slice] * ca.DM(nlp.x_scale[q_slice])
+            rows.append(2 * quaternion_product(quaternion_conjugate(tau[3:7]), quaternion)[1:])
+        value = ca.vertcat(*rows)
+        return (ca.Function("square_ik_pose", [x, tau], [value]),
+                ca.Function("square_ik_pose_jacobian", [x, tau], [value, ca.jacobian(value, x)]))
+
+    @property
+    def timings(self) -> NewtonTimings:
+        """Time spent in each part of the square chord Newton iterations since the last reset (benchmarks)."""
+        return self.newton.timings
+
+    def reset(self) -> None:
+        """Forget the kept factorisation (the next solve factorises afresh)."""
+        self.newton.reset()
+
+    def target_values(self, target: IKTarget) -> np.ndarray:
+        """The target's parameters of the square functions: position [m], then its quaternion (w, x, y, z)."""
+        if (target.rotation is None) == self.orientation:
+            raise ProblemError("target.rotation", f"this square IK is built for {'pose' if self.orientation else 'position'}"
+                               f" targets")
+        if target.rotation is None:
+            return target.position.copy()
+        return np.concatenate([target.position, matrix_to_quaternion(target.rotation)])
+
+    def solve(self, params: np.ndarray, target: IKTarget, lengths: np.ndarray, state: np.ndarray,
+              max_iterations: int = 30) -> SquareOutcome:
+        """Chord Newton on G = 0 from the rod lengths `lengths` [m] and the scaled state `state`.
+
+        Parameters
+        ----------
+        params : numpy.ndarray
+            The forward NLP's parameters (loads, gravity; their rod lengths are not used).
+        target : IKTarget
+        lengths : numpy.ndarray
+            Starting rod lengths [m], shape (rod_count,).
+        state : numpy.ndarray
+            Starting scaled state, shape (n_x,), e.g. the previous point's equilibrium.
+        max_iterations : int
+        """
+        w0 = np.concatenate([state, (np.asarray(lengths, dtype=float) - self.reference) / LENGTH_SCALE])
+        outcome = self.newton.solve(w0, np.concatenate([params, self.target_values(target)]), max_iterations,
+                                    max_factorisations=MAX_FACTORISATIONS)
+        n = self.state_count
+        converged = bool(outcome.converged and np.all(np.isfinite(outcome.x)))
+        return SquareOutcome(self.reference + LENGTH_SCALE * outcome.x[n:], outcome.x[:n].copy(), converged,
+                             outcome.iterations, outcome.factorisations, outcome.residual, outcome.g[:n].copy())
