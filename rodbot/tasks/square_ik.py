@@ -49,6 +49,10 @@ from rodbot.tasks.targets import IKTarget
 # a failing square solve (an unreachable target, a jump too far for Newton) gives up after this many
 # factorisations, so that the fallback method is not kept waiting
 MAX_FACTORISATIONS = 4
+# the secant predictor combines the moves from this many earlier solves minus one (three points span a
+# planar path's plane), with coefficients of at most MAX_EXTRAPOLATION (beyond it the start is the last solution)
+HISTORY = 3
+MAX_EXTRAPOLATION = 3.0
 
 
 def target_equations(target: IKTarget) -> int:
@@ -134,6 +138,14 @@ class SquareIK:
                                [ca.vertcat(g, error), ca.blockcat([[g_x, g_lengths], [error_x, ca.MX(equations, rods)]])],
                                ["x", "p"], ["g", "jac_g_x"])
         self.newton = ChordNewton(residual, jacobian, forward.options.tolerance)
+        self.target_count = int(tau.numel())
+        # the parameters a solve depends on (not the rod lengths, which it replaces by L(u)), then the target
+        self._used = np.ones(n_p + self.target_count, dtype=bool)
+        self._used[lengths_slice] = False
+        # the last converged solves, oldest first, (parameters, unknowns): the secant predictor of the next
+        self._solved: list[tuple[np.ndarray, np.ndarray]] = []
+        # the target's entries in the units of the pose rows (position by the robot length, quaternion times 2)
+        self._target_weights = np.concatenate([np.full(3, 1 / nlp.scales.length), np.full(self.target_count - 3, 2.0)])
 
     def _pose_functions(self, orientation: bool) -> tuple[ca.Function, ca.Function]:
         """(x, tau) -> the pose rows, and (x, tau) -> (the rows, their Jacobian by x): small SX functions."""
@@ -150,6 +162,33 @@ class SquareIK:
         return (ca.Function("square_ik_pose", [x, tau], [value]),
                 ca.Function("square_ik_pose_jacobian", [x, tau], [value, ca.jacobian(value, x)]))
 
+    def _predicted(self, w0: np.ndarray, parameters: np.ndarray) -> np.ndarray:
+        """The start of a solve from `w0`: a secant predictor where `w0` continues a trajectory, else `w0`.
+
+        Where `w0` is the last solve's solution and the solves before it were converged at the same
+        loads, the new target's move from the last one is written as a combination of the moves
+        from the earlier targets to the last, ``tau - tau_k ~ sum_j c_j (tau_k - tau_{k-j})`` (least
+        squares, in the pose rows' units), and the start is ``w_k + sum_j c_j (w_k - w_{k-j})``: along
+        a smooth planar path this is exact to first order in the step, where the chord Newton's own
+        first step from ``w_k`` is exact to first order only with the Jacobian of its (older)
+        factorisation. Whatever the combination leaves out is left to the chord Newton.
+        """
+        k, used = self.target_count, self._used
+        history = [w for p, w in self._solved[:-1]
+                   if np.array_equal(p[used][:-k], parameters[used][:-k])]
+        if len(history) < len(self._solved) - 1 or not self._solved:
+            return w0
+        p_last, w_last = self._solved[-1]
+        if (np.abs(w0 - w_last).max(initial=0.0) > 1e-9 or len(history) == 0
+                or not np.array_equal(p_last[used][:-k], parameters[used][:-k])):
+            return w0
+        weights = self._target_weights
+        moves = np.column_stack([(p_last[-k:] - p[-k:]) * weights for p, _ in self._solved[:-1]])
+        coefficients = np.linalg.lstsq(moves, (parameters[-k:] - p_last[-k:]) * weights, rcond=1e-3)[0]
+        if not np.all(np.isfinite(coefficients)) or np.abs(coefficients).max(initial=0.0) > MAX_EXTRAPOLATION:
+            return w0
+        return w_last + np.column_stack([w_last - w for _, w in self._solved[:-1]]) @ coefficients
+
     @property
     def timings(self) -> NewtonTimings:
         """Time spent in each part of the square chord Newton iterations since the last reset (benchmarks)."""
@@ -158,6 +197,7 @@ class SquareIK:
     def reset(self) -> None:
         """Forget the kept factorisation (the next solve factorises afresh)."""
         self.newton.reset()
+        self._solved.clear()
 
     def target_values(self, target: IKTarget) -> np.ndarray:
         """The target's parameters of the square functions: position [m], then its quaternion (w, x, y, z)."""
@@ -184,9 +224,14 @@ class SquareIK:
         max_iterations : int
         """
         w0 = np.concatenate([state, (np.asarray(lengths, dtype=float) - self.reference) / LENGTH_SCALE])
-        outcome = self.newton.solve(w0, np.concatenate([params, self.target_values(target)]), max_iterations,
+        parameters = np.concatenate([params, self.target_values(target)])
+        outcome = self.newton.solve(self._predicted(w0, parameters), parameters, max_iterations,
                                     max_factorisations=MAX_FACTORISATIONS)
         n = self.state_count
         converged = bool(outcome.converged and np.all(np.isfinite(outcome.x)))
+        if converged:
+            self._solved = [*self._solved[1 - HISTORY:], (parameters, outcome.x.copy())]
+        else:
+            self._solved.clear()
         return SquareOutcome(self.reference + LENGTH_SCALE * outcome.x[n:], outcome.x[:n].copy(), converged,
                              outcome.iterations, outcome.factorisations, outcome.residual, outcome.g[:n].copy())
