@@ -164,13 +164,19 @@ def _inverse(args: argparse.Namespace) -> int:
 
     rotation = None if orientation is None else Rotation.from_rotvec(orientation).as_matrix()
     target = IKTarget(position, rotation)
-    if problem.robot.tendon_count and args.method == "reduced_space":
-        raise ProblemError("--method", "the reduced-space IK moves rod lengths only; tendon robots use 'nlp'")
+    if problem.robot.tendon_count and args.method in ("reduced_space", "square"):
+        raise ProblemError("--method", f"the {args.method.replace('_', '-')} IK moves rod lengths only; tendon robots "
+                           f"use 'nlp'")
     with Activity("ik", args.quiet) as activity:
         activity.phase("building the NLP")
         solver = InverseSolver(problem, method=args.method,
                                optimiser_options=OptimiserOptions(check_stability=not args.no_stability),
                                **({} if args.tension_limit is None else {"tension_limit": args.tension_limit}))
+        if args.method == "square":
+            try:
+                solver.square(target)
+            except ProblemError as error:
+                raise ProblemError("--method", error.reason) from None
         bounds = None
         if args.stroke is not None or args.force_limit is not None:
             defaults = solver.default_bounds()
@@ -628,9 +634,12 @@ def build_parser() -> argparse.ArgumentParser:
     inverse.add_argument("--tension-limit", type=float, metavar="N",
                          help="tendon robots: every tension within [0, N] (default 20), also the tensions "
                               "of displacement-controlled tendons")
-    inverse.add_argument("--method", choices=("nlp", "reduced_space"), default="nlp",
-                         help="IK inside the statics NLP with hard limits (default), or reduced-space SQP on "
-                              "forward solves (the same limits, iterated until they hold; docs/optimisation.md)")
+    inverse.add_argument("--method", choices=("nlp", "reduced_space", "square"), default="nlp",
+                         help="IK inside the statics NLP with hard limits (default), reduced-space SQP on "
+                              "forward solves (the same limits, iterated until they hold; docs/optimisation.md), "
+                              "or Newton on the statics and the pose error together where they are square "
+                              "(as many rods as target equations; limits checked after, the reduced space if "
+                              "one is violated; docs/parallel_robot.md)")
     inverse.add_argument("--no-stability", action="store_true", help="skip the stability check of the result")
     inverse.add_argument("--json", metavar="OUT.json", help="write the result (and its equilibrium) as JSON")
     inverse.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a problem field")

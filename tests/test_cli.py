@@ -52,6 +52,23 @@ def test_ik_json_reads_back_and_its_rod_lengths_reach_the_target(tmp_path: Path)
     np.testing.assert_allclose(result.statics.tip_position, forward.tip_position, atol=1e-8)
 
 
+def test_ik_square_method_reaches_the_target_or_names_the_option(tmp_path: Path,
+                                                                capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "ik.json"
+    target = [0.05, 0.0, 0.23]
+    # three rods and a position target: square (from the straight rods its Newton solve may need the fallback)
+    assert main(["ik", MODULE, *SMALL, f"--target={target[0]},{target[1]},{target[2]}", "--method", "square",
+                 "--no-stability", "--quiet", "--json", str(out)]) == 0
+    result = IKResult.read_json(out)
+    assert result.reached and result.method in ("square", "reduced_space")
+    forward = ForwardSolver(small_problem()).solve(small_problem().with_rod_lengths(result.rod_lengths))
+    np.testing.assert_allclose(forward.tip_position, target, atol=1e-6)
+    # a pose target has six equations for three rods: not square
+    assert main(["ik", MODULE, *SMALL, "--target=0.05,0,0.23", "--orientation", "0,0.1,0", "--method", "square",
+                 "--quiet"]) == 2
+    assert "--method" in capsys.readouterr().err
+
+
 def test_path_json_reads_back_and_agrees_with_its_csv(tmp_path: Path) -> None:
     waypoints = tmp_path / "w.csv"
     waypoints.write_text("rod_1_1,rod_1_2,rod_1_3\n-0.002,0.001,0.001\n")
