@@ -44,7 +44,8 @@ def trajectory(points: int, step: float, radius: float) -> list[IKTarget]:
     return [IKTarget(CENTRE + radius * np.array([np.cos(a) - 1.0, np.sin(a), 0.0]), TILT) for a in angles]
 
 
-def follow(solver: InverseSolver, method: str, targets: list[IKTarget]) -> tuple[list[IKResult], float]:
+def follow(solver: InverseSolver, method: str, targets: list[IKTarget],
+           assembly: TimedResults) -> tuple[list[IKResult], float]:
     """Warm IK along `targets`; returns the results and the time of the first (cold) IK [s].
 
     The chord Newton timings are reset after the first IK, so that they count the warm points only.
@@ -52,6 +53,7 @@ def follow(solver: InverseSolver, method: str, targets: list[IKTarget]) -> tuple
     first = solver.solve(IKTarget(CENTRE, TILT), method=method)  # type: ignore[arg-type]
     for timings in newton_timings(solver, targets[0]):
         timings.reset()
+    assembly.reset()
     results, previous = [], first
     for target in targets:
         previous = solver.solve(target, warm_start=previous, method=method)  # type: ignore[arg-type]
@@ -67,12 +69,32 @@ def newton_timings(solver: InverseSolver, target: IKTarget) -> list[NewtonTiming
     return timings
 
 
-def breakdown(name: str, timings: list[NewtonTimings], results: list[IKResult]) -> str:
+class TimedResults:
+    """Wraps a forward solver's ``result_at`` (the square IK's result of each point) and sums its time."""
+
+    def __init__(self, solver: InverseSolver) -> None:
+        self.seconds, self.calls = 0.0, 0
+        self._inner = solver.forward.result_at
+        solver.forward.result_at = self  # type: ignore[method-assign]
+
+    def __call__(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+        start = time.perf_counter()
+        try:
+            return self._inner(*args, **kwargs)
+        finally:
+            self.seconds += time.perf_counter() - start
+            self.calls += 1
+
+    def reset(self) -> None:
+        self.seconds, self.calls = 0.0, 0
+
+
+def breakdown(name: str, timings: list[NewtonTimings], results: list[IKResult], assembly: TimedResults) -> str:
     """One line: ms per warm point in each part of the chord Newton solves (calls per point), and the rest."""
     count = len(results)
     total = sum(r.solve_time for r in results)
-    seconds: dict[str, float] = {}
-    calls: dict[str, int] = {}
+    seconds: dict[str, float] = {"result": assembly.seconds}
+    calls: dict[str, int] = {"result": assembly.calls}
     for part in timings:
         for key, value in part.seconds.items():
             seconds[key] = seconds.get(key, 0.0) + value
@@ -82,7 +104,7 @@ def breakdown(name: str, timings: list[NewtonTimings], results: list[IKResult]) 
     calls.pop("jacobian", None), calls.pop("assembly", None)
     counted = sum(seconds.values())
     parts = "  ".join(f"{key} {1e3 * seconds.get(key, 0.0) / count:.2f} ({calls.get(key, 0) / count:.2f})"
-                      for key in ("residual", "back_substitution", "factorisation"))
+                      for key in ("residual", "back_substitution", "factorisation", "result"))
     return f"{name:>14}  {parts}  rest {1e3 * (total - counted) / count:.2f}  (mean {1e3 * total / count:.2f})"
 
 
@@ -129,12 +151,13 @@ def main() -> None:
         if args.profile and method == "reduced_space":
             profiler = cProfile.Profile()
             profiler.enable()
-        results, first = follow(solver, method, targets)
+        assembly = TimedResults(solver)
+        results, first = follow(solver, method, targets, assembly)
         if args.profile and method == "reduced_space":
             profiler.disable()
         times = np.array([r.solve_time for r in results])
         name = "rs, Broyden" if broyden else method
-        lines.append(breakdown(name, newton_timings(solver, targets[0]), results))
+        lines.append(breakdown(name, newton_timings(solver, targets[0]), results, assembly))
         fallbacks = sum("the square solve" in r.message for r in results)
         forward = float(np.median(forward_baseline(solver, results)))
         reached = sum(r.reached for r in results)
@@ -150,7 +173,8 @@ def main() -> None:
     print("\nfwd ms: warm forward solves along the IK's rod lengths (the baseline, this process); target <= 2 ms "
           "per point")
     print("\nper warm point, ms (calls): chord Newton parts of the forward and square solves (factorisation: with "
-          "the Jacobian's evaluation and assembly); rest: Python, limit checks, results")
+          "the Jacobian's evaluation and assembly), the square IK's StaticsResult (result: ForwardSolver.result_at); "
+          "rest: Python, limit checks")
     for line in lines:
         print(line)
 

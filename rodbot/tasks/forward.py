@@ -361,7 +361,7 @@ class ForwardSolver:
                            time.perf_counter(), slip_references(self.nlp, None))
 
     def result_at(self, problem: Problem, state: np.ndarray, residual: np.ndarray, message: str,
-                  iterations: int, solve_time: float) -> StaticsResult:
+                  iterations: int, solve_time: float, params: np.ndarray | None = None) -> StaticsResult:
         """The result of a state another solve converged (frictionless), without solving again.
 
         Parameters
@@ -377,9 +377,12 @@ class ForwardSolver:
         iterations : int
         solve_time : float
             [s]
+        params : numpy.ndarray, optional
+            :meth:`parameter_values` of `problem`, if the caller has them.
         """
         problem = self.problem.require_same_model(problem)
-        params = parameter_values(self.nlp, problem, slip_references(self.nlp, None))
+        if params is None:
+            params = parameter_values(self.nlp, problem, slip_references(self.nlp, None))
         converged = bool(np.all(np.isfinite(residual)) and np.abs(residual).max(initial=0.0) <= self.options.tolerance)
         outcome = SolveOutcome(SolveStatus.CONVERGED if converged else SolveStatus.RESIDUAL_TOO_LARGE, message,
                                iterations, solve_time)

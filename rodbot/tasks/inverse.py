@@ -63,7 +63,7 @@ from rodbot.tasks.closest_pose import ReducedCurvature, constant_curvature_start
 from rodbot.tasks.forward import ForwardSolver, SolverOptions
 from rodbot.tasks.optimise import Limits, Objective, OptimiserOptions, StaticsOptimiser
 from rodbot.tasks.reduced_space import ReducedOutcome, ReducedSpaceIK
-from rodbot.tasks.square_ik import SquareIK, SquareOutcome, target_equations
+from rodbot.tasks.square_ik import SquareIK, SquareOutcome, angle_between, target_equations
 from rodbot.tasks.targets import ActuationBounds, IKTarget
 
 LENGTH_SCALE = 1e-3  # m
@@ -133,6 +133,7 @@ class InverseSolver:
             raise ProblemError("method", f"the {'reduced-space' if method == 'reduced_space' else 'square'} IK "
                                f"moves rod lengths only; tendon robots use 'nlp'")
         self._square: dict[bool, SquareIK] = {}  # by whether the target has an orientation
+        self._square_kept: tuple[Problem, np.ndarray] | None = None  # the last problem's parameters
         self._optimiser_options = optimiser_options
         self._optimiser: StaticsOptimiser | None = None
         self.forward = ForwardSolver(problem, options or SolverOptions(verify=False))
@@ -297,13 +298,19 @@ class InverseSolver:
             # would only be paid for before the fallback
             why = "was not tried: the previous point sits on a limit"
         else:
-            iterate = self._start(problem, bounds, warm_start)
+            # Newton on the square system may start anywhere: a warm start is used as it is (outside the
+            # strokes, or for other loads, too); a cold one from the equilibrium at the clipped actuation
+            iterate: tuple[np.ndarray, np.ndarray] | StaticsResult
+            if warm_start is not None and warm_start.statics.success:
+                iterate = warm_start.rod_lengths, warm_start.statics.solution
+            else:
+                iterate = self._start(problem, bounds, None)
             if isinstance(iterate, StaticsResult):
                 why = f"could not start: forward solve at the starting rod lengths failed ({iterate.message})"
             else:
                 lengths, state = iterate
-                params = self.forward.parameter_values(problem.with_rod_lengths(lengths))
-                outcome = square.solve(params, target, lengths, state, max(max_iterations, 30))
+                outcome = square.solve(self._square_parameters(problem), target, lengths, state,
+                                       max(max_iterations, 30))
                 done = self._square_result(problem, target, bounds, outcome, warm_start, start)
                 if isinstance(done, IKResult):
                     return done
@@ -311,6 +318,15 @@ class InverseSolver:
         fallback = self.solve(target, bounds, problem, warm_start, max_iterations, method="reduced_space")
         return replace(fallback, solve_time=time.perf_counter() - start,
                        message=fallback.message + f"; by the reduced space: the square solve {why}")
+
+    def _square_parameters(self, problem: Problem) -> np.ndarray:
+        """The forward NLP's parameters of `problem` (its rod lengths, which the square IK replaces, as they are),
+        kept for the last problem: along a trajectory they do not change."""
+        kept = self._square_kept
+        if kept is None or kept[0] is not problem:
+            kept = (problem, self.forward.parameter_values(problem))
+            self._square_kept = kept
+        return kept[1]
 
     def _square_result(self, problem: Problem, target: IKTarget, bounds: ActuationBounds, outcome: SquareOutcome,
                        warm_start: IKResult | None, start: float) -> IKResult | str:
@@ -340,9 +356,10 @@ class InverseSolver:
                 return f"ended above the allowable stress ({rod})"
         note = f"square chord Newton, {outcome.iterations} iterations, {outcome.factorisations} factorisations"
         statics = self.forward.result_at(solved, outcome.state, outcome.statics_residual, note, outcome.iterations,
-                                         time.perf_counter() - start)
-        distance, angle = self._errors(target, statics.tip_position, statics.tip_rotation)
-        if not (statics.success and self._reached(target, statics.tip_position, statics.tip_rotation)):
+                                         time.perf_counter() - start, params)
+        distance = float(np.linalg.norm(target.position - statics.tip_position))
+        angle = 0.0 if target.rotation is None else angle_between(target.rotation, statics.tip_rotation)
+        if not (statics.success and distance <= self.position_tolerance and angle <= self.orientation_tolerance):
             return f"converged off the target ({1e3 * distance:.4g} mm and {angle:.3g} rad from it)"
         return IKResult(True, True, f"target reached ({note}); tip {1e3 * distance:.4g} mm and {angle:.3g} rad from "
                         f"the target", distance, angle, lengths.copy(), (), statics, outcome.iterations,
