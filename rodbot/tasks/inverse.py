@@ -348,7 +348,9 @@ class InverseSolver:
             high = np.inf if bounds.force_upper is None else bounds.force_upper
             for j in np.flatnonzero((forces < low) | (forces > high)):
                 return f"ended outside the force limits ({self.names[j]} at {forces[j]:.6g} N)"
-        material = self.reduced.material
+        # the material rows (built with the reduced space) only where a rod has an allowable stress
+        allowable = any(rod.section.material.allowable_normal_stress is not None for rod in self.forward.topology.rods)
+        material = self.reduced.material if allowable else None
         if material is not None:
             rows = np.asarray(material.function(outcome.state, params)).ravel()
             if rows.max(initial=-np.inf) > 0:
