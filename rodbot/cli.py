@@ -321,7 +321,8 @@ def _best_configuration(args: argparse.Namespace, problem: "Problem", disk: int,
         activity.phase("building the optimisation NLP")
         solver = BestConfigurationSolver(problem, disk, direction)
         activity.phase("tracing the family of configurations")
-        result = solver.solve(target, criteria, args.objective, args.step, args.members, within=args.within)
+        result = solver.solve(target, criteria, args.objective, args.step, args.members, within=args.within,
+                              refine=not args.no_refine)
     print(f"problem: {problem.name}; criteria: {', '.join(names)}")
     print(result.summary())
     if result.capacity is not None:
@@ -663,6 +664,9 @@ def build_parser() -> argparse.ArgumentParser:
                           help="with --best-at: step along the family in configuration space (default 0.1 rad)")
     capacity.add_argument("--members", type=int, default=15, metavar="N",
                           help="with --best-at: largest number of family members traced (default 15)")
+    capacity.add_argument("--no-refine", action="store_true",
+                          help="with --best-at and --objective capacity: keep the best traced member, do not "
+                               "refine it between its neighbours (successive parabolas, to 1e-3 rad)")
     capacity.add_argument("--json", metavar="OUT.json", help="write the result (and the equilibrium) as JSON")
     capacity.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a problem field")
     capacity.add_argument("--allow-large", action="store_true", help="build NLPs above the size limit")

@@ -13,7 +13,8 @@ With ``--best``, the best-configuration demo instead: for a few tip positions
 family of configurations that reach it (traced by continuation from the
 configuration [0.3, 0.1, 0.3, -0.1] rad, :mod:`rodbot.tasks.best_configuration`),
 each member's capacity under the same criteria and its tip compliance along
-gravity, and the member with the largest capacity; a figure of capacity
+gravity, and the member with the largest capacity, refined between its
+traced neighbours to the maximum along the family; a figure of capacity
 along each family.
 
     python scripts/load_capacity.py [--disks 4] [--grid 5] [--deflection 0.01] [--strain 0.02]
@@ -65,9 +66,11 @@ def best_configurations(problem: Problem, criteria: CapacityCriteria, step: floa
         print(result.summary())
         if result.success:
             capacities = result.capacities
+            assert result.capacity is not None  # a success has the winner's capacity
             print(f"capacity along the family: {1e3 * np.nanmin(capacities) / 9.80665:.1f} to "
                   f"{1e3 * np.nanmax(capacities) / 9.80665:.1f} g (hanging); winner "
-                  f"[{', '.join(f'{v:.4f}' for v in result.configurations[result.best])}] rad")
+                  f"[{', '.join(f'{v:.4f}' for v in result.configuration.ravel())}] rad, "
+                  f"{1e3 * result.capacity.capacity / 9.80665:.2f} g")
     if figure:
         import matplotlib
 
@@ -80,7 +83,10 @@ def best_configurations(problem: Problem, criteria: CapacityCriteria, step: floa
                 grams = 1e3 * result.capacities / 9.80665
                 axis.plot(result.arc, grams, "o-", ms=3)
                 if result.success:
-                    axis.plot(result.arc[result.best], grams[result.best], "r*", ms=12, label="best")
+                    axis.plot(result.arc[result.best], grams[result.best], "r*", ms=12, label="best member")
+                    if result.refined_configuration is not None and result.capacity is not None:
+                        axis.plot(result.refined_arc, 1e3 * result.capacity.capacity / 9.80665, "kx", ms=9,
+                                  label="refined")
                     axis.legend()
             axis.set_title(name)
             axis.set_xlabel("arc along the family [rad]")

@@ -607,3 +607,40 @@ def test_constant_curvature_tip_and_the_closest_configuration_are_arcs() -> None
                                                   reference - wide, reference + wide)
     assert distance == pytest.approx(0.5 * length, rel=1e-8)
     assert np.abs(planar).max() < 1e-4
+
+
+@pytest.mark.slow  # the configuration NLP of the paper's robot (coarse), a family of IK and capacity solves
+def test_refined_best_capacity_is_a_local_maximum_along_the_family_between_the_traced_members() -> None:
+    """The capacity's winner refined between its traced neighbours: on the family (a forward solve at
+    its configuration puts the tip on the target), at least the best sample's capacity, the load of
+    exactly the deflection limit there (a forward solve under it), and no member found independently
+    a little either way along the family holds more."""
+    overrides = ["modules[0].disks=2", "modules[1].disks=2", "friction.enabled=false",
+                 "discretization={degree=2, elements_per_length=4}"]
+    problem = load_problem(PROBLEMS / "paper_robot.toml", overrides)
+    direction = np.array([1.0, 1.0, 0.0]) / np.sqrt(2.0)
+    solver = BestConfigurationSolver(problem, direction=direction)
+    forward = solver.forward
+    off_plane = np.array([[0.5, 0.4], [0.3, -0.6]])  # a target off every plane of symmetry
+    target = forward.solve(problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot, off_plane))).tip_position
+    criteria = CapacityCriteria(deflection=0.01, stress=False, stability=False)
+    near = problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot, np.array([[0.55, 0.1], [0.35, 1.8]])))
+    family = solver.family(target, criteria, step=0.3, members=7, problem=near)
+    capacities = np.array([m.capacity.capacity if m.capacity.success else -np.inf for m in family])
+    best = int(np.argmax(capacities))
+    assert 0 < best < len(family) - 1, "the family's best member should be inside the traced part"
+    refined, computed = solver.refine_capacity(family, best, target, criteria, near)
+    assert computed >= 1 and refined.capacity is not None and refined.capacity.success
+    assert min(family[best - 1].arc, family[best + 1].arc) < refined.arc < max(family[best - 1].arc, family[best + 1].arc)
+    assert refined.capacity.capacity >= capacities[best]
+    lengths = configuration_to_rod_lengths(problem.robot, refined.configuration.reshape(2, 2))
+    winner = near.with_rod_lengths(lengths)
+    unloaded = forward.solve(winner)
+    assert np.linalg.norm(unloaded.tip_position - target) < 1e-6
+    loaded = forward.solve(winner.with_loads(winner.loads + (
+        DiskLoad(problem.robot.disk_count - 1, refined.capacity.capacity * solver.direction),)))
+    assert np.linalg.norm(loaded.tip_position - unloaded.tip_position) == pytest.approx(0.01, rel=1e-6)
+    # independently: trace from the refined member a short way each way; its capacity is the largest
+    around = solver.family(target, criteria, step=0.03, members=3, problem=winner)
+    assert len(around) == 3
+    assert max(m.capacity.capacity for m in around) <= refined.capacity.capacity * (1 + 1e-4)

@@ -252,13 +252,22 @@ class BestConfigurationResult(JsonResult):
     solve_time : float
         [s]
     capacity : CapacityResult or None
-        The winner's capacity, with its equilibrium at the limit.
+        The winner's capacity, with its equilibrium at the limit: the refined member's when the
+        winner was refined between its traced neighbours (``refined_configuration`` set), else the
+        best traced member's.
     optimum : OptimisationResult or None
         With the compliance objective: the least compliant configuration found exactly by one
         optimisation on the statics NLP from the winner (its own ``success``, ``configuration``
         and ``compliance``), with the tip at the target or within `within` of it.
     within : float
         Half-width of the box around the target the optimum's tip may end in [m] (0: at it).
+    refined_arc : float
+        With the capacity objective: the arc along the family of the winner refined between the
+        best traced member's neighbours [rad] (NaN when not refined).
+    refined_configuration : numpy.ndarray or None
+        Its ``[beta_1, phi_1, beta_2, phi_2]`` [rad], shape (4,).
+    refined_compliance : float
+        Its tip compliance along `direction` [m/N] (NaN when not refined).
     """
 
     success: bool
@@ -276,10 +285,16 @@ class BestConfigurationResult(JsonResult):
     capacity: CapacityResult | None = None
     optimum: OptimisationResult | None = None
     within: float = 0.0
+    refined_arc: float = float("nan")
+    refined_configuration: np.ndarray | None = None
+    refined_compliance: float = float("nan")
 
     @property
     def configuration(self) -> np.ndarray:
-        """The winner's configuration ``[[beta_1, phi_1], [beta_2, phi_2]]`` [rad], shape (2, 2)."""
+        """The winner's configuration ``[[beta_1, phi_1], [beta_2, phi_2]]`` [rad], shape (2, 2): the
+        refined member's if there is one, else the best traced member's."""
+        if self.refined_configuration is not None:
+            return np.asarray(self.refined_configuration).reshape(-1, 2)
         return np.asarray(self.configurations[self.best]).reshape(-1, 2)
 
     def summary(self) -> str:
@@ -294,6 +309,11 @@ class BestConfigurationResult(JsonResult):
             b1, p1, b2, p2 = np.degrees(configuration)
             lines.append(f"  {self.arc[k]:+9.3f}  {b1:12.2f}  {p1:11.2f}  {b2:12.2f}  {p2:11.2f}  "
                          f"{self.capacities[k]:12.5g}  {self.criteria[k]:>9}  {1e3 * self.compliances[k]:17.5g}{mark}")
+        if self.refined_configuration is not None and self.capacity is not None:
+            b1, p1, b2, p2 = np.degrees(self.refined_configuration)
+            lines.append(f"  {self.refined_arc:+9.3f}  {b1:12.2f}  {p1:11.2f}  {b2:12.2f}  {p2:11.2f}  "
+                         f"{self.capacity.capacity:12.5g}  {self.capacity.criterion:>9}  "
+                         f"{1e3 * self.refined_compliance:17.5g}  <- refined between its neighbours")
         if self.optimum is not None and self.optimum.success:
             b1, p1, b2, p2 = np.degrees(self.optimum.configuration.ravel())
             where = "at the target" if self.within == 0 else f"within {1e3 * self.within:g} mm of the target"

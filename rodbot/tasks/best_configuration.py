@@ -25,8 +25,19 @@ Each member is rated by its load capacity (:class:`CapacitySolver`, the
 largest added load before the first criterion fails) and by its tip
 compliance along a direction, ``d . (d p_tip / d F) d`` for a tip force
 ``F d`` [m/N] (:func:`rodbot.tasks.sensitivity.compliance_along`). The best
-member (largest capacity, or least compliance) is the best sample of the
-traced curve: its resolution is the step.
+member (largest capacity, or least compliance) is first the best sample of
+the traced curve.
+
+The largest capacity is then refined between the best sample's two
+neighbours (:meth:`BestConfigurationSolver.refine_capacity`): the curve is
+parameterised there by the held coordinate's offset along the best sample's
+tangent, members at new parameter values are found by the same predictor and
+IK, and successive parabolic interpolation through the three best points
+(golden-section steps where a parabola points outside the bracket) moves the
+winner to the maximum to a set tolerance. The capacity need not be smooth
+along the curve (its criterion can switch), so only a bracketed search is
+used, never a derivative. A best sample at an end of the traced part is not
+refined: the maximum may lie beyond it, and the message says so.
 
 The least compliance is also found exactly, as one optimisation on the statics
 NLP (:meth:`BestConfigurationSolver.least_compliant`): the configuration is
@@ -67,6 +78,12 @@ BETA_UPPER = np.pi / 2
 SYMMETRY_BREAK = 0.1
 # the actuation regulariser of the first member's IK (the configuration closest to the start)
 REGULARISATION = 1e-6
+# the capacity's refinement between traced members: tolerance on the curve's parameter [rad], and
+# the largest number of new members it may compute (each an IK and a capacity solve)
+REFINE_TOLERANCE = 1e-3
+REFINE_EVALUATIONS = 8
+# golden-section fraction of the larger side of the bracket
+GOLDEN = 0.5 * (3.0 - np.sqrt(5.0))
 
 
 @dataclass(frozen=True)
@@ -246,10 +263,8 @@ class BestConfigurationSolver:
                 statics = self._ik(problem, ik_target, predicted, member.statics, held)
                 if statics is None:
                     break
-                configuration = rod_lengths_to_configuration(problem.robot, statics.rod_lengths).ravel()
-                # phi from the lengths lies in (-pi, pi]: keep it continuous along the family
-                configuration[1::2] = member.configuration[1::2] + np.angle(
-                    np.exp(1j * (configuration[1::2] - member.configuration[1::2])))
+                configuration = _continued(rod_lengths_to_configuration(problem.robot, statics.rod_lengths).ravel(),
+                                           member.configuration)
                 arc = member.arc + sign * float(np.linalg.norm(configuration - member.configuration))
                 member = self._member(problem, arc, configuration, statics, criteria)
                 heading = tangent
@@ -258,6 +273,88 @@ class BestConfigurationSolver:
                     return sorted(traced, key=lambda m: m.arc)  # the family closed on itself
                 traced.append(member)
         return sorted(traced, key=lambda m: m.arc)
+
+    def refine_capacity(self, traced: list[FamilyMember], best: int, target: np.ndarray,
+                        criteria: CapacityCriteria, problem: Problem | None = None,
+                        tolerance: float = REFINE_TOLERANCE,
+                        evaluations: int = REFINE_EVALUATIONS) -> tuple[FamilyMember, int]:
+        """The member of largest capacity between the two neighbours of the best traced member.
+
+        Parameters
+        ----------
+        traced : list of FamilyMember
+            The traced family (:meth:`family`, with capacities), ordered along it.
+        best : int
+            Index of its best member, with a neighbour on each side (``0 < best < len(traced) - 1``).
+        target : numpy.ndarray
+            Tip position of the family, shape (3,) [m].
+        criteria : CapacityCriteria
+        problem : Problem, optional
+            The loads the family was traced with.
+        tolerance : float
+            Stop when the next point is closer than this to the best one, along the curve's
+            parameter (the held coordinate's offset along the best member's tangent) [rad].
+        evaluations : int
+            Largest number of new members (an IK and a capacity solve each).
+
+        Returns
+        -------
+        tuple of (FamilyMember, int)
+            The best member found (the traced one if none between beat it) and the number of new
+            members computed.
+        """
+        if not 0 < best < len(traced) - 1:
+            raise ValueError(f"the best member ({best}) needs a traced neighbour on each side ({len(traced)} traced)")
+        problem = problem or self.problem
+        ik_target = IKTarget(np.asarray(target, dtype=float))
+        base = traced[best]
+        across = traced[best + 1].configuration - traced[best - 1].configuration
+        tangent = base.tangent if base.tangent @ across > 0 else -base.tangent
+        held = int(np.argmax(np.abs(tangent)))
+
+        def parameter(member: FamilyMember) -> float:
+            return float((member.configuration[held] - base.configuration[held]) / tangent[held])
+
+        def capacity(member: FamilyMember | None) -> float:
+            if member is None or member.capacity is None or not member.capacity.success:
+                return -np.inf
+            return float(member.capacity.capacity)
+
+        # the bracket: (parameter, capacity, member) below, at and above the best point so far
+        bracket = [(parameter(m), capacity(m), m) for m in traced[best - 1:best + 2]]
+        computed = 0
+        while computed < evaluations:
+            (a, fa, _), (b, fb, centre), (c, fc, _) = bracket
+            if c - a <= 2.0 * tolerance:
+                break
+            numerator = (b - a) ** 2 * (fb - fc) - (b - c) ** 2 * (fb - fa)
+            denominator = (b - a) * (fb - fc) - (b - c) * (fb - fa)
+            vertex = b - 0.5 * numerator / denominator if np.isfinite(fa + fc) and denominator != 0 else np.nan
+            if np.isfinite(vertex) and abs(vertex - b) < tolerance:
+                # the parabola peaks at the best point: probe one tolerance beside it (on the
+                # parabola's side while that side is wider than the tolerance); stop when neither is
+                side = np.sign(vertex - b) or 1.0
+                if (c - b if side > 0 else b - a) <= 1.5 * tolerance:
+                    side = -side
+                if (c - b if side > 0 else b - a) <= 1.5 * tolerance:
+                    break
+                vertex = b + side * tolerance
+            elif not (np.isfinite(vertex) and a + tolerance < vertex < c - tolerance):
+                vertex = b + GOLDEN * (c - b) if c - b > b - a else b - GOLDEN * (b - a)
+            computed += 1
+            statics = self._ik(problem, ik_target, base.configuration + vertex * tangent, centre.statics, held)
+            member = None
+            if statics is not None:
+                configuration = _continued(rod_lengths_to_configuration(problem.robot, statics.rod_lengths).ravel(),
+                                           base.configuration)
+                arc = base.arc + np.sign(vertex) * float(np.linalg.norm(configuration - base.configuration))
+                member = self._member(problem, arc, configuration, statics, criteria)
+            point = (parameter(member) if member is not None else vertex, capacity(member), member)
+            if point[1] > fb:
+                bracket = [bracket[0], point, bracket[1]] if point[0] < b else [bracket[1], point, bracket[2]]
+            else:
+                bracket = [point, bracket[1], bracket[2]] if point[0] < b else [bracket[0], bracket[1], point]
+        return bracket[1][2], computed
 
     def least_compliant(self, target: np.ndarray, start: StaticsResult, within: float = 0.0,
                         problem: Problem | None = None) -> OptimisationResult:
@@ -297,7 +394,7 @@ class BestConfigurationSolver:
 
     def solve(self, target: np.ndarray, criteria: CapacityCriteria, objective: BestObjective = "capacity",
               step: float = 0.1, members: int = 15, problem: Problem | None = None,
-              within: float | None = None) -> BestConfigurationResult:
+              within: float | None = None, refine: bool = True) -> BestConfigurationResult:
         """The family of configurations reaching `target` [m] (:meth:`family`), and its best member.
 
         Parameters
@@ -316,6 +413,10 @@ class BestConfigurationSolver:
             With the compliance objective, the least compliant configuration is then found exactly
             (:meth:`least_compliant`) from the best member, with the tip at the target (None or
             0) or anywhere within this half-width of it along each axis [m] (the region variant).
+        refine : bool
+            With the capacity objective, refine the winner between its traced neighbours
+            (:meth:`refine_capacity`); the result's ``refined_*`` fields, ``capacity`` and
+            ``configuration`` are then the refined member's.
         """
         clock = time.perf_counter()
         if objective not in ("capacity", "compliance"):
@@ -345,6 +446,15 @@ class BestConfigurationSolver:
             message = f"NOT found: no capacity of the {len(traced)} traced members converged"
         else:
             message = "NOT found: the IK in configuration space did not reach the target from the problem's configuration"
+        refined = None
+        if success and objective == "capacity" and refine:
+            if 0 < best < len(traced) - 1:
+                refined, computed = self.refine_capacity(traced, best, position, criteria, problem)
+                assert refined.capacity is not None  # the refinement keeps only members with a capacity
+                message += (f"; refined between its neighbours ({computed} more members): arc {refined.arc:+.4f} rad, "
+                            f"capacity {refined.capacity.capacity:.6g} N")
+            else:
+                message += "; not refined: the best member ends the traced part (the maximum may lie beyond it)"
         optimum = None
         if success and objective == "compliance":
             optimum = self.least_compliant(position, traced[best].statics, within or 0.0, problem)
@@ -355,4 +465,15 @@ class BestConfigurationSolver:
             np.array([m.arc for m in traced]), np.array([m.configuration for m in traced]).reshape(-1, 4),
             np.array([c.capacity for c in capacities]), tuple(c.criterion for c in capacities),
             np.array([m.compliance for m in traced]), best, time.perf_counter() - clock,
-            capacities[best] if success else None, optimum, float(within or 0.0))
+            refined.capacity if refined is not None else capacities[best] if success else None, optimum,
+            float(within or 0.0), refined.arc if refined is not None else float("nan"),
+            None if refined is None else refined.configuration.copy(),
+            refined.compliance if refined is not None else float("nan"))
+
+
+def _continued(configuration: np.ndarray, near: np.ndarray) -> np.ndarray:
+    """`configuration` (4,) with its bending planes phi moved by whole turns to the nearest of `near`'s
+    (phi from the rod lengths lies in (-pi, pi]: along the family it must stay continuous)."""
+    configuration = configuration.copy()
+    configuration[1::2] = near[1::2] + np.angle(np.exp(1j * (configuration[1::2] - near[1::2])))
+    return configuration

@@ -396,11 +396,19 @@ class StaticsOptimiser:
             elif start is None:
                 start = self.forward.solve(loaded)
             if start.success and opt.promotes_configuration:
-                # a configuration's rod lengths are constant-curvature ones: start at the fitted one's
-                fitted = configuration_to_rod_lengths(problem.robot, rod_lengths_to_configuration(
-                    problem.robot, start.rod_lengths))
+                # a configuration's rod lengths are constant-curvature ones: start at the fitted one's,
+                # moved into the configuration's bounds, so that the start is an equilibrium within
+                # them (clipped after the forward solve instead, a start was off the manifold where
+                # a bound held a bending angle away from the start's: Ipopt 3.14.19 with MUMPS 5.8.2
+                # (casadi 3.8) then ran into its iteration limit on one module where Ipopt 3.14.11
+                # with MUMPS 5.4.1 (casadi 3.7) had converged in 33 iterations; now 5 with either)
+                part = opt.unknown_slices["configuration"]  # the configuration's scale is 1 rad
+                configuration = np.clip(rod_lengths_to_configuration(problem.robot, start.rod_lengths).ravel(),
+                                        lbx[part], ubx[part])
+                fitted = configuration_to_rod_lengths(problem.robot, configuration.reshape(-1, 2))
                 if np.abs(fitted - start.rod_lengths).max() > 1e-12:
-                    start = self.forward.solve(loaded.with_rod_lengths(fitted), warm_start=start)
+                    moved = self.forward.solve(loaded.with_rod_lengths(fitted), warm_start=start)
+                    start = moved if moved.success else start
             if not start.success:
                 return self.failed_result(problem, start, clock, "the forward solve at the start failed: "
                                           + start.message)
