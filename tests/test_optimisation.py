@@ -529,12 +529,15 @@ def test_best_configuration_command_rates_a_family_that_reaches_the_target(tmp_p
     steps = np.linalg.norm(np.diff(result.configurations, axis=0), axis=1)
     np.testing.assert_allclose(steps, 0.15, rtol=0.05)
     assert result.capacities[result.best] == pytest.approx(np.nanmax(result.capacities), rel=1e-12)
-    # the winner's capacity is the load of a 10 mm deflection there (a forward solve at that load)
+    # the winner (refined between its neighbours) holds at least the best sample's load, and its
+    # capacity is the load of a 10 mm deflection there (a forward solve at that load)
+    assert result.capacity is not None and result.capacity.capacity >= result.capacities[result.best]
     lengths = configuration_to_rod_lengths(problem.robot, result.configuration)
     winner = problem.with_rod_lengths(lengths)
     unloaded = forward.solve(winner)
+    assert np.linalg.norm(unloaded.tip_position - target) < 1e-6
     loaded = forward.solve(winner.with_loads(winner.loads + (
-        DiskLoad(problem.robot.disk_count - 1, result.capacities[result.best] * result.direction),)))
+        DiskLoad(problem.robot.disk_count - 1, result.capacity.capacity * result.direction),)))
     assert np.linalg.norm(loaded.tip_position - unloaded.tip_position) == pytest.approx(0.01, rel=1e-6)
 
 
@@ -644,3 +647,24 @@ def test_refined_best_capacity_is_a_local_maximum_along_the_family_between_the_t
     around = solver.family(target, criteria, step=0.03, members=3, problem=winner)
     assert len(around) == 3
     assert max(m.capacity.capacity for m in around) <= refined.capacity.capacity * (1 + 1e-4)
+
+
+@pytest.mark.slow  # the configuration NLP of the paper's robot (coarse), a short family and its refinement
+def test_refined_best_capacity_on_a_planar_target_is_the_planar_configuration() -> None:
+    """The family reaching a C1 tip (both modules bent in one plane) is mirror-symmetric about the planar
+    member (phi_1 and phi_2 change sign), so its capacity along the family is even about it: the
+    refinement, traced from a start turned off the plane and with coarse steps, must land on the
+    planar C1 configuration itself."""
+    overrides = ["modules[0].disks=2", "modules[1].disks=2", "friction.enabled=false",
+                 "discretization={degree=2, elements_per_length=4}"]
+    problem = load_problem(PROBLEMS / "paper_robot.toml", overrides)
+    solver = BestConfigurationSolver(problem, direction=np.array([1.0, 0.0, 0.0]))
+    c1 = np.array([[np.pi / 8, 0.0], [np.pi / 8, 0.0]])
+    target = solver.forward.solve(problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot, c1))).tip_position
+    criteria = CapacityCriteria(deflection=0.01, stress=False, stability=False)
+    start = problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot, np.array([[0.3, 0.1], [0.3, -0.1]])))
+    result = solver.solve(target, criteria, "capacity", step=0.3, members=5, problem=start)
+    assert result.success and result.refined_configuration is not None, result.message
+    assert not np.allclose(result.configurations[result.best], c1.ravel(), atol=1e-2)  # the sample is off the plane
+    np.testing.assert_allclose(result.configuration, c1, atol=2e-3)
+    assert result.capacity is not None and result.capacity.capacity >= np.nanmax(result.capacities)

@@ -35,6 +35,7 @@ from dataclasses import dataclass, field, replace
 import casadi as ca
 import numpy as np
 
+from rodbot.description.errors import ProblemError
 from rodbot.description.problem import DiskLoad, Problem
 from rodbot.formulation.assembly import assemble_result
 from rodbot.description.configuration import configuration_to_rod_lengths, rod_lengths_to_configuration
@@ -454,8 +455,13 @@ class StaticsOptimiser:
                     break
                 notes.append(f"{'direct solve' if number == 0 else 'final solve'} failed ({stats['return_status']})")
         stats["iter_count"] = iterations
-        return self._result(problem, params, w, lam_g, lam_x, (lbx, ubx, lbg, ubg), stats, clock, label,
-                            "; ".join(notes))
+        try:
+            return self._result(problem, params, w, lam_g, lam_x, (lbx, ubx, lbg, ubg), stats, clock, label,
+                                "; ".join(notes))
+        except ProblemError as error:  # the last iterate is no robot (a rod length <= 0: a diverged solve)
+            reason = "; ".join([f"Ipopt: {stats['return_status']}", *notes, f"the last iterate is no robot ({error})"])
+            return self.failed_result(problem, start if start is not None else self.forward.solve(problem), clock,
+                                      reason)
 
     def start_vector(self, start: StaticsResult, problem: Problem, load: float,
                      direction: np.ndarray | None = None) -> np.ndarray:
