@@ -321,10 +321,13 @@ class BestConfigurationSolver:
             return float(member.capacity.capacity)
 
         # the bracket: (parameter, capacity, member) below, at and above the best point so far
-        bracket = [(parameter(m), capacity(m), m) for m in traced[best - 1:best + 2]]
+        # (an end may be a failed point, None with capacity -inf; the centre never is)
+        bracket: list[tuple[float, float, FamilyMember | None]] = [
+            (parameter(m), capacity(m), m) for m in traced[best - 1:best + 2]]
         computed = 0
         while computed < evaluations:
             (a, fa, _), (b, fb, centre), (c, fc, _) = bracket
+            assert centre is not None
             if c - a <= 2.0 * tolerance:
                 break
             numerator = (b - a) ** 2 * (fb - fc) - (b - c) ** 2 * (fb - fa)
@@ -354,7 +357,9 @@ class BestConfigurationSolver:
                 bracket = [bracket[0], point, bracket[1]] if point[0] < b else [bracket[1], point, bracket[2]]
             else:
                 bracket = [point, bracket[1], bracket[2]] if point[0] < b else [bracket[0], bracket[1], point]
-        return bracket[1][2], computed
+        winner = bracket[1][2]
+        assert winner is not None
+        return winner, computed
 
     def least_compliant(self, target: np.ndarray, start: StaticsResult, within: float = 0.0,
                         problem: Problem | None = None) -> OptimisationResult:
