@@ -445,16 +445,41 @@ def test_compliance_objective_of_the_nlp_is_the_beam_value() -> None:
     assert result.compliance == pytest.approx(0.5 * (length**3 / (3 * ei) + length / ga + length / ea), rel=1e-8)
 
 
+COARSE_PAPER_ROBOT = ["modules[0].disks=2", "modules[1].disks=2", "friction.enabled=false",
+                      "discretization={degree=2, elements_per_length=4}"]
+
+
+def _coarse_paper_robot() -> Problem:
+    """The paper's robot, frictionless and coarse (2 disks per module, degree 2): quick optimisation builds."""
+    return load_problem(PROBLEMS / "paper_robot.toml", COARSE_PAPER_ROBOT)
+
+
+def _off_plane_family() -> tuple[Problem, BestConfigurationSolver, np.ndarray]:
+    """The coarse paper robot, its best-configuration solver along (1, 1, 0)/sqrt(2), and a tip target
+    [m] (3,) off every plane of symmetry (the tip of [[0.5, 0.4], [0.3, -0.6]] rad)."""
+    problem = _coarse_paper_robot()
+    solver = BestConfigurationSolver(problem, direction=np.array([1.0, 1.0, 0.0]) / np.sqrt(2.0))
+    off_plane = np.array([[0.5, 0.4], [0.3, -0.6]])
+    lengths = configuration_to_rod_lengths(problem.robot, off_plane)
+    return problem, solver, solver.forward.solve(problem.with_rod_lengths(lengths)).tip_position
+
+
+def assert_holds_the_deflection_limit(forward: ForwardSolver, problem: Problem, configuration: np.ndarray,
+                                      target: np.ndarray, tip_force: np.ndarray, deflection: float) -> Problem:
+    """Forward solves at `configuration` (2, 2) [rad]: unloaded, the tip is on `target` [m]; under the
+    added `tip_force` [N] (3,), the tip moves by exactly `deflection` [m]. Returns the configured problem."""
+    winner = problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot, configuration))
+    unloaded = forward.solve(winner)
+    assert np.linalg.norm(unloaded.tip_position - target) < 1e-6
+    loaded = forward.solve(winner.with_loads(winner.loads + (DiskLoad(problem.robot.disk_count - 1, tip_force),)))
+    assert np.linalg.norm(loaded.tip_position - unloaded.tip_position) == pytest.approx(deflection, rel=1e-6)
+    return winner
+
+
 @pytest.mark.slow  # the compliance NLP of the paper's robot (coarse; about three times a usual build) and a family
 def test_least_compliant_configuration_in_the_nlp_is_the_minimum_along_the_traced_family() -> None:
-    overrides = ["modules[0].disks=2", "modules[1].disks=2", "friction.enabled=false",
-                 "discretization={degree=2, elements_per_length=4}"]
-    problem = load_problem(PROBLEMS / "paper_robot.toml", overrides)
-    direction = np.array([1.0, 1.0, 0.0]) / np.sqrt(2.0)
-    solver = BestConfigurationSolver(problem, direction=direction)
-    forward = solver.forward
-    off_plane = np.array([[0.5, 0.4], [0.3, -0.6]])  # a target off every plane of symmetry
-    target = forward.solve(problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot, off_plane))).tip_position
+    problem, solver, target = _off_plane_family()
+    direction, forward = solver.direction, solver.forward
     # the family's first IK starts near its least compliant part (found by an earlier trace: about
     # [0.54, 0.08, 0.36, 1.76] rad), so that the traced part holds the minimum; this test is about
     # the optimum, not about a first IK from the file's far C shape. Rated by compliance alone.
@@ -490,13 +515,8 @@ def test_family_from_the_file_far_c_shape_finds_its_first_member_for_an_off_plan
     """From the paper file's C shape the first IK to an off-plane target can fail; the family then
     starts from the constant-curvature configuration closest to the target: every member found,
     forward-solved independently at its configuration, puts the tip on the target."""
-    overrides = ["modules[0].disks=2", "modules[1].disks=2", "friction.enabled=false",
-                 "discretization={degree=2, elements_per_length=4}"]
-    problem = load_problem(PROBLEMS / "paper_robot.toml", overrides)
-    solver = BestConfigurationSolver(problem, direction=np.array([1.0, 1.0, 0.0]) / np.sqrt(2.0))
+    problem, solver, target = _off_plane_family()
     forward = solver.forward
-    off_plane = np.array([[0.5, 0.4], [0.3, -0.6]])
-    target = forward.solve(problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot, off_plane))).tip_position
     family = solver.family(target, None, step=0.15, members=3)
     assert family, "no first member"
     for member in family:
@@ -508,13 +528,11 @@ def test_family_from_the_file_far_c_shape_finds_its_first_member_for_an_off_plan
 @pytest.mark.slow  # two optimisation NLPs of the paper's robot (coarse), then a family of IK and capacity solves
 def test_best_configuration_command_rates_a_family_that_reaches_the_target(tmp_path) -> None:
     out = tmp_path / "best.json"
-    overrides = ["modules[0].disks=2", "modules[1].disks=2", "friction.enabled=false",
-                 "discretization={degree=2, elements_per_length=4}"]
-    problem = load_problem(PROBLEMS / "paper_robot.toml", overrides)
+    problem = _coarse_paper_robot()
     forward = ForwardSolver(problem)
     c1 = np.array([[0.4, 0.0], [0.4, 0.0]])  # a C1 shape: the target is its tip under the file's loads
     target = forward.solve(problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot, c1))).tip_position
-    settings = [item for override in overrides for item in ("--set", override)]
+    settings = [item for override in COARSE_PAPER_ROBOT for item in ("--set", override)]
     code = main(["capacity", str(PROBLEMS / "paper_robot.toml"), *settings, "--best-at", ",".join(repr(float(v)) for v in target),
                  "--criteria", "deflection", "--deflection-limit", "0.01", "--members", "5", "--step", "0.15",
                  "--json", str(out)])
@@ -532,13 +550,8 @@ def test_best_configuration_command_rates_a_family_that_reaches_the_target(tmp_p
     # the winner (refined between its neighbours) holds at least the best sample's load, and its
     # capacity is the load of a 10 mm deflection there (a forward solve at that load)
     assert result.capacity is not None and result.capacity.capacity >= result.capacities[result.best]
-    lengths = configuration_to_rod_lengths(problem.robot, result.configuration)
-    winner = problem.with_rod_lengths(lengths)
-    unloaded = forward.solve(winner)
-    assert np.linalg.norm(unloaded.tip_position - target) < 1e-6
-    loaded = forward.solve(winner.with_loads(winner.loads + (
-        DiskLoad(problem.robot.disk_count - 1, result.capacity.capacity * result.direction),)))
-    assert np.linalg.norm(loaded.tip_position - unloaded.tip_position) == pytest.approx(0.01, rel=1e-6)
+    assert_holds_the_deflection_limit(forward, problem, result.configuration, target,
+                                      result.capacity.capacity * result.direction, 0.01)
 
 
 @pytest.mark.slow  # builds an optimisation NLP (coarse module), a few seconds on an idle machine
@@ -618,14 +631,8 @@ def test_refined_best_capacity_is_a_local_maximum_along_the_family_between_the_t
     its configuration puts the tip on the target), at least the best sample's capacity, the load of
     exactly the deflection limit there (a forward solve under it), and no member found independently
     a little either way along the family holds more."""
-    overrides = ["modules[0].disks=2", "modules[1].disks=2", "friction.enabled=false",
-                 "discretization={degree=2, elements_per_length=4}"]
-    problem = load_problem(PROBLEMS / "paper_robot.toml", overrides)
-    direction = np.array([1.0, 1.0, 0.0]) / np.sqrt(2.0)
-    solver = BestConfigurationSolver(problem, direction=direction)
-    forward = solver.forward
-    off_plane = np.array([[0.5, 0.4], [0.3, -0.6]])  # a target off every plane of symmetry
-    target = forward.solve(problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot, off_plane))).tip_position
+    problem, solver, target = _off_plane_family()
+    direction, forward = solver.direction, solver.forward
     criteria = CapacityCriteria(deflection=0.01, stress=False, stability=False)
     near = problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot, np.array([[0.55, 0.1], [0.35, 1.8]])))
     family = solver.family(target, criteria, step=0.3, members=7, problem=near)
@@ -636,13 +643,8 @@ def test_refined_best_capacity_is_a_local_maximum_along_the_family_between_the_t
     assert computed >= 1 and refined.capacity is not None and refined.capacity.success
     assert min(family[best - 1].arc, family[best + 1].arc) < refined.arc < max(family[best - 1].arc, family[best + 1].arc)
     assert refined.capacity.capacity >= capacities[best]
-    lengths = configuration_to_rod_lengths(problem.robot, refined.configuration.reshape(2, 2))
-    winner = near.with_rod_lengths(lengths)
-    unloaded = forward.solve(winner)
-    assert np.linalg.norm(unloaded.tip_position - target) < 1e-6
-    loaded = forward.solve(winner.with_loads(winner.loads + (
-        DiskLoad(problem.robot.disk_count - 1, refined.capacity.capacity * solver.direction),)))
-    assert np.linalg.norm(loaded.tip_position - unloaded.tip_position) == pytest.approx(0.01, rel=1e-6)
+    winner = assert_holds_the_deflection_limit(forward, near, refined.configuration.reshape(2, 2), target,
+                                               refined.capacity.capacity * solver.direction, 0.01)
     # independently: trace from the refined member a short way each way; its capacity is the largest
     around = solver.family(target, criteria, step=0.03, members=3, problem=winner)
     assert len(around) == 3
@@ -655,9 +657,7 @@ def test_refined_best_capacity_on_a_planar_target_is_the_planar_configuration() 
     member (phi_1 and phi_2 change sign), so its capacity along the family is even about it: the
     refinement, traced from a start turned off the plane and with coarse steps, must land on the
     planar C1 configuration itself."""
-    overrides = ["modules[0].disks=2", "modules[1].disks=2", "friction.enabled=false",
-                 "discretization={degree=2, elements_per_length=4}"]
-    problem = load_problem(PROBLEMS / "paper_robot.toml", overrides)
+    problem = _coarse_paper_robot()
     solver = BestConfigurationSolver(problem, direction=np.array([1.0, 0.0, 0.0]))
     c1 = np.array([[np.pi / 8, 0.0], [np.pi / 8, 0.0]])
     target = solver.forward.solve(problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot, c1))).tip_position
