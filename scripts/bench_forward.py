@@ -16,6 +16,7 @@ rodbot.tasks.shooting) on the same problems, cold and warm, against collocation.
     python scripts/bench_forward.py --breakdown 8        # where the time of each kind of solve goes
     python scripts/bench_forward.py --disks 8 --no-baseline --no-shooting --cold-newton --broyden   # Broyden steps or not
     python scripts/bench_forward.py --compiled 4 -O0     # generated C against CasADi's virtual machine
+    python scripts/bench_forward.py --condensed 8 --repeats 21   # condensed factorisation against SuperLU
 """
 
 from __future__ import annotations
@@ -373,6 +374,70 @@ def compiled_evaluation(disks: int, flags: list[str], repeats: int) -> None:
                   f"{1e3 * times['compiled']:>12.2f} {times['compiled'] / times['vm']:>6.2f} {difference:>9.1e}")
 
 
+# ---------------------------------------------------------------------------- condensed against plain LU
+def condensed_comparison(disks: int, repeats: int) -> None:
+    """Chord Newton with the condensed factorisation (SolverOptions.condensed_lu) against SuperLU of the whole
+    Jacobian: both solvers in this process, their repeats interleaved; medians [ms]."""
+    problem, heavier = _problems(disks)
+    solvers = {name: ForwardSolver(problem, SolverOptions(verify=False, condensed_lu=condensed))
+               for name, condensed in (("condensed", True), ("SuperLU", False))}
+    samples: dict[str, dict[str, list[float]]] = {name: {} for name in solvers}
+    results: dict[str, list] = {}
+    rhs = np.random.default_rng(0).normal(size=next(iter(solvers.values())).nlp.variable_count)
+    for name, solver in solvers.items():  # untimed: first factorisations find the column orders
+        start = solver.solve(problem)
+        solver.solve(heavier, warm_start=start)
+    for _ in range(repeats):
+        for name, solver in solvers.items():
+            times = samples[name]
+            cold = solver.solve(problem)
+            solver.discard_factorisation()
+            fresh = solver.solve(heavier, warm_start=cold)
+            kept = solver.solve(heavier, warm_start=cold)
+            results[name] = [cold, fresh, kept]
+            p = solver.parameter_values(heavier)
+            start = time.perf_counter()
+            lu = solver.factorise(kept.solution, p)
+            factorised = time.perf_counter()
+            lu.solve(rhs)
+            solved = time.perf_counter()
+            for key, value in (("cold", cold.solve_time), ("warm1", fresh.solve_time), ("warm", kept.solve_time),
+                               ("factorise", factorised - start), ("solve", solved - factorised)):
+                times.setdefault(key, []).append(value)
+            for key, result in (("cold_it", cold), ("warm1_it", fresh), ("warm_it", kept)):
+                times.setdefault(key, []).append(result.iterations)
+            ok = all(r.success and "chord Newton" in r.message for r in (fresh, kept)) and cold.success
+            times.setdefault("ok", []).append(float(ok))
+    length = max(float(rod.arc_length[-1]) for rod in results["SuperLU"][0].rods)
+    difference = max(float(np.abs(ra.position - rb.position).max()) / length
+                     for a, b in zip(results["condensed"], results["SuperLU"]) for ra, rb in zip(a.rods, b.rods))
+    solver = solvers["condensed"]
+    factoriser = solver._newton._factoriser
+    interior = solver.nlp.variable_count - getattr(factoriser, "boundary", solver.nlp.variable_count)
+    print(f"{disks} disks per module: {solver.nlp.variable_count} unknowns, {interior} of them interior "
+          f"(condensed), Schur complement {getattr(factoriser, 'boundary', 0)} x "
+          f"{getattr(factoriser, 'boundary', 0)}; medians of {repeats} interleaved repeats; load average at the "
+          f"start {' '.join(f'{v:.2f}' for v in os.getloadavg())}\n")
+    header = (f"{'factorisation':>13} {'cold ms':>8} {'it':>3} {'warm1 ms':>9} {'it':>3} {'warm ms':>8} {'it':>3} "
+              f"{'factorise ms':>13} {'solve ms':>9} {'ok':>3}")
+    print(header)
+    print("-" * len(header))
+    for name, times in samples.items():
+        m = {key: float(np.median(values)) for key, values in times.items()}
+        print(f"{name:>13} {1e3 * m['cold']:>8.1f} {m['cold_it']:>3.0f} {1e3 * m['warm1']:>9.1f} "
+              f"{m['warm1_it']:>3.0f} {1e3 * m['warm']:>8.1f} {m['warm_it']:>3.0f} {1e3 * m['factorise']:>13.2f} "
+              f"{1e3 * m['solve']:>9.3f} {'yes' if min(times['ok']) else 'NO':>3}")
+    ratio = {key: float(np.median(samples["SuperLU"][key]) / np.median(samples["condensed"][key]))
+             for key in ("cold", "warm1", "warm", "factorise", "solve")}
+    print(f"{'ratio':>13} {ratio['cold']:>8.2f} {'':>3} {ratio['warm1']:>9.2f} {'':>3} {ratio['warm']:>8.2f} {'':>3} "
+          f"{ratio['factorise']:>13.2f} {ratio['solve']:>9.2f}     SuperLU / condensed")
+    print(f"\nlargest centreline difference, condensed against SuperLU (cold, warm1, warm): {difference:.1e} of "
+          f"the robot length.\ncold: chord Newton from the constant-curvature guess; warm1: after a 10 g load "
+          f"change, factorising once;\nwarm: the same with the factorisation kept. factorise: dg/dx at a solution "
+          f"to its factors (assembly,\ncondensation, SuperLU; column orders kept); solve: one back-substitution "
+          f"(one right-hand side).")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=7)
@@ -396,6 +461,9 @@ def main() -> None:
     parser.add_argument("--compiled", type=int, metavar="DISKS",
                         help="time generated, compiled C against CasADi's virtual machine and stop "
                              "(compiler flags follow, e.g. --compiled 4 -O0)")
+    parser.add_argument("--condensed", type=int, metavar="DISKS",
+                        help="time chord Newton with the condensed factorisation against SuperLU of the whole "
+                             "Jacobian (SolverOptions.condensed_lu) and stop")
     args, flags = parser.parse_known_args()
     if args.compiled:
         compiled_evaluation(args.compiled, flags or ["-O0"], args.repeats)
@@ -404,6 +472,9 @@ def main() -> None:
         parser.error(f"unrecognised arguments: {' '.join(flags)}")
     if args.breakdown:
         breakdown(args.breakdown, args.repeats)
+        return
+    if args.condensed:
+        condensed_comparison(args.condensed, args.repeats)
         return
     if args.quick:
         args.repeats, args.shooting_repeats, args.disks, args.no_baseline = 1, 1, [4], True

@@ -32,7 +32,7 @@ def _jacobian(solver: ForwardSolver, x: np.ndarray, p: np.ndarray) -> sp.csc_mat
 
 def test_kept_column_order_solves_as_superlu_with_colamd() -> None:
     problem = with_tip_wrench(cantilever(), force=(2.0, 0.5, -1.0), moment=(0.0, 0.1, 0.05))
-    solver = ForwardSolver(problem, SolverOptions(verify=False))
+    solver = ForwardSolver(problem, SolverOptions(verify=False, condensed_lu=False))  # SuperLU of the whole
     result = solver.solve(problem)
     p = solver.parameter_values(problem)
     guess = solver.solve(with_tip_wrench(problem, force=(0.5, 0.0, 0.0))).solution  # another point
@@ -64,7 +64,8 @@ def _largest_difference(a, b) -> float:
 
 def test_warm_solves_in_the_kept_order_agree_with_a_colamd_factorisation() -> None:
     problem = paper_problem(4)
-    solver = paper_solver(4)  # plain chord steps (the default)
+    # plain chord steps (the default), SuperLU of the whole Jacobian (tests/test_condensed_lu.py: condensed)
+    solver = ForwardSolver(problem, SolverOptions(condensed_lu=False))
     start = solver.solve(problem)
     heavier = _heavier(problem)
     solver.discard_factorisation()

@@ -12,11 +12,11 @@ when the residual stops contracting fast.
 Since g(x_prev; p_prev) = 0, the first step from a previous solution with new
 parameters is the first-order (implicit function theorem) predictor.
 
-The sparsity of dg/dx never changes, so the column order that COLAMD finds at
-the first factorisation is kept: later factorisations hand SuperLU the
-columns already in that order (``permc_spec="NATURAL"``), which gives the
-same factors without the ordering and its symbolic set-up (a quarter of a
-factorisation on the paper's robot, docs/benchmarks.md).
+The factorisation is SuperLU of the whole Jacobian with COLAMD's column order
+kept after the first (:class:`~rodbot.formulation.sparse_lu.KeptOrderLU`), or,
+given the interior blocks of the collocation elements, static condensation of
+those blocks and SuperLU of what remains
+(:mod:`rodbot.formulation.condensed_lu`).
 """
 
 from __future__ import annotations
@@ -26,53 +26,12 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
+from rodbot.formulation.condensed_lu import BlockStructure, condensing_factoriser
+from rodbot.formulation.sparse_lu import Factorisation, KeptOrderLU, OrderedLU, colamd_order
 
-class OrderedLU:
-    """LU factors of dg/dx whose columns were put in a kept order before SuperLU factorised them.
-
-    SuperLU factorised ``A[:, order]`` (or A itself when `order` is None);
-    :meth:`solve` solves with A.
-
-    Parameters
-    ----------
-    lu : scipy.sparse.linalg.SuperLU
-        The factors of ``A[:, order]``.
-    order : numpy.ndarray or None
-        Column order, shape (n,), or None for none.
-    """
-
-    def __init__(self, lu: spla.SuperLU, order: np.ndarray | None) -> None:
-        self.lu = lu
-        self.order = order
-        self._inverse = None if order is None else np.argsort(order)
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        """Shape of A, (n, n)."""
-        return self.lu.shape
-
-    @property
-    def nnz(self) -> int:
-        """Non-zeros of L and U together."""
-        return int(self.lu.nnz)
-
-    def solve(self, rhs: np.ndarray, trans: str = "N") -> np.ndarray:
-        """Solve A x = `rhs` (or A^T x = `rhs` with ``trans="T"``); `rhs` of shape (n,) or (n, k)."""
-        if self.order is None or self._inverse is None:
-            return self.lu.solve(rhs, trans=trans)
-        if trans == "N":  # x[order] = y, as a gather in the layout SuperLU returns
-            return np.take(self.lu.solve(rhs), self._inverse, axis=0)
-        return self.lu.solve(np.take(np.asarray(rhs, dtype=float), self.order, axis=0), trans=trans)
-
-
-def colamd_order(matrix: sp.csc_matrix) -> tuple[OrderedLU, np.ndarray]:
-    """SuperLU with COLAMD of `matrix`, and the column order it chose (COLAMD and its elimination-tree
-    postorder), shape (n,): ``splu(matrix[:, order], permc_spec="NATURAL")`` gives the same factors."""
-    lu = spla.splu(matrix, permc_spec="COLAMD")
-    return OrderedLU(lu, None), np.argsort(lu.perm_c)
+__all__ = ["BroydenSteps", "ChordNewton", "Factorisation", "NewtonOutcome", "NewtonTimings", "OrderedLU",
+           "colamd_order"]
 
 
 class BroydenSteps:
@@ -139,10 +98,11 @@ class NewtonTimings:
     """Wall time [s] and number of calls of each part of the chord Newton iterations, summed.
 
     Parts: ``residual`` (evaluations of g), ``jacobian`` (evaluations of g and
-    dg/dx), ``assembly`` (the sparse matrix built from the Jacobian's
-    values), ``factorisation`` (SuperLU: COLAMD ordering, symbolic and numeric
-    factorisation together) and ``back_substitution`` (solves with the stored
-    LU). The rest of a solve's time is Python around them.
+    dg/dx), ``factorisation`` (from the Jacobian's values to the factors:
+    the sparse matrix's assembly, the condensation of the interior blocks if
+    any, SuperLU's ordering, symbolic and numeric factorisation together) and
+    ``back_substitution`` (solves with the stored factorisation). The rest of
+    a solve's time is Python around them.
     """
 
     seconds: dict[str, float] = field(default_factory=dict)
@@ -182,10 +142,16 @@ class ChordNewton:
         (good) rank-one updates of the factorisation's inverse, from the steps
         taken on it (:class:`BroydenSteps`); False (default) gives plain chord
         steps.
+    structure : BlockStructure, optional
+        Interior blocks of dg/dx to eliminate first
+        (:func:`~rodbot.formulation.condensed_lu.collocation_blocks`); None, or
+        a structure that does not fit the Jacobian's sparsity, factorises the
+        whole Jacobian with SuperLU.
     """
 
     def __init__(self, residual: ca.Function, jacobian: ca.Function, tolerance: float,
-                 contraction: float = 0.3, growth: float = 1e3, broyden: bool = False) -> None:
+                 contraction: float = 0.3, growth: float = 1e3, broyden: bool = False,
+                 structure: BlockStructure | None = None) -> None:
         self.tolerance = tolerance
         self.broyden = broyden
         self.jacobian = jacobian
@@ -193,7 +159,8 @@ class ChordNewton:
         self.growth = growth
         sparsity = jacobian.sparsity_out(1)
         self._size = sparsity.size1()
-        self._pattern = (np.array(sparsity.row()), np.array(sparsity.colind()))
+        self._factoriser = condensing_factoriser(np.array(sparsity.row()), np.array(sparsity.colind()),
+                                                 self._size, structure)
         # preallocated buffers: CasADi writes into these arrays without Python-side copies
         self._x = np.zeros(self._size)
         self._p = np.zeros(residual.sparsity_in(1).numel())
@@ -208,10 +175,7 @@ class ChordNewton:
         self._residual_buffer.set_res(0, memoryview(self._g))  # type: ignore[call-arg, arg-type]
         self._jacobian_buffer.set_res(0, memoryview(self._g))  # type: ignore[call-arg, arg-type]
         self._jacobian_buffer.set_res(1, memoryview(self._jac_values))  # type: ignore[call-arg, arg-type]
-        self._lu: OrderedLU | None = None
-        # the kept column order, and the CSC pattern of the Jacobian with its columns in that order
-        self._order: np.ndarray | None = None
-        self._ordered: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (gather, rows, colind)
+        self._lu: Factorisation | None = None
         self._factorised_at: np.ndarray | None = None  # the x of the stored factorisation
         self.timings = NewtonTimings()
 
@@ -222,11 +186,16 @@ class ChordNewton:
         self.timings.add("back_substitution", time.perf_counter() - start)
         return step
 
+    @property
+    def condensed(self) -> bool:
+        """Whether factorisations condense interior blocks (a structure was given and fits the Jacobian)."""
+        return not isinstance(self._factoriser, KeptOrderLU)
+
     def reset(self) -> None:
         """Forget the stored factorisation; the next solve factorises afresh."""
         self._lu, self._factorised_at = None, None
 
-    def factorise(self, x: np.ndarray, p: np.ndarray, reuse_within: float = 0.0) -> OrderedLU | None:
+    def factorise(self, x: np.ndarray, p: np.ndarray, reuse_within: float = 0.0) -> Factorisation | None:
         """Factorise dg/dx at (`x`, `p`) and keep it for the next :meth:`solve`.
 
         Returns the LU factorisation (None if the Jacobian is exactly
@@ -264,34 +233,13 @@ class ChordNewton:
         self._x[:] = x
         self._evaluate_jacobian()
         evaluated = time.perf_counter()
-        shape = (self._size, self._size)
-        if self._ordered is None:
-            matrix = sp.csc_matrix((self._jac_values.copy(), *self._pattern), shape=shape)
-        else:
-            gather, rows, colind = self._ordered
-            matrix = sp.csc_matrix((self._jac_values[gather], rows, colind), shape=shape)
-        assembled = time.perf_counter()
         try:
-            if self._ordered is None:
-                self._lu, order = colamd_order(matrix)
-                self._keep_order(order)
-            else:
-                self._lu = OrderedLU(spla.splu(matrix, permc_spec="NATURAL"), self._order)
+            self._lu = self._factoriser.factorise(self._jac_values)
             self._factorised_at = self._x.copy()
         except RuntimeError:  # exactly singular Jacobian
             self._lu, self._factorised_at = None, None
         self.timings.add("jacobian", evaluated - start)
-        self.timings.add("assembly", assembled - evaluated)
-        self.timings.add("factorisation", time.perf_counter() - assembled)
-
-    def _keep_order(self, order: np.ndarray) -> None:
-        """Keep the column `order` and the Jacobian's CSC pattern with its columns in that order."""
-        rows, colind = self._pattern
-        counts = np.diff(colind)[order]
-        starts = colind[order]
-        gather = np.repeat(starts - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts) + np.arange(counts.sum())
-        self._order = order
-        self._ordered = (gather, rows[gather], np.concatenate([[0], np.cumsum(counts)]))
+        self.timings.add("factorisation", time.perf_counter() - evaluated)
 
     def _damped(self, x: np.ndarray, step: np.ndarray, error: float,
                 halvings: int = 8) -> tuple[np.ndarray, np.ndarray, float]:

@@ -22,10 +22,12 @@ from rodbot.description.configuration import rod_lengths_to_configuration
 from rodbot.description.problem import Problem
 from rodbot.formulation.assembly import assemble_result
 from rodbot.formulation.build_cache import DeferredFunction, cache_enabled, cache_key, cached_build
-from rodbot.formulation.chord_newton import ChordNewton, NewtonTimings, OrderedLU
+from rodbot.formulation.chord_newton import ChordNewton, NewtonTimings
+from rodbot.formulation.condensed_lu import collocation_blocks
 from rodbot.formulation.compiled import load_compiled, start_compiling
 from rodbot.formulation.initial_guess import constant_curvature_guess, friction_start
 from rodbot.formulation.problem_values import parameter_values, slip_references, with_relaxation
+from rodbot.formulation.sparse_lu import Factorisation
 from rodbot.formulation.statics_nlp import PREBUILT_BLOCKS, BuildProgress, StaticsNLP
 from rodbot.model.topology import build_topology
 from rodbot.results.result import SolveOutcome, SolveStatus, StaticsResult
@@ -138,6 +140,13 @@ class SolverOptions:
         the command line's ``rodbot solve``; the default False keeps CasADi's
         virtual machine, so that timings do not depend on whether a compile
         has finished.
+    condensed_lu : bool
+        Factorise dg/dx (chord Newton, and through :meth:`ForwardSolver.factorise`
+        sensitivities, stability and IK) by static condensation of the
+        collocation elements' interior unknowns
+        (:mod:`rodbot.formulation.condensed_lu`): the same solutions to
+        rounding, a factorisation about twice as fast on the paper's robot
+        (docs/benchmarks.md). False gives SuperLU of the whole Jacobian.
     """
 
     tolerance: float = 1e-10
@@ -154,6 +163,7 @@ class SolverOptions:
     broyden: bool = False
     cache: bool = True
     compiled: bool = False
+    condensed_lu: bool = True
 
 
 # the cold chord Newton iterates towards this fraction of the tolerance (ForwardSolver._cold_newton)
@@ -270,7 +280,9 @@ class ForwardSolver:
         self._residual, jacobian = self._functions(problem, entry)
         # tuned: built from the functions whether they come from the cache or not, so both solve alike
         self._solver = entry.get("solver") or ipopt_solver(self.nlp, self._residual, jacobian, self.options)
-        self._newton = ChordNewton(self._residual, jacobian, self.options.tolerance, broyden=self.options.broyden)
+        structure = collocation_blocks(self.nlp) if self.options.condensed_lu else None
+        self._newton = ChordNewton(self._residual, jacobian, self.options.tolerance, broyden=self.options.broyden,
+                                   structure=structure)
         self._relaxed_solver: ca.Function | None = None  # Ipopt to RELAXED_START_TOLERANCE (_cold_friction)
         if progress is not None:
             progress("derivatives", 1.0)
@@ -496,7 +508,7 @@ class ForwardSolver:
         """(x, p) -> (g, dg/dx): the scaled equations and their Jacobian, as Ipopt uses them."""
         return self._newton.jacobian
 
-    def factorise(self, state: np.ndarray, params: np.ndarray, reuse_within: float = 0.0) -> OrderedLU | None:
+    def factorise(self, state: np.ndarray, params: np.ndarray, reuse_within: float = 0.0) -> Factorisation | None:
         """LU of dg/dx at the scaled state `state` and parameters `params`, kept for the next warm solve.
 
         None if the Jacobian is exactly singular. Sensitivities (implicit

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from rodbot.description.problem import Problem
-from rodbot.formulation.chord_newton import OrderedLU
+from rodbot.formulation.sparse_lu import Factorisation
 from rodbot.formulation.statics_nlp import StaticsNLP
 from rodbot.results.result import StaticsResult
 from rodbot.results.sensitivity import TipSensitivity
@@ -74,7 +74,7 @@ def state_derivative_at(solver: ForwardSolver, state: np.ndarray, params: np.nda
 
 
 def equilibrium_factorisation(solver: ForwardSolver, state: np.ndarray, params: np.ndarray,
-                              reuse_within: float = 0.0) -> OrderedLU:
+                              reuse_within: float = 0.0) -> Factorisation:
     """Sparse LU of dg/dx at a solved scaled `state`, shared with the solver's next warm solve.
 
     Raises

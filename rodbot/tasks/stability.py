@@ -54,7 +54,7 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 from rodbot.description.problem import Problem
-from rodbot.formulation.chord_newton import OrderedLU
+from rodbot.formulation.sparse_lu import Factorisation
 from rodbot.formulation.statics_nlp import StaticsNLP
 from rodbot.model.rod import MOMENT, QUATERNION
 from rodbot.results.result import StaticsResult
@@ -141,7 +141,7 @@ def flexibility(solver: ForwardSolver, result: StaticsResult, problem: Problem |
     return -solve_columns(lu, rhs, lambda dx: _conjugate_displacements(nlp, probes, result.solution, dx))
 
 
-def solve_columns(lu: OrderedLU | spla.SuperLU, rhs: np.ndarray, keep: Callable[[np.ndarray], np.ndarray] | None = None,
+def solve_columns(lu: Factorisation | spla.SuperLU, rhs: np.ndarray, keep: Callable[[np.ndarray], np.ndarray] | None = None,
                   workers: int | None = None) -> np.ndarray:
     """``keep(lu.solve(rhs))`` with the columns of `rhs` (n, m) split between threads; returns (k, m).
 
