@@ -433,9 +433,9 @@ def condensed_comparison(disks: int, repeats: int) -> None:
           f"{ratio['factorise']:>13.2f} {ratio['solve']:>9.2f}     SuperLU / condensed")
     print(f"\nlargest centreline difference, condensed against SuperLU (cold, warm1, warm): {difference:.1e} of "
           f"the robot length.\ncold: chord Newton from the constant-curvature guess; warm1: after a 10 g load "
-          f"change, factorising once;\nwarm: the same with the factorisation kept. factorise: dg/dx at a solution "
-          f"to its factors (assembly,\ncondensation, SuperLU; column orders kept); solve: one back-substitution "
-          f"(one right-hand side).")
+          f"change, factorising once;\nwarm: the same with the factorisation kept. factorise: ForwardSolver.factorise "
+          f"at a solution (evaluating dg/dx,\nassembly, condensation, SuperLU; column orders kept); solve: one "
+          f"back-substitution (one right-hand side).")
 
 
 def main() -> None:

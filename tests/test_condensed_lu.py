@@ -80,7 +80,7 @@ def _jacobian_at_solution(solver: ForwardSolver, problem) -> tuple[sp.csc_matrix
 def test_condensed_solves_agree_with_dense_and_superlu_on_the_real_jacobian(which: str) -> None:
     if which == "cantilever":
         problem = with_tip_wrench(cantilever(), force=(2.0, 0.5, -1.0), moment=(0.0, 0.1, 0.05))
-        solver = ForwardSolver(problem, SolverOptions(verify=False))
+        solver = ForwardSolver(problem, SolverOptions(verify=False, condensed_lu=True))
     else:
         problem, solver = paper_problem(8), paper_solver(8)
     matrix, rows, colind = _jacobian_at_solution(solver, problem)
@@ -156,7 +156,7 @@ def test_a_singular_block_falls_back_to_superlu_of_the_whole_matrix() -> None:
 
 def test_an_ill_conditioned_block_falls_back_on_the_real_jacobian(monkeypatch: pytest.MonkeyPatch) -> None:
     problem = paper_problem(4)
-    solver = ForwardSolver(problem, SolverOptions(verify=False))
+    solver = ForwardSolver(problem, SolverOptions(verify=False, condensed_lu=True))
     matrix, rows, colind = _jacobian_at_solution(solver, problem)
     factoriser = condensing_factoriser(rows, colind, matrix.shape[0], collocation_blocks(solver.nlp))
     assert isinstance(factoriser.factorise(matrix.data), CondensedLU)
