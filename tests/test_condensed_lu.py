@@ -1,11 +1,12 @@
 """Static condensation of the collocation elements' interior blocks (rodbot.formulation.condensed_lu).
 
-The condensed factorisation must solve J x = b and J^T x = b as a dense LAPACK solve (SciPy's lu_factor) and
-SuperLU of the whole matrix do: on the real Jacobian of the paper's robot (8 disks per module, 88
-blocks of 40 x 40) and of a small cantilever, and on synthetic block-structured matrices with blocks
-of several sizes. Forward solves with and without condensation must give the same centrelines to
-1e-10 of the robot length. When a block is singular or ill-conditioned, or the structure does not fit
-the sparsity, the factorisation must fall back to SuperLU of the whole matrix and still solve.
+The condensed factorisation must solve J x = b and J^T x = b as a dense LAPACK solve (SciPy's
+lu_factor) and SuperLU of the whole matrix do: on the real Jacobian of the paper's robot (8 disks
+per module, 88 blocks of 40 x 40; 4 disks with friction, slow), of a two-segment tendon robot and
+of a small cantilever, and on synthetic block-structured matrices with blocks of several sizes.
+Forward solves with and without condensation must give the same centrelines to 1e-10 of the
+robot length. When a block is singular or ill-conditioned, or the structure does not fit the
+sparsity, the factorisation must fall back to SuperLU of the whole matrix and still solve.
 """
 
 from __future__ import annotations
@@ -16,12 +17,12 @@ import scipy.linalg
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from rodbot import DiskLoad, ForwardSolver, SolverOptions
+from rodbot import DiskLoad, ForwardSolver, SolverOptions, load_problem
 from rodbot.formulation import condensed_lu
 from rodbot.formulation.condensed_lu import (BlockStructure, CondensedLU, CondensingFactoriser, collocation_blocks,
                                              condensing_factoriser, structure_problem)
 from rodbot.formulation.sparse_lu import KeptOrderLU, OrderedLU
-from tests.factories import cantilever, paper_problem, paper_solver, with_tip_wrench
+from tests.factories import PROBLEMS, cantilever, paper_problem, paper_solver, with_tip_wrench
 
 RELATIVE_TOLERANCE = 1e-10  # of the robot length
 # forward error allowed against the reference solves, relative to the largest entry of the solution:
@@ -76,13 +77,19 @@ def _jacobian_at_solution(solver: ForwardSolver, problem) -> tuple[sp.csc_matrix
     return sp.csc_matrix((values, rows, colind), shape=(n, n)), rows, colind
 
 
-@pytest.mark.parametrize("which", ["paper robot, 8 disks", "cantilever"])
+@pytest.mark.parametrize("which", ["paper robot, 8 disks", "tendon robot", "cantilever",
+                                   pytest.param("paper robot with friction, 4 disks", marks=pytest.mark.slow)])
 def test_condensed_solves_agree_with_dense_and_superlu_on_the_real_jacobian(which: str) -> None:
-    if which == "cantilever":
-        problem = with_tip_wrench(cantilever(), force=(2.0, 0.5, -1.0), moment=(0.0, 0.1, 0.05))
-        solver = ForwardSolver(problem, SolverOptions(verify=False, condensed_lu=True))
-    else:
+    if which == "paper robot, 8 disks":
         problem, solver = paper_problem(8), paper_solver(8)
+    else:
+        if which == "cantilever":
+            problem = with_tip_wrench(cantilever(), force=(2.0, 0.5, -1.0), moment=(0.0, 0.1, 0.05))
+        elif which == "tendon robot":  # the continuous tendon model: tendon strains in the blocks too
+            problem = load_problem(PROBLEMS / "tdcr_two_segment.toml")
+        else:
+            problem = paper_problem(4, friction=True)
+        solver = ForwardSolver(problem, SolverOptions(verify=False, condensed_lu=True))
     matrix, rows, colind = _jacobian_at_solution(solver, problem)
     structure = collocation_blocks(solver.nlp)
     assert structure_problem(rows, colind, matrix.shape[0], structure) is None
@@ -123,7 +130,8 @@ def _block_matrix(sizes: list[int], boundary: int, seed: int, singular_block: in
         for j in range(start, start + m):  # C: two boundary equations per unknown
             dense[interior + generator.choice(boundary, 2, replace=False), j] = generator.normal(size=2)
         start += m
-    dense[interior:, interior:] += generator.normal(size=(boundary, boundary)) * (generator.random((boundary,) * 2) < 0.3)
+    coupled = generator.random((boundary, boundary)) < 0.3
+    dense[interior:, interior:] += generator.normal(size=(boundary, boundary)) * coupled
     dense[interior:, interior:] += 5 * np.eye(boundary)
     rows, columns = generator.permutation(n), generator.permutation(n)
     shuffled = np.empty_like(dense)

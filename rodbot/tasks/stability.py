@@ -141,8 +141,8 @@ def flexibility(solver: ForwardSolver, result: StaticsResult, problem: Problem |
     return -solve_columns(lu, rhs, lambda dx: _conjugate_displacements(nlp, probes, result.solution, dx))
 
 
-def solve_columns(lu: Factorisation | spla.SuperLU, rhs: np.ndarray, keep: Callable[[np.ndarray], np.ndarray] | None = None,
-                  workers: int | None = None) -> np.ndarray:
+def solve_columns(lu: Factorisation | spla.SuperLU, rhs: np.ndarray,
+                  keep: Callable[[np.ndarray], np.ndarray] | None = None, workers: int | None = None) -> np.ndarray:
     """``keep(lu.solve(rhs))`` with the columns of `rhs` (n, m) split between threads; returns (k, m).
 
     `keep` maps solved columns (n, j) to what is kept of them (k, j), column by
