@@ -12,6 +12,7 @@ lengths would pay per point). Medians over the points, in ms per point.
     python scripts/bench_pcr_ik.py --profile        # where the reduced-space IK's time goes (cProfile)
     python scripts/bench_pcr_ik.py --broyden        # also Broyden steps (SolverOptions(broyden=True)), in turn
     python scripts/bench_pcr_ik.py --compiled       # the compiled residual and Jacobian, where compiled already
+    python scripts/bench_pcr_ik.py --superlu        # also every row with SuperLU of the whole Jacobian
 
 Target (docs/benchmarks.md): at most 2 ms per point.
 """
@@ -106,7 +107,7 @@ def breakdown(name: str, timings: list[NewtonTimings], results: list[IKResult], 
     counted = sum(seconds.values())
     parts = "  ".join(f"{key} {1e3 * seconds.get(key, 0.0) / count:.2f} ({calls.get(key, 0) / count:.2f})"
                       for key in ("residual", "back_substitution", "factorisation", "result"))
-    return f"{name:>18}  {parts}  rest {1e3 * (total - counted) / count:.2f}  (mean {1e3 * total / count:.2f})"
+    return f"{name:>22}  {parts}  rest {1e3 * (total - counted) / count:.2f}  (mean {1e3 * total / count:.2f})"
 
 
 def forward_baseline(solver: InverseSolver, results: list[IKResult]) -> list[float]:
@@ -132,6 +133,9 @@ def main() -> None:
     parser.add_argument("--compiled", action="store_true",
                         help="evaluate with the compiled library of the build (SolverOptions(compiled=True)); "
                              "its first use starts the compile in the background (minutes), the rows say which")
+    parser.add_argument("--superlu", action="store_true",
+                        help="also every row with SuperLU of the whole Jacobian (SolverOptions(condensed_lu=False)), "
+                             "after the condensed default's, in one process")
     args = parser.parse_args()
     methods = [name.strip() for name in args.methods.split(",") if name.strip()]
     if not methods or any(name not in METHODS for name in methods):
@@ -141,15 +145,17 @@ def main() -> None:
     print(f"{PROBLEM.name}: {args.points} poses {1e3 * args.step:g} mm apart on a circle of {1e3 * args.radius:g} mm "
           f"about (0, 0, 0.4) m, tilted 10 deg about y; medians per point")
     print()
-    print(f"{'method':>18} {'build s':>8} {'first ms':>9} {'reached':>8} {'iters':>6} {'median ms':>10} "
+    print(f"{'method':>22} {'build s':>8} {'first ms':>9} {'reached':>8} {'iters':>6} {'median ms':>10} "
           f"{'worst ms':>9} {'fwd ms':>7} {'IK/fwd':>7}")
-    runs = [(method, False) for method in methods]
+    runs = [(method, False, True) for method in methods]
     lines = []
     if args.broyden and "reduced_space" in methods:
-        runs += [("reduced_space", True), ("reduced_space", False), ("reduced_space", True)]
-    for method, broyden in runs:
+        runs += [("reduced_space", True, True), ("reduced_space", False, True), ("reduced_space", True, True)]
+    if args.superlu:
+        runs += [(method, broyden, False) for method, broyden, _ in runs]
+    for method, broyden, condensed in runs:
         start = time.perf_counter()
-        options = SolverOptions(verify=False, broyden=broyden, compiled=args.compiled)
+        options = SolverOptions(verify=False, broyden=broyden, compiled=args.compiled, condensed_lu=condensed)
         solver = InverseSolver(problem, method=method, options=options)  # type: ignore[arg-type]
         build = time.perf_counter() - start
         if args.profile and method == "reduced_space":
@@ -160,13 +166,14 @@ def main() -> None:
         if args.profile and method == "reduced_space":
             profiler.disable()
         times = np.array([r.solve_time for r in results])
-        name = ("rs, Broyden" if broyden else method) + (" (compiled)" if solver.forward.compiled else "")
+        name = (("rs, Broyden" if broyden else method) + (" (compiled)" if solver.forward.compiled else "")
+                + ("" if condensed else ", SuperLU"))
         lines.append(breakdown(name, newton_timings(solver, targets[0]), results, assembly))
         fallbacks = sum("the square solve" in r.message for r in results)
         forward = float(np.median(forward_baseline(solver, results)))
         reached = sum(r.reached for r in results)
         iterations = float(np.median([r.iterations for r in results]))
-        print(f"{name:>18} {build:8.2f} {1e3 * first:9.1f} {reached:>4}/{len(results):<3} {iterations:6.0f} "
+        print(f"{name:>22} {build:8.2f} {1e3 * first:9.1f} {reached:>4}/{len(results):<3} {iterations:6.0f} "
               f"{1e3 * np.median(times):10.2f} {1e3 * times.max():9.2f} {1e3 * forward:7.2f} "
               f"{np.median(times) / forward:7.2f}" + (f"  ({fallbacks} points by a fallback)" if fallbacks else ""),
               flush=True)

@@ -41,6 +41,7 @@ import numpy as np
 
 from rodbot.description.errors import ProblemError
 from rodbot.formulation.chord_newton import ChordNewton, NewtonTimings
+from rodbot.formulation.condensed_lu import collocation_blocks
 from rodbot.formulation.optimisation import LENGTH_SCALE
 from rodbot.model.quaternion import matrix_to_quaternion, quaternion_conjugate, quaternion_product
 from rodbot.tasks.forward import ForwardSolver
@@ -149,7 +150,10 @@ class SquareIK:
         jacobian = ca.Function("square_ik_jacobian", [w, parameters],
                                [ca.vertcat(g, error), ca.blockcat([[g_x, g_lengths], [error_x, ca.MX(equations, rods)]])],
                                ["x", "p"], ["g", "jac_g_x"])
-        self.newton = ChordNewton(residual, jacobian, forward.options.tolerance)
+        # the statics' collocation blocks are the augmented Jacobian's too (the rod-length columns and
+        # pose rows only border them): the same condensed factorisation as the forward solve's
+        structure = collocation_blocks(nlp) if forward.options.condensed_lu else None
+        self.newton = ChordNewton(residual, jacobian, forward.options.tolerance, structure=structure)
         self.target_count = int(tau.numel())
         # the parameters a solve depends on (not the rod lengths, which it replaces by L(u)), then the target
         self._used = np.ones(n_p + self.target_count, dtype=bool)
