@@ -77,7 +77,10 @@ def _jacobian_at_solution(solver: ForwardSolver, problem) -> tuple[sp.csc_matrix
     return sp.csc_matrix((values, rows, colind), shape=(n, n)), rows, colind
 
 
-@pytest.mark.parametrize("which", ["paper robot, 8 disks", "tendon robot", "cantilever",
+# the paper's robot at 8 disks (13 s) goes with the slow tests: its condensed forward solves are
+# checked against SuperLU's in the default run (test_forward_solves_with_and_without_condensation_agree)
+@pytest.mark.parametrize("which", [pytest.param("paper robot, 8 disks", marks=pytest.mark.slow), "tendon robot",
+                                   "cantilever",
                                    pytest.param("paper robot with friction, 4 disks", marks=pytest.mark.slow)])
 def test_condensed_solves_agree_with_dense_and_superlu_on_the_real_jacobian(which: str) -> None:
     if which == "paper robot, 8 disks":
