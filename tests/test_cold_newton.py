@@ -56,3 +56,18 @@ def test_cold_newton_that_runs_out_of_iterations_falls_back_to_ipopt() -> None:
     assert "did not converge" in newton.message and "then Ipopt: Solve_Succeeded" in newton.message, newton.message
     assert newton.success and newton.status == ipopt.status
     assert _largest_difference(newton, ipopt) <= RELATIVE_TOLERANCE
+
+
+def test_cold_newton_bounded_in_factorisations_falls_back_to_ipopt() -> None:
+    problem = load_problem(PROBLEMS / "cantilever.toml")
+    solver = ForwardSolver(problem, SolverOptions(verify=False))
+    ipopt = _solve(problem, cold_newton=False)
+    unbounded = solver.solve()
+    assert unbounded.success and "Ipopt" not in unbounded.message, unbounded.message
+    # a bound below what the attempt needs: chord Newton gives up and Ipopt finishes from the guess
+    bounded = solver.solve(cold_factorisations=0)
+    assert "did not converge" in bounded.message and "then Ipopt: Solve_Succeeded" in bounded.message, bounded.message
+    assert bounded.success and _largest_difference(bounded, ipopt) <= RELATIVE_TOLERANCE
+    # a bound above it changes nothing
+    generous = solver.solve(cold_factorisations=50)
+    assert generous.message == unbounded.message and _largest_difference(generous, unbounded) == 0.0

@@ -57,6 +57,13 @@ class ReducedCurvature:
         self._hessian = optimiser._solver.get_function("nlp_hess_l")
         self._gradient = optimiser._gradient
         self.slice = optimiser.opt.unknown_slices["rod_lengths"]
+        # the Hessian's CSC pattern, kept: CasADi's DM.sparse() converts through Python lists (18 ms
+        # of the 56 ms of one evaluation on the paper's robot)
+        pattern = self._hessian.sparsity_out(0)
+        self._pattern = (np.array(pattern.row()), np.array(pattern.colind()), (pattern.size1(), pattern.size2()))
+        # Ipopt's Hessian holds the upper triangle only
+        self._upper = not sp.tril(sp.csc_matrix((np.ones(pattern.nnz()), *self._pattern[:2]),
+                                                shape=self._pattern[2]), -1).nnz
 
     def __call__(self, problem: Problem, target: IKTarget, lengths: np.ndarray, state: np.ndarray,
                  params: np.ndarray, jacobian: np.ndarray, reuse_within: float = 0.0) -> np.ndarray:
@@ -100,10 +107,9 @@ class ReducedCurvature:
         adjoint = -lu.solve(gradient[:n], trans="T")
         lam_g = np.zeros(optimiser.opt.g.numel())
         lam_g[:n] = adjoint
-        hessian = self._hessian(w, p, 1.0, lam_g)
-        h = hessian.sparse() if hasattr(hessian, "sparse") else hessian
-        h = h.tocsc()
-        if not sp.tril(h, -1).nnz:  # Ipopt's Hessian: the upper triangle only
+        rows, colind, shape = self._pattern
+        h = sp.csc_matrix((np.asarray(self._hessian(w, p, 1.0, lam_g).nonzeros()), rows, colind), shape=shape)
+        if self._upper:  # Ipopt's Hessian: the upper triangle only
             h = h + h.T - sp.diags(h.diagonal())
         columns = np.arange(self.slice.start, self.slice.stop)
         rhs = -np.asarray(forward.nlp.parameter_derivative(state, params, forward.nlp.parameter_slices()

@@ -322,7 +322,7 @@ class ForwardSolver:
 
     # ------------------------------------------------------------------ public API
     def solve(self, problem: Problem | None = None, warm_start: StaticsResult | None = None,
-              history: StaticsResult | None = None) -> StaticsResult:
+              history: StaticsResult | None = None, cold_factorisations: int | None = None) -> StaticsResult:
         """Solve the statics of `problem` (default: the one the solver was built for).
 
         Parameters
@@ -340,6 +340,11 @@ class ForwardSolver:
             a quasi-static path). Default: the straight, unloaded robot, so
             each rod slides the way its actuation moves it. Ignored without
             friction.
+        cold_factorisations : int, optional
+            Frictionless cold solves: give the chord Newton attempt from the guess up (and go on
+            with Ipopt) once it has factorised more than this many times; None: unbounded. A
+            converging attempt on the paper's robot factorises twice, a failing one up to 19
+            times (about 30 ms each), e.g. at the strongly bent start of a far IK.
 
         Returns
         -------
@@ -350,7 +355,7 @@ class ForwardSolver:
         problem = self.problem.require_same_model(problem or self.problem)
         references = slip_references(self.nlp, history)
         if warm_start is None:
-            return self._solve(problem, None, start, references)
+            return self._solve(problem, None, start, references, cold_factorisations)
         if warm_start.solution.size != self.nlp.variable_count:
             raise ValueError("warm_start: that result does not come from this solver's NLP")
         return self._solve(problem, warm_start.solution, start, references)
@@ -390,7 +395,7 @@ class ForwardSolver:
                                params, residual, outcome, self.build_time, self.options.verify)
 
     def _solve(self, problem: Problem, x0: np.ndarray | None, start: float,
-               references: np.ndarray) -> StaticsResult:
+               references: np.ndarray, cold_factorisations: int | None = None) -> StaticsResult:
         params = parameter_values(self.nlp, problem, references)
         warm = x0 is not None
         newton_first, on_tendon_arc = self.options.warm_newton, False
@@ -404,7 +409,7 @@ class ForwardSolver:
         cold = None
         if not (warm or newton_first):
             if self._cold_newton_applies():
-                cold = self._cold_newton(x0, params)
+                cold = self._cold_newton(x0, params, factorisations=cold_factorisations)
             elif self.options.cold_newton is None:  # with friction: bounded chord Newton, then the relaxed law
                 cold = self._cold_friction(x0, params)
         attempt = cold if cold is not None and cold.success else self._converge(x0, params, newton_first)
@@ -509,19 +514,21 @@ class ForwardSolver:
         return self._newton.factorise(state, params, reuse_within)
 
     def converge(self, problem: Problem, state: np.ndarray, newton_only: bool = False,
-                 max_iterations: int = 30) -> tuple[np.ndarray, bool]:
+                 max_iterations: int = 30, max_factorisations: int | None = None) -> tuple[np.ndarray, bool]:
         """Solve `problem` from the scaled state `state` without building a result (inner loops such as IK).
 
         Chord Newton with the stored factorisation first, then Ipopt; no
         continuation. With `newton_only` (and no friction), chord Newton alone: a
         trial step of an outer iteration that can shrink its step instead of
-        waiting for Ipopt, at most `max_iterations` chord Newton steps. Returns the
-        scaled solution, shape (nlp.variable_count,), and whether it converged.
+        waiting for Ipopt, at most `max_iterations` chord Newton steps and (if given)
+        `max_factorisations` factorisations, which bounds what a failing attempt costs.
+        Returns the scaled solution, shape (nlp.variable_count,), and whether it converged.
         """
         params = self.parameter_values(problem)
         x0 = np.asarray(state, dtype=float)
         if newton_only and not self.nlp.friction_crossings:
-            attempt = self._newton_attempt(friction_start(self.nlp, x0, params), params, max_iterations)
+            attempt = self._newton_attempt(friction_start(self.nlp, x0, params), params, max_iterations,
+                                           max_factorisations=max_factorisations)
         else:
             attempt = self._converge(x0, params, self.options.warm_newton)
         return attempt.x, attempt.success

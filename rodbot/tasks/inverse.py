@@ -74,6 +74,9 @@ TARGET_STEPS = 4
 # a cold IK to a target farther than this many robot lengths from the constant-curvature workspace
 # (kinematics) starts there, by the reduced space with Newton's model (InverseSolver._solve_far)
 FAR_TARGET = 0.05
+# the cold forward solve at that start gives chord Newton up after this many factorisations (Ipopt
+# finishes): where it converged it needed 2 or 3, where it failed it used up to 19 (0.5 s)
+FAR_START_FACTORISATIONS = 4
 # an in-NLP IK that converges within this many robot lengths of the target but outside the position
 # tolerance (the regulariser's pull, or Ipopt's stopping test) is finished by the reduced space,
 # whose damping does not pull the solution off the target
@@ -384,12 +387,11 @@ class InverseSolver:
         lengths, distance = constant_curvature_start(problem, target.position, bounds)
         if distance <= FAR_TARGET * problem.robot.length:
             return None
-        self.forward.discard_factorisation()
-        statics = self.forward.solve(problem.with_rod_lengths(lengths))
-        if not statics.success:
+        state = self._far_start(problem.with_rod_lengths(lengths))
+        if state is None:
             return None
         curvature = self.curvature
-        outcome = self.reduced.solve(problem, target, bounds, lengths, statics.solution, self.position_tolerance,
+        outcome = self.reduced.solve(problem, target, bounds, lengths, state, self.position_tolerance,
                                      self.orientation_tolerance, self.regularisation, max_iterations,
                                      self.reuse_within, INITIAL_TRUST_RADIUS,
                                      lambda l, x, p, j: curvature(problem, target, l, x, p, j, self.reuse_within))
@@ -407,6 +409,18 @@ class InverseSolver:
         nlp = self._solve_nlp(target, bounds, problem, result, start)
         return replace(nlp, message=nlp.message + "; in the NLP after the reduced-space search from the "
                        f"constant-curvature start ended: {outcome.message}")
+
+    def _far_start(self, problem: Problem) -> np.ndarray | None:
+        """The solved scaled state at `problem`'s rod lengths (a far IK's constant-curvature start), or None.
+
+        The forward solver's cold solve, its chord Newton attempt from the constant-curvature guess
+        given up after ``FAR_START_FACTORISATIONS`` factorisations (Ipopt finishes). A ramp from
+        the straight robot with chord Newton steps instead of Ipopt was tried: on one target of
+        the benchmark it ended on another equilibrium, from which the search did not converge.
+        """
+        self.forward.discard_factorisation()
+        statics = self.forward.solve(problem, cold_factorisations=FAR_START_FACTORISATIONS)
+        return statics.solution if statics.success else None
 
     @property
     def curvature(self) -> ReducedCurvature:

@@ -68,6 +68,9 @@ SMALLEST_RADIUS = 1e-10  # m: below it the search has stalled
 # (stress^2 - allowable^2) / allowable^2: -0.3 is a stress above 84 % of the allowable)
 NEAR_MATERIAL = -0.3
 TRIAL_NEWTON = 8  # chord Newton steps of a trial point: a step that needs more is too long
+# ... and its factorisations: near a far target's start failing trials refactorised 6 to 18 times
+# (0.4 to 0.6 s each on the paper's robot) before giving up, where converging ones needed at most 3
+TRIAL_FACTORISATIONS = 3
 STATIONARY_STEP = 1e-10  # m: a QP step shorter than this, inside the trust region, is a stationary point
 
 
@@ -243,6 +246,7 @@ class ReducedSpaceIK:
         rows = self.rows(state, params, bounds)
         phi = self._objective(target, state, lengths, reference, regularisation, scale)
         linear: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        held: tuple[np.ndarray, np.ndarray] | None = None  # the iterate's state and its curvature
         exact_next, exact, iteration, why, converged = False, False, 0, "iteration limit reached", False
         for iteration in range(1, max_iterations + 1):
             violation = rows.violation()
@@ -254,8 +258,13 @@ class ReducedSpaceIK:
                 linear = self._linearise(state, params, rows, reuse, target)
                 exact = reuse == 0.0
             error, jacobian, row_jacobian = linear
-            extra = None if curvature is None else _convexified(
-                jacobian, curvature(lengths, state, params, jacobian[:3]), regularisation)
+            extra = None
+            if curvature is not None:
+                # evaluated once per iterate: after a rejected step the iterate is the same, and so is
+                # the second-order term (only the linearisation may be made exact)
+                if held is None or held[0] is not state:
+                    held = (state, curvature(lengths, state, params, jacobian[:3]))
+                extra = _convexified(jacobian, held[1], regularisation)
             step, inside, linear_violation = self._step(error, jacobian, rows, row_jacobian, lengths, reference,
                                                         bounds, regularisation, scale, radius, extra)
             size = float(np.abs(step).max(initial=0.0))
@@ -324,7 +333,8 @@ class ReducedSpaceIK:
         lengths = np.clip(lengths + step, bounds.length_lower, bounds.length_upper)
         trial = problem.with_rod_lengths(lengths)
         # from the linearised state: chord Newton's first step is the IFT predictor
-        solved_state, solved = self.forward.converge(trial, state, newton_only=True, max_iterations=TRIAL_NEWTON)
+        solved_state, solved = self.forward.converge(trial, state, newton_only=True, max_iterations=TRIAL_NEWTON,
+                                                     max_factorisations=TRIAL_FACTORISATIONS)
         if not solved:
             return None
         params = self.forward.parameter_values(trial)
