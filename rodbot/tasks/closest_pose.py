@@ -54,8 +54,8 @@ class ReducedCurvature:
         if not optimiser.opt.promotes_rod_lengths:
             raise ValueError("optimiser: the rod lengths must be its unknowns")
         self.optimiser = optimiser
-        self._hessian = optimiser._solver.get_function("nlp_hess_l")
-        self._gradient = optimiser._gradient
+        self._hessian = optimiser.ipopt_function("nlp_hess_l")
+        self._gradient = optimiser.ipopt_function("nlp_grad_f")
         self.slice = optimiser.opt.unknown_slices["rod_lengths"]
         # the Hessian's CSC pattern, kept: CasADi's DM.sparse() converts through Python lists (18 ms
         # of the 56 ms of one evaluation on the paper's robot)

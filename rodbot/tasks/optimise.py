@@ -251,10 +251,27 @@ class StaticsOptimiser:
         self._solver = ca.nlpsol("optimisation", "ipopt", {"x": self.opt.w, "p": self.opt.p, "f": self.opt.f,
                                                            "g": self.opt.g}, optimiser_ipopt_options(self.options))
         # the derivatives Ipopt uses, for the KKT residuals of the result: none is built twice
-        self._gradient = self._solver.get_function("nlp_grad_f")
-        self._jacobian = self._solver.get_function("nlp_jac_g")
+        self._gradient = self.ipopt_function("nlp_grad_f")
+        self._jacobian = self.ipopt_function("nlp_jac_g")
         self.build_time = time.perf_counter() - start
         self.last_stats: dict = {}
+
+    def ipopt_function(self, name: str) -> ca.Function:
+        """One of the derivative functions of the optimisation's Ipopt solver, as Ipopt evaluates them.
+
+        Parameters
+        ----------
+        name : str
+            ``"nlp_grad_f"`` (the objective's gradient), ``"nlp_jac_g"`` (the constraints and
+            their Jacobian) or ``"nlp_hess_l"`` (the Lagrangian's Hessian), CasADi's names.
+
+        Returns
+        -------
+        casadi.Function
+            Built with the solver (nothing is built again); arguments ``(w, p[, ...])`` in the
+            optimisation's scaled unknowns and parameters.
+        """
+        return self._solver.get_function(name)
 
     # ------------------------------------------------------------------ values
     def parameters(self, problem: Problem, objective: Objective, target: IKTarget | None = None,
