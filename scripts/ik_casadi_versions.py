@@ -4,8 +4,7 @@ The targets are ``scripts/bench_ik.py``'s reachable ones (seed 1: tips of forwar
 random configurations of the paper's robot, 8 disks per module, frictionless), each IK started
 cold from the file's actuation with the default strokes. Run it with each casadi version
 installed in its own environment and compare the rows; the version and its Ipopt and MUMPS are
-printed first. pyproject.toml keeps casadi below 3.8 because of what this shows
-(docs/optimisation.md, "casadi 3.8").
+printed first (what it showed for casadi 3.7.2 and 3.8.2: docs/optimisation.md, "casadi 3.8").
 
     python scripts/ik_casadi_versions.py                 # targets 19, 25, 27
     python scripts/ik_casadi_versions.py 0 1 2 ...       # others (0 to 49)
