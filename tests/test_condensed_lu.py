@@ -206,6 +206,8 @@ def _largest_difference(a, b) -> float:
     return max(float(np.abs(ra.position - rb.position).max()) for ra, rb in zip(a.rods, b.rods)) / length
 
 
+@pytest.mark.slow  # two paper-robot builds (8 s); the default run solves the paper's robot condensed against
+# its golden statics (test_golden.py) and checks the condensed solves on two smaller robots
 def test_forward_solves_with_and_without_condensation_agree() -> None:
     problem = paper_problem(8)
     heavier = _heavier(problem)

@@ -107,7 +107,9 @@ def _refined(law: str) -> ForwardSolver:
     return ForwardSolver(replace(paper_problem(4), discretization=Discretization(4, 32), sliding_crossing=law))
 
 
-@pytest.mark.parametrize("name", ["Conf1", pytest.param("Conf2", marks=pytest.mark.slow)])
+# both slow (9 s each): the default run keeps the shooting comparison of the same crossing law
+@pytest.mark.parametrize("name", [pytest.param("Conf1", marks=pytest.mark.slow),
+                                  pytest.param("Conf2", marks=pytest.mark.slow)])
 def test_flexibility_is_symmetric_with_the_energy_consistent_crossing(name: str) -> None:
     """Maxwell-Betti: the tip compliance of a conservative structure under dead forces (gravity and a
     100 g weight) is symmetric. With the energy-consistent crossing it is, to 1e-9 (measured 2e-11
