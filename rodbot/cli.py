@@ -287,8 +287,12 @@ def _capacity(args: argparse.Namespace) -> int:
                 raise ProblemError("--within", "the region variant is solved for --objective compliance only")
             if not (math.isfinite(args.within) and args.within >= 0):
                 raise ProblemError("--within", f"must be a finite number >= 0 [m], got {args.within!r}")
+        if args.no_refine and args.objective != "capacity":
+            raise ProblemError("--no-refine", "only the capacity's winner is refined (--objective capacity)")
     elif args.within is not None:
         raise ProblemError("--within", "needs --best-at (and --objective compliance)")
+    elif args.no_refine:
+        raise ProblemError("--no-refine", "needs --best-at (the best configuration's winner is what it keeps)")
     disk, direction, criteria, names = _capacity_search(args, problem)
     check_output(args.json, "--json")
     _check_size(problem, args.allow_large)

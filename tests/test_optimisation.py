@@ -589,6 +589,12 @@ def test_best_configuration_command_checks_its_input_before_any_build(capsys) ->
     # one module: no one-parameter family; a bad step or member count: exit 2 with the field named
     assert main(["capacity", str(PROBLEMS / "single_module.toml"), "--best-at", "0,0,0.2"]) == 2
     assert "--best-at" in capsys.readouterr().err
+    # --no-refine without --best-at, or with the compliance objective: exit 2 with the option named
+    assert main(["capacity", str(PROBLEMS / "paper_robot.toml"), "--no-refine"]) == 2
+    assert "--no-refine" in capsys.readouterr().err
+    assert main(["capacity", str(PROBLEMS / "paper_robot.toml"), "--best-at", "0.1,0,0.4", "--objective",
+                 "compliance", "--no-refine"]) == 2
+    assert "--no-refine" in capsys.readouterr().err
     paper = str(PROBLEMS / "paper_robot.toml")
     assert main(["capacity", paper, "--best-at", "0.1,0,0.4", "--step", "-0.1"]) == 2
     assert "--step" in capsys.readouterr().err
