@@ -67,6 +67,7 @@ def test_a_cached_build_solves_exactly_like_a_fresh_one(cache: Path) -> None:
     assert ca.depends_on(cached.nlp.g, cached.nlp.x[:3])
 
 
+@pytest.mark.slow  # three builds, 7.5 s; keeps the default run under its 5 minutes
 def test_a_changed_discretisation_or_model_option_misses_the_cache(cache: Path) -> None:
     problem = _module()
     assert not ForwardSolver(problem).from_cache

@@ -37,6 +37,7 @@ def test_continuation_is_reported_when_it_was_needed() -> None:
     np.testing.assert_allclose(result.tip_position, reference.tip_position, atol=1e-9)
 
 
+@pytest.mark.slow  # two paper-robot solves, 8 s; keeps the default run under its 5 minutes
 def test_warm_start_reaches_the_same_equilibrium() -> None:
     solver = paper_solver(8)
     problem = configured(solver.problem, PAPER_CONFIGURATIONS["Conf1"], tip_mass=0.1)
