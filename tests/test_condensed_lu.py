@@ -63,6 +63,25 @@ def _check_solves(lu, matrix: sp.csc_matrix, seed: int = 3) -> None:
                               superlu.solve(b, trans=trans)):
                 assert np.abs(got - reference).max() <= SOLVE_TOLERANCE * np.abs(reference).max()
             assert _backward_error(operator, got, b) <= BACKWARD_TOLERANCE
+    if isinstance(lu, CondensedLU):
+        _check_solve_rows(lu, dense, n, seed)
+
+
+def _check_solve_rows(lu: CondensedLU, dense: tuple, n: int, seed: int) -> None:
+    """Chosen rows of J^-1 B for a sparse B (single entries, as probe loads; a dense column; a column
+    on the boundary equations only) are those of the dense LAPACK solve."""
+    generator = np.random.default_rng(seed + 1)
+    boundary_row = int(np.setdiff1d(np.arange(n), np.concatenate([g.rows.ravel() for g in lu._factoriser.groups]))[0])
+    singles = generator.choice(n, size=12, replace=False)
+    columns = [sp.csc_matrix((generator.normal(size=12), (singles, np.arange(12))), shape=(n, 12)),
+               sp.csc_matrix(generator.normal(size=(n, 1))),
+               sp.csc_matrix(([1.5], ([boundary_row], [0])), shape=(n, 1))]
+    rhs = sp.hstack(columns, format="csc")
+    rows = generator.permutation(n)[: n // 3]  # interior and boundary unknowns, in no order
+    reference = scipy.linalg.lu_solve(dense, rhs.toarray())[rows]
+    got = lu.solve_rows(rhs, rows)
+    assert got.shape == (rows.size, rhs.shape[1])
+    assert np.abs(got - reference).max() <= SOLVE_TOLERANCE * np.abs(reference).max()
 
 
 def _jacobian_at_solution(solver: ForwardSolver, problem) -> tuple[sp.csc_matrix, np.ndarray, np.ndarray]:

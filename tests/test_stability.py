@@ -134,7 +134,7 @@ def test_threaded_flexibility_matches_a_dense_inverse(column) -> None:
     columns = nlp.parameter_slices()["disk_wrenches"].start + 6 + np.arange(6 * (nlp.topology.disk_count - 1))
     scale = np.tile(np.r_[np.full(3, nlp.scales.force), np.full(3, nlp.scales.moment)], nlp.topology.disk_count - 1)
     rhs[:, count:] = nlp.parameter_derivative(x, params, columns) * scale
-    dense = module._conjugate_displacements(nlp, probes, x, -np.linalg.inv(jacobian) @ rhs)
+    dense = module._conjugate_displacements(nlp, probes, x, (-np.linalg.inv(jacobian) @ rhs)[module._displacement_rows(probes)])
 
     threaded = module.flexibility(solver, result, problem)
     assert rhs.shape[1] >= 64  # the threaded path

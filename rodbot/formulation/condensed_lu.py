@@ -31,6 +31,7 @@ ill-conditioned (:data:`BLOCK_CONDITION_LIMIT`).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -306,6 +307,80 @@ class CondensedLU:
         out[f.boundary_columns] = x_boundary
         for group, (_, solved_e, _, _), y in zip(f.groups, self._factors, interior):
             out[group.columns] = y - solved_e @ padded[group.e_columns]
+        return out
+
+    def solve_rows(self, rhs: sp.spmatrix | np.ndarray, rows: np.ndarray,
+                   schur_solve: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
+        """Rows `rows` of ``J^-1 rhs``, shape (rows.size, k), without the rest of the solution.
+
+        For many right-hand sides that are sparse in the interior (probe loads
+        that enter a few equations of one element each) of which few unknowns
+        are wanted, as in the stability check: a column's interior part costs
+        only the blocks it touches, the Schur complement is solved densely (the
+        one cost that grows with n k), and each block hands back only its wanted
+        rows. Equal to ``self.solve(rhs)[rows]`` to rounding.
+
+        Parameters
+        ----------
+        rhs : scipy.sparse matrix or numpy.ndarray
+            Right-hand sides, shape (n, k).
+        rows : numpy.ndarray
+            Indices of the unknowns wanted, shape (r,).
+        schur_solve : callable, optional
+            Solves S X = B for a dense B (boundary, k); default
+            ``self.schur.solve`` (the stability check splits it between threads).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (r, k).
+        """
+        f = self._factoriser
+        rhs = sp.csr_matrix(rhs)
+        k = rhs.shape[1]
+        rows = np.asarray(rows, dtype=np.int64)
+        boundary = np.zeros((f.boundary + 1, k))  # the padding row collects what falls off the boundary
+        boundary[:-1] = rhs[f.boundary_rows].toarray()
+        interior_parts = []
+        for group, (inverse, _, c, _) in zip(f.groups, self._factors):
+            # A^-1 r_I per (block, column) pair that has entries: each nonzero adds a column of A_s^-1
+            part = rhs[group.rows.ravel()].tocoo()
+            m = group.rows.shape[1]
+            block, local = np.divmod(part.row.astype(np.int64), m)
+            pairs, pair_of = np.unique(block * k + part.col, return_inverse=True)
+            pair_block, pair_column = np.divmod(pairs, k)
+            y = np.zeros((pairs.size, m))
+            np.add.at(y, pair_of, inverse[block, :, local] * part.data[:, None])
+            c_y = np.einsum("pij,pj->pi", c[pair_block], y)  # (pairs, wc)
+            np.add.at(boundary, (group.c_rows[pair_block], pair_column[:, None]), -c_y)
+            interior_parts.append((pair_block, pair_column, y))
+        x_boundary = (schur_solve or self.schur.solve)(np.asfortranarray(boundary[:-1]))
+        padded = np.vstack([np.asarray(x_boundary).reshape(f.boundary, k), np.zeros((1, k))])
+        out = np.empty((rows.size, k))
+        boundary_position = np.full(f.size, -1)
+        boundary_position[f.boundary_columns] = np.arange(f.boundary)
+        wanted = boundary_position[rows]
+        on_boundary = wanted >= 0
+        out[on_boundary] = padded[wanted[on_boundary]]
+        for group, (_, solved_e, _, _), (pair_block, pair_column, y) in zip(f.groups, self._factors, interior_parts):
+            where = {int(u): i for i, u in enumerate(group.columns.ravel())}
+            picks = [(i, where[int(u)]) for i, u in enumerate(rows.tolist()) if int(u) in where]
+            if not picks:
+                continue
+            out_index, flat = np.array(picks, dtype=np.int64).T
+            block, local = np.divmod(flat, group.columns.shape[1])
+            # x_I = A^-1 r_I - (A^-1 E) x_B, row by wanted row, blocks batched by their wanted-row count
+            values = np.zeros((out_index.size, k))
+            for b in np.unique(block).tolist():
+                mine = np.flatnonzero(block == b)
+                values[mine] = -solved_e[b, local[mine]] @ padded[group.e_columns[b]]
+            # the interior part, where the block has entries
+            by_block = {b: np.flatnonzero(block == b) for b in np.unique(block).tolist()}
+            for b, mine in by_block.items():
+                own = np.flatnonzero(pair_block == b)
+                if own.size:
+                    values[mine[:, None], pair_column[own][None, :]] += y[own][:, local[mine]].T
+            out[out_index] = values
         return out
 
     def _solve_transposed(self, rhs: np.ndarray) -> np.ndarray:

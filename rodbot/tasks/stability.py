@@ -51,9 +51,11 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from rodbot.description.problem import Problem
+from rodbot.formulation.condensed_lu import CondensedLU
 from rodbot.formulation.sparse_lu import Factorisation
 from rodbot.formulation.statics_nlp import StaticsNLP
 from rodbot.model.rod import MOMENT, QUATERNION
@@ -101,14 +103,32 @@ def _probes(nlp: StaticsNLP) -> _Probes:
     return _Probes(np.array(equation_rows), np.array(equation_weights), nodes, disks)
 
 
-def _conjugate_displacements(nlp: StaticsNLP, probes: _Probes, x: np.ndarray, dx: np.ndarray) -> np.ndarray:
-    """Rotations at the probe nodes, then translation and rotation of every disk (dimensionless)."""
-    nodes = np.array([np.arange(q.start, q.stop) for q in probes.rotation_nodes], dtype=int).reshape(-1, 4)
-    rows = [rotation_increments(x[nodes], dx[nodes]).reshape(-1, dx.shape[1])]
+def _displacement_rows(probes: _Probes) -> np.ndarray:
+    """The unknowns the conjugate displacements are made of: the probe nodes' quaternions, then every
+    disk's position and quaternion, shape (r,)."""
+    parts = [np.arange(q.start, q.stop) for q in probes.rotation_nodes]
     for p_slice, q_slice in probes.disks:
-        rows.append(dx[p_slice])  # scaled x: positions are already in robot lengths
-        rows.append(rotation_increment(x[q_slice] * nlp.x_scale[q_slice], dx[q_slice]))
-    return np.vstack(rows)
+        parts += [np.arange(p_slice.start, p_slice.stop), np.arange(q_slice.start, q_slice.stop)]
+    return np.concatenate(parts)
+
+
+def _conjugate_displacements(nlp: StaticsNLP, probes: _Probes, x: np.ndarray, picked: np.ndarray) -> np.ndarray:
+    """Rotations at the probe nodes, then translation and rotation of every disk (dimensionless).
+
+    `picked` holds the rows :func:`_displacement_rows` of scaled state changes, in that
+    order, shape (r, m).
+    """
+    rows = _displacement_rows(probes)
+    node_count = len(probes.rotation_nodes)
+    nodes = rows[:4 * node_count].reshape(-1, 4)
+    out = [rotation_increments(x[nodes], picked[:4 * node_count].reshape(node_count, 4, -1)).reshape(-1, picked.shape[1])]
+    at = 4 * node_count
+    for p_slice, q_slice in probes.disks:
+        width = p_slice.stop - p_slice.start
+        out.append(picked[at:at + width])  # scaled x: positions are already in robot lengths
+        out.append(rotation_increment(x[q_slice] * nlp.x_scale[q_slice], picked[at + width:at + width + 4]))
+        at += width + 4
+    return np.vstack(out)
 
 
 def flexibility(solver: ForwardSolver, result: StaticsResult, problem: Problem | None = None) -> np.ndarray:
@@ -127,18 +147,22 @@ def flexibility(solver: ForwardSolver, result: StaticsResult, problem: Problem |
     params = solver.parameter_values(problem)
     probes = _probes(nlp)
     count = probes.equation_rows.size
-    # dg/dQ: a moment probe enters one collocation equation; then the disk probes (column-major, as
-    # SuperLU reads it: its column blocks are views)
-    rhs = np.zeros((n, count + 6 * (nlp.topology.disk_count - 1)), order="F")
-    rhs[probes.equation_rows, np.arange(count)] = probes.equation_weights
+    # dg/dQ: a moment probe enters one collocation equation; then the disk probes
     # dg/dW of the disks >= 1 (the base's wrench, columns 0-5, acts on the fixed world frame)
     wrench_columns = nlp.parameter_slices()["disk_wrenches"].start + 6 + np.arange(6 * (nlp.topology.disk_count - 1))
     wrench_scale = np.tile(np.r_[np.full(3, nlp.scales.force), np.full(3, nlp.scales.moment)],
                            nlp.topology.disk_count - 1)
-    rhs[:, count:] = nlp.parameter_derivative(result.solution, params, wrench_columns) * wrench_scale
+    moments = sp.csc_matrix((probes.equation_weights, (probes.equation_rows, np.arange(count))), shape=(n, count))
+    wrenches = sp.csc_matrix(nlp.parameter_derivative(result.solution, params, wrench_columns) * wrench_scale)
+    rhs = sp.hstack([moments, wrenches], format="csc")
     lu = equilibrium_factorisation(solver, result.solution, params)
+    rows = _displacement_rows(probes)
     # dx = -J^-1 rhs, of which only the conjugate displacements are kept (linear in dx)
-    return -solve_columns(lu, rhs, lambda dx: _conjugate_displacements(nlp, probes, result.solution, dx))
+    if isinstance(lu, CondensedLU):  # the probes' columns touch one element each: solved block by block
+        dx = lu.solve_rows(rhs, rows, schur_solve=lambda b: solve_columns(lu.schur, b))
+    else:  # column-major, as SuperLU reads it: its column blocks are views
+        dx = solve_columns(lu, rhs.toarray(order="F"), lambda solved: solved[rows])
+    return -_conjugate_displacements(nlp, probes, result.solution, dx)
 
 
 def solve_columns(lu: Factorisation | spla.SuperLU, rhs: np.ndarray,
