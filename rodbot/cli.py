@@ -283,14 +283,14 @@ def _capacity(args: argparse.Namespace) -> int:
             raise ProblemError("--members", f"must be an integer in [1, 200], got {args.members}")
         _positive_option(args.step, "--step")
         if args.within is not None:
-            if args.objective != "compliance":
-                raise ProblemError("--within", "the region variant is solved for --objective compliance only")
             if not (math.isfinite(args.within) and args.within >= 0):
                 raise ProblemError("--within", f"must be a finite number >= 0 [m], got {args.within!r}")
+        if not 1 <= args.trials <= 10000:
+            raise ProblemError("--trials", f"must be an integer in [1, 10000], got {args.trials}")
         if args.no_refine and args.objective != "capacity":
             raise ProblemError("--no-refine", "only the capacity's winner is refined (--objective capacity)")
     elif args.within is not None:
-        raise ProblemError("--within", "needs --best-at (and --objective compliance)")
+        raise ProblemError("--within", "needs --best-at")
     elif args.no_refine:
         raise ProblemError("--no-refine", "needs --best-at (the best configuration's winner is what it keeps)")
     disk, direction, criteria, names = _capacity_search(args, problem)
@@ -326,7 +326,7 @@ def _best_configuration(args: argparse.Namespace, problem: "Problem", disk: int,
         solver = BestConfigurationSolver(problem, disk, direction)
         activity.phase("tracing the family of configurations")
         result = solver.solve(target, criteria, args.objective, args.step, args.members, within=args.within,
-                              refine=not args.no_refine)
+                              refine=not args.no_refine, trials=args.trials)
     print(f"problem: {problem.name}; criteria: {', '.join(names)}")
     print(result.summary())
     if result.capacity is not None:
@@ -661,13 +661,17 @@ def build_parser() -> argparse.ArgumentParser:
                           help="with --best-at: largest capacity (default), or least tip compliance along the "
                                "direction")
     capacity.add_argument("--within", type=float, metavar="M",
-                          help="with --best-at and --objective compliance: the least compliant configuration with "
-                               "the tip anywhere within M [m] of X,Y,Z along each axis (a region), found in the NLP; "
-                               "without it, the exact optimum at X,Y,Z")
+                          help="with --best-at: the tip anywhere within M [m] of X,Y,Z along each axis (a region): "
+                               "the largest capacity by a compass search in configuration space from the family's "
+                               "winner, or (--objective compliance) the least compliant configuration in the NLP; "
+                               "without it, the optimum at X,Y,Z")
     capacity.add_argument("--step", type=float, default=0.1, metavar="RAD",
                           help="with --best-at: step along the family in configuration space (default 0.1 rad)")
     capacity.add_argument("--members", type=int, default=15, metavar="N",
                           help="with --best-at: largest number of family members traced (default 15)")
+    capacity.add_argument("--trials", type=int, default=100, metavar="N",
+                          help="with --best-at, --within and --objective capacity: the region search's largest "
+                               "number of trial configurations (default 100)")
     capacity.add_argument("--no-refine", action="store_true",
                           help="with --best-at and --objective capacity: keep the best traced member, do not "
                                "refine it between its neighbours (successive parabolas, to 1e-3 rad)")

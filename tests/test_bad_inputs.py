@@ -133,8 +133,9 @@ CASES: list[tuple[str, Callable[[Path], list[str]], str]] = [
     ("ik-stroke-inf", ik("--target=0,0,0.2", "--stroke=inf"), "--stroke"),
     # best configuration options
     ("within-without-best-at", lambda tmp: ["capacity", PAPER, "--within", "0.01"], "--within"),
-    ("within-with-capacity-objective", lambda tmp: ["capacity", PAPER, "--best-at", "0.2,0,0.4", "--within", "0.01"],
-     "--within"),
+    ("within-nan", lambda tmp: ["capacity", PAPER, "--best-at", "0.2,0,0.4", "--within", "nan"], "--within"),
+    ("trials-zero", lambda tmp: ["capacity", PAPER, "--best-at", "0.2,0,0.4", "--within", "0.01", "--trials", "0"],
+     "--trials"),
     ("within-negative", lambda tmp: ["capacity", PAPER, "--best-at", "0.2,0,0.4", "--objective", "compliance",
                                      "--within", "-0.01"], "--within"),
     # waypoint files

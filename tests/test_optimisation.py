@@ -674,3 +674,45 @@ def test_refined_best_capacity_on_a_planar_target_is_the_planar_configuration() 
     assert not np.allclose(result.configurations[result.best], c1.ravel(), atol=1e-2)  # the sample is off the plane
     np.testing.assert_allclose(result.configuration, c1, atol=2e-3)
     assert result.capacity is not None and result.capacity.capacity >= np.nanmax(result.capacities)
+
+
+@pytest.mark.slow  # the configuration NLP of the paper's robot (coarse), a short family and a pattern search
+def test_best_capacity_within_a_region_holds_more_with_the_tip_in_the_box() -> None:
+    """With the tip free to end anywhere in a 10 mm box around a C1 tip, the search finds a configuration
+    that holds clearly more than the family's winner at the target. Independently of the search: a
+    forward solve at it puts the tip in the box (on a face: the box is what limits it), its capacity
+    is the load of exactly the deflection limit, and configurations a little away from it, along
+    random directions, either leave the box or hold no more."""
+    problem = _coarse_paper_robot()
+    solver = BestConfigurationSolver(problem, direction=np.array([1.0, 0.0, 0.0]))
+    direction, forward = solver.direction, solver.forward
+    c1 = np.array([[np.pi / 8, 0.0], [np.pi / 8, 0.0]])
+    target = forward.solve(problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot, c1))).tip_position
+    criteria = CapacityCriteria(deflection=0.01, stress=False, stability=False)
+    within = 0.01
+    result = solver.solve(target, criteria, "capacity", step=0.3, members=3, within=within, trials=300)
+    assert result.success and result.region_configuration is not None and result.capacity is not None, result.message
+    assert result.region_converged and "budget ran out" not in result.message, result.message
+    family_best = max(np.nanmax(result.capacities), np.nan_to_num(result.refined_load, nan=-np.inf))
+    capacity = result.capacity.capacity
+    assert capacity > 1.01 * family_best
+    configured = problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot, result.configuration))
+    unloaded = forward.solve(configured)
+    offset = np.abs(unloaded.tip_position - target)
+    assert offset.max() <= within * (1 + 1e-9)
+    assert offset.max() >= 0.95 * within  # on (or at the last step beside) a face of the box
+    np.testing.assert_allclose(unloaded.tip_position, result.region_tip, atol=1e-9)
+    loaded = forward.solve(configured.with_loads(configured.loads + (DiskLoad(problem.robot.disk_count - 1,
+                                                                              capacity * direction),)))
+    assert np.linalg.norm(loaded.tip_position - unloaded.tip_position) == pytest.approx(0.01, rel=1e-6)
+    # a local maximum: 2 tolerances away along random directions (not the search's own)
+    tolerance = min(0.05, within / problem.robot.length) / 16
+    generator = np.random.default_rng(7)
+    for _ in range(6):
+        move = generator.normal(size=4)
+        trial = result.configuration.ravel() + 2 * tolerance * move / np.linalg.norm(move)
+        near = problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot, trial.reshape(2, 2)))
+        if np.abs(forward.solve(near).tip_position - target).max() > within:
+            continue
+        other = solver.capacity.solve(criteria, near)
+        assert other.success and other.capacity <= capacity * (1 + 1e-3)

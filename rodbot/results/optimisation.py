@@ -268,6 +268,20 @@ class BestConfigurationResult(JsonResult):
         Its ``[beta_1, phi_1, beta_2, phi_2]`` [rad], shape (4,).
     refined_compliance : float
         Its tip compliance along `direction` [m/N] (NaN when not refined).
+    refined_load : float
+        Its capacity [N] (NaN when not refined; `capacity` holds its equilibrium unless a region
+        search found a better configuration).
+    region_configuration : numpy.ndarray or None
+        With the capacity objective and a region (`within` > 0): the configuration of largest
+        capacity found with the tip in the box, shape (4,) [rad] (the winner's own when no trial beat
+        it); `capacity` is then its capacity.
+    region_tip : numpy.ndarray or None
+        Its tip position under the problem's own loads, shape (3,) [m].
+    region_compliance : float
+        Its tip compliance along `direction` [m/N] (NaN without a region).
+    region_converged : bool
+        Whether the region search's step fell below its tolerance (a local maximum to that step);
+        False when its budget of trials ran out first (or without a region).
     """
 
     success: bool
@@ -288,11 +302,19 @@ class BestConfigurationResult(JsonResult):
     refined_arc: float = float("nan")
     refined_configuration: np.ndarray | None = None
     refined_compliance: float = float("nan")
+    refined_load: float = float("nan")
+    region_configuration: np.ndarray | None = None
+    region_tip: np.ndarray | None = None
+    region_compliance: float = float("nan")
+    region_converged: bool = False
 
     @property
     def configuration(self) -> np.ndarray:
         """The winner's configuration ``[[beta_1, phi_1], [beta_2, phi_2]]`` [rad], shape (2, 2): the
-        refined member's if there is one, else the best traced member's."""
+        region's best if there is one, else the refined member's if there is one, else the best traced
+        member's."""
+        if self.region_configuration is not None:
+            return np.asarray(self.region_configuration).reshape(-1, 2)
         if self.refined_configuration is not None:
             return np.asarray(self.refined_configuration).reshape(-1, 2)
         return np.asarray(self.configurations[self.best]).reshape(-1, 2)
@@ -311,9 +333,16 @@ class BestConfigurationResult(JsonResult):
                          f"{self.capacities[k]:12.5g}  {self.criteria[k]:>9}  {1e3 * self.compliances[k]:17.5g}{mark}")
         if self.refined_configuration is not None and self.capacity is not None:
             b1, p1, b2, p2 = np.degrees(self.refined_configuration)
+            criterion = self.capacity.criterion if self.region_configuration is None else ""
             lines.append(f"  {self.refined_arc:+9.3f}  {b1:12.2f}  {p1:11.2f}  {b2:12.2f}  {p2:11.2f}  "
-                         f"{self.capacity.capacity:12.5g}  {self.capacity.criterion:>9}  "
+                         f"{self.refined_load:12.5g}  {criterion:>9}  "
                          f"{1e3 * self.refined_compliance:17.5g}  <- refined between its neighbours")
+        if self.region_configuration is not None and self.region_tip is not None and self.capacity is not None:
+            b1, p1, b2, p2 = np.degrees(self.region_configuration)
+            lines.append(f"  {'':>9}  {b1:12.2f}  {p1:11.2f}  {b2:12.2f}  {p2:11.2f}  "
+                         f"{self.capacity.capacity:12.5g}  {self.capacity.criterion:>9}  "
+                         f"{1e3 * self.region_compliance:17.5g}  <- best within {1e3 * self.within:g} mm, tip at "
+                         f"[{', '.join(f'{1e3 * v:.1f}' for v in self.region_tip)}] mm")
         if self.optimum is not None and self.optimum.success:
             b1, p1, b2, p2 = np.degrees(self.optimum.configuration.ravel())
             where = "at the target" if self.within == 0 else f"within {1e3 * self.within:g} mm of the target"

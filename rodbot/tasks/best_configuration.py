@@ -39,6 +39,23 @@ along the curve (its criterion can switch), so only a bracketed search is
 used, never a derivative. A best sample at an end of the traced part is not
 refined: the maximum may lie beyond it, and the message says so.
 
+With a region (the tip anywhere within a box of half-width ``M`` around the
+target, with the problem's own loads) the largest capacity is searched from the
+family's winner by a pattern search in configuration space
+(:meth:`BestConfigurationSolver.region_capacity`): from the best configuration
+so far it steps either way along four directions, the family's tangent (the
+tip held) and the three least-norm configuration changes that move the tip
+along one axis of the box each (from the tip's Jacobian there); the first
+trial that holds sufficiently more load and keeps the tip in the box is taken
+(and the step doubled), and the step is halved when none does, until it falls
+below a tolerance or a budget of trials is spent. A trial whose tip leaves the
+box, or whose bending angle leaves the workspace, counts as infeasible (an
+extreme barrier); with the box's faces along the poll directions, a tip on a
+face keeps polling along it. The capacity is not
+smooth in the configuration (its criterion switches), which is why a direct
+search is used, as along the family; it finds a local maximum, at the box's
+boundary when the target's own family is not where the robot is strongest.
+
 The least compliance is also found exactly, as one optimisation on the statics
 NLP (:meth:`BestConfigurationSolver.least_compliant`): the configuration is
 the unknown, the tip is held at the target by equality rows (or in a box
@@ -84,6 +101,17 @@ REFINE_TOLERANCE = 1e-3
 REFINE_EVALUATIONS = 8
 # golden-section fraction of the larger side of the bracket
 GOLDEN = 0.5 * (3.0 - np.sqrt(5.0))
+# the best capacity within a region: the compass search's largest first step [rad] (else the box's
+# half-width over the robot's length: a step that moves the tip about across the box), how often the
+# step is halved before the search stops, and its largest number of trial configurations (a forward solve and, for a tip inside the box, a capacity solve each)
+REGION_STEP = 0.05
+REGION_HALVINGS = 4
+REGION_EVALUATIONS = 100
+# a trial is taken when it holds this fraction more than the best so far, times (step / first step)^2
+# below the first step
+SUFFICIENT_GAIN = 1e-3
+# the step grows on success to at most this many first steps
+REGION_EXPANSION = 8.0
 
 
 @dataclass(frozen=True)
@@ -194,8 +222,8 @@ class BestConfigurationSolver:
         planar = planar.reshape(-1, 2)
         return np.column_stack([np.hypot(planar[:, 0], planar[:, 1]), np.arctan2(planar[:, 1], planar[:, 0])])
 
-    def tangent(self, problem: Problem, statics: StaticsResult, configuration: np.ndarray) -> np.ndarray:
-        """Unit tangent of the family at a member: the null vector of d p_tip / d c, shape (4,)."""
+    def tip_jacobian(self, problem: Problem, statics: StaticsResult, configuration: np.ndarray) -> np.ndarray:
+        """d p_tip / d c at an equilibrium of configuration `c` (4,), shape (3, 4) [m/rad]."""
         robot = problem.robot
         jacobian = tip_sensitivity(self.forward, statics, problem.with_rod_lengths(statics.rod_lengths)).jacobian[:3]
         beta, phi = configuration[0::2], configuration[1::2]
@@ -203,7 +231,11 @@ class BestConfigurationSolver:
         for w in range(2):
             planar[2 * w:2 * w + 2, 2 * w:2 * w + 2] = [[np.cos(phi[w]), -beta[w] * np.sin(phi[w])],
                                                         [np.sin(phi[w]), beta[w] * np.cos(phi[w])]]
-        _, _, vt = np.linalg.svd(jacobian @ length_change_matrix(robot) @ planar)
+        return jacobian @ length_change_matrix(robot) @ planar
+
+    def tangent(self, problem: Problem, statics: StaticsResult, configuration: np.ndarray) -> np.ndarray:
+        """Unit tangent of the family at a member: the null vector of d p_tip / d c, shape (4,)."""
+        _, _, vt = np.linalg.svd(self.tip_jacobian(problem, statics, configuration))
         return vt[-1] / np.linalg.norm(vt[-1])
 
     def _member(self, problem: Problem, arc: float, configuration: np.ndarray, statics: StaticsResult,
@@ -361,6 +393,109 @@ class BestConfigurationSolver:
         assert winner is not None
         return winner, computed
 
+    def _rated_at(self, problem: Problem, configuration: np.ndarray, near: FamilyMember, target: np.ndarray,
+                  within: float, criteria: CapacityCriteria) -> FamilyMember | None:
+        """The member at `configuration` (4,) rated by capacity, or None if its loaded tip leaves the box of
+        half-width `within` [m] around `target`, a bending angle leaves the workspace, or a solve fails."""
+        if np.any(np.abs(configuration[0::2]) > BETA_UPPER):
+            return None
+        configuration = configuration.copy()  # a negative bending angle is the positive one in the opposite plane
+        flipped = configuration[0::2] < 0
+        configuration[0::2] = np.abs(configuration[0::2])
+        configuration[1::2] = np.angle(np.exp(1j * (configuration[1::2] + np.pi * flipped)))
+        configured = problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot, configuration.reshape(2, 2)))
+        statics = self.forward.solve(configured, warm_start=near.statics)
+        if not statics.success or np.max(np.abs(statics.tip_position - target)) > within:
+            return None
+        capacity = self.capacity.solve(criteria, configured, warm=None if near.capacity is None
+                                       else near.capacity.optimisation)
+        if not capacity.success:
+            return None
+        compliance = compliance_along(self.forward, statics, self.direction, configured)
+        return FamilyMember(float("nan"), configuration, statics, capacity, compliance, np.full(4, np.nan))
+
+    def region_capacity(self, start: FamilyMember, target: np.ndarray, within: float, criteria: CapacityCriteria,
+                        problem: Problem | None = None, step: float | None = None,
+                        tolerance: float | None = None,
+                        evaluations: int = REGION_EVALUATIONS) -> tuple[FamilyMember, int, bool, float]:
+        """The configuration of largest capacity with the loaded tip within a box around `target`.
+
+        A compass search in configuration space from `start` (see the module docstring).
+
+        Parameters
+        ----------
+        start : FamilyMember
+            Where the search starts, with a successful capacity (the family's winner).
+        target : numpy.ndarray
+            Centre of the box, shape (3,) [m].
+        within : float
+            Half-width of the box along each axis [m], > 0.
+        criteria : CapacityCriteria
+        problem : Problem, optional
+            The loads the tip position is taken with (default the solver's).
+        step : float, optional
+            The first step of a bending angle [rad]; default the box's half-width over the robot's
+            length, at most ``REGION_STEP``.
+        tolerance : float, optional
+            Stop when the step falls below this [rad]; default the first step halved
+            ``REGION_HALVINGS`` times.
+        evaluations : int
+            Largest number of trial configurations.
+
+        Returns
+        -------
+        tuple of (FamilyMember, int, bool, float)
+            The best configuration found (`start` if no trial beat it; ``arc`` and ``tangent`` are NaN
+            for a configuration off the family), the number of trials, whether the step fell below
+            the tolerance (a local maximum to that step; False: the budget ran out first), and the
+            tolerance [rad].
+        """
+        if not (np.isfinite(within) and within > 0):
+            raise ProblemError("--within", f"must be a finite number > 0 [m], got {within!r}")
+        if start.capacity is None or not start.capacity.success:
+            raise ValueError("the search starts from a member with a capacity")
+        problem = problem or self.problem
+        target = np.asarray(target, dtype=float)
+        step = min(REGION_STEP, within / problem.robot.length) if step is None else float(step)
+        tolerance = step / 2**REGION_HALVINGS if tolerance is None else float(tolerance)
+        first_step = step
+
+        def capacity(member: FamilyMember) -> float:
+            assert member.capacity is not None
+            return float(member.capacity.capacity)
+
+        # the poll directions, at every poll from the tip's Jacobian at the best configuration: along the
+        # family (the tip held) and the three that move the tip along one axis of the box each (its
+        # least-norm inverse), either way. The box is a set of bounds on the tip, so a tip on a face
+        # keeps polling along the face and back inside, where coordinate steps would stall
+        length = problem.robot.length
+        best, trials, last = start, 0, 0
+        while step >= tolerance and trials < evaluations:
+            jacobian = self.tip_jacobian(problem, best.statics, best.configuration)
+            _, _, vt = np.linalg.svd(jacobian)
+            along = vt[-1] / np.linalg.norm(vt[-1])
+            across = np.linalg.pinv(jacobian) * length  # a unit column moves the tip by one robot length
+            basis = np.column_stack([along, across])
+            moves = step * np.vstack([basis.T, -basis.T])  # (8, 4)
+            found = None
+            for m in np.roll(np.arange(8), -last):  # the last successful direction first
+                if trials >= evaluations:
+                    break
+                trials += 1
+                member = self._rated_at(problem, best.configuration + moves[m], best, target, within, criteria)
+                # a sufficient increase, shrinking with the step squared (else the search creeps
+                # along by tiny gains and never refines its step)
+                gain = SUFFICIENT_GAIN * min(1.0, step / first_step) ** 2
+                if member is not None and capacity(member) > capacity(best) * (1 + gain):
+                    found, last = member, int(m)
+                    break
+            if found is None:
+                step *= 0.5
+            else:  # a success: the next poll tries twice as far (a long way along the family is common)
+                best, step = found, min(2.0 * step, REGION_EXPANSION * first_step)
+        converged = step < tolerance
+        return best, trials, converged, tolerance
+
     def least_compliant(self, target: np.ndarray, start: StaticsResult, within: float = 0.0,
                         problem: Problem | None = None) -> OptimisationResult:
         """The configuration of least tip compliance along the direction with the tip at `target`.
@@ -399,7 +534,8 @@ class BestConfigurationSolver:
 
     def solve(self, target: np.ndarray, criteria: CapacityCriteria, objective: BestObjective = "capacity",
               step: float = 0.1, members: int = 15, problem: Problem | None = None,
-              within: float | None = None, refine: bool = True) -> BestConfigurationResult:
+              within: float | None = None, refine: bool = True,
+              trials: int = REGION_EVALUATIONS) -> BestConfigurationResult:
         """The family of configurations reaching `target` [m] (:meth:`family`), and its best member.
 
         Parameters
@@ -415,20 +551,25 @@ class BestConfigurationSolver:
             Largest number of members.
         problem : Problem, optional
         within : float, optional
-            With the compliance objective, the least compliant configuration is then found exactly
-            (:meth:`least_compliant`) from the best member, with the tip at the target (None or
-            0) or anywhere within this half-width of it along each axis [m] (the region variant).
+            The region variant: the tip anywhere within this half-width of the target along each
+            axis [m]. With the compliance objective the least compliant configuration is then found
+            exactly (:meth:`least_compliant`) from the best member, with the tip at the target (None
+            or 0) or in the box; with the capacity objective the winner (refined, if `refine`) starts
+            a search for the largest capacity with the tip in the box (:meth:`region_capacity`; None
+            or 0: none).
         refine : bool
             With the capacity objective, refine the winner between its traced neighbours
             (:meth:`refine_capacity`); the result's ``refined_*`` fields, ``capacity`` and
             ``configuration`` are then the refined member's.
+        trials : int
+            With the capacity objective and a region: the search's largest number of trial
+            configurations (:meth:`region_capacity`).
         """
         clock = time.perf_counter()
         if objective not in ("capacity", "compliance"):
             raise ProblemError("--objective", f"must be 'capacity' or 'compliance', got {objective!r}")
-        if within is not None and objective != "compliance":
-            raise ProblemError("--within", "the region variant is solved for the compliance objective only "
-                               "(--objective compliance); the capacity is rated on the traced family")
+        if within is not None and not (np.isfinite(within) and within >= 0):
+            raise ProblemError("--within", f"must be a finite number >= 0 [m], got {within!r}")
         position = IKTarget(np.asarray(target, dtype=float)).position
         traced = self.family(position, criteria, step, members, problem)
         capacities = [m.capacity for m in traced if m.capacity is not None]  # every member: criteria were given
@@ -460,6 +601,19 @@ class BestConfigurationSolver:
                             f"capacity {refined.capacity.capacity:.6g} N")
             else:
                 message += "; not refined: the best member ends the traced part (the maximum may lie beyond it)"
+        region, converged = None, False
+        if success and objective == "capacity" and within:
+            start = refined if refined is not None else traced[best]
+            region, trials, converged, tolerance = self.region_capacity(start, position, within, criteria, problem,
+                                                                             evaluations=trials)
+            assert region.capacity is not None
+            offset = 1e3 * np.max(np.abs(region.statics.tip_position - position))
+            message += (f"; within {1e3 * within:g} mm of the target ({trials} trial configurations): capacity "
+                        f"{region.capacity.capacity:.6g} N with the tip {offset:.3g} mm off the target along an axis"
+                        if region is not start else f"; within {1e3 * within:g} mm of the target no configuration "
+                        f"holds more ({trials} trial configurations)")
+            message += ("" if converged else f"; the search's budget ran out before its step fell below "
+                        f"{tolerance:.2g} rad: a larger capacity may lie nearby")
         optimum = None
         if success and objective == "compliance":
             optimum = self.least_compliant(position, traced[best].statics, within or 0.0, problem)
@@ -470,10 +624,15 @@ class BestConfigurationSolver:
             np.array([m.arc for m in traced]), np.array([m.configuration for m in traced]).reshape(-1, 4),
             np.array([c.capacity for c in capacities]), tuple(c.criterion for c in capacities),
             np.array([m.compliance for m in traced]), best, time.perf_counter() - clock,
-            refined.capacity if refined is not None else capacities[best] if success else None, optimum,
+            region.capacity if region is not None else refined.capacity if refined is not None
+            else capacities[best] if success else None, optimum,
             float(within or 0.0), refined.arc if refined is not None else float("nan"),
             None if refined is None else refined.configuration.copy(),
-            refined.compliance if refined is not None else float("nan"))
+            refined.compliance if refined is not None else float("nan"),
+            refined.capacity.capacity if refined is not None and refined.capacity is not None else float("nan"),
+            None if region is None else region.configuration.copy(),
+            None if region is None else region.statics.tip_position.copy(),
+            region.compliance if region is not None else float("nan"), region is not None and converged)
 
 
 def _continued(configuration: np.ndarray, near: np.ndarray) -> np.ndarray:
