@@ -363,24 +363,29 @@ class CondensedLU:
         on_boundary = wanted >= 0
         out[on_boundary] = padded[wanted[on_boundary]]
         for group, (_, solved_e, _, _), (pair_block, pair_column, y) in zip(f.groups, self._factors, interior_parts):
-            where = {int(u): i for i, u in enumerate(group.columns.ravel())}
-            picks = [(i, where[int(u)]) for i, u in enumerate(rows.tolist()) if int(u) in where]
-            if not picks:
+            position = np.full(f.size, -1)
+            position[group.columns.ravel()] = np.arange(group.columns.size)
+            flat = position[rows]
+            out_index = np.flatnonzero(flat >= 0)
+            if not out_index.size:
                 continue
-            out_index, flat = np.array(picks, dtype=np.int64).T
-            block, local = np.divmod(flat, group.columns.shape[1])
-            # x_I = A^-1 r_I - (A^-1 E) x_B, row by wanted row, blocks batched by their wanted-row count
-            values = np.zeros((out_index.size, k))
-            for b in np.unique(block).tolist():
-                mine = np.flatnonzero(block == b)
-                values[mine] = -solved_e[b, local[mine]] @ padded[group.e_columns[b]]
-            # the interior part, where the block has entries
-            by_block = {b: np.flatnonzero(block == b) for b in np.unique(block).tolist()}
-            for b, mine in by_block.items():
-                own = np.flatnonzero(pair_block == b)
-                if own.size:
-                    values[mine[:, None], pair_column[own][None, :]] += y[own][:, local[mine]].T
-            out[out_index] = values
+            block, local = np.divmod(flat[out_index], group.columns.shape[1])
+            # the wanted rows per block in slots (b, r), padded with the block's row 0 (then dropped)
+            blocks, count = np.unique(block, return_counts=True)
+            order = np.argsort(block, kind="stable")
+            slot = np.arange(block.size) - np.repeat(np.cumsum(count) - count, count)
+            row_of = np.searchsorted(blocks, block[order])
+            slots_local = np.zeros((blocks.size, int(count.max())), dtype=np.int64)
+            slots_local[row_of, slot] = local[order]
+            # x_I = A^-1 r_I - (A^-1 E) x_B at the wanted rows, the blocks batched
+            values = -(solved_e[blocks[:, None], slots_local] @ padded[group.e_columns[blocks]])  # (b, r, k)
+            # A^-1 r_I where the block has entries (each (block, column) pair once)
+            row_of_pair = np.searchsorted(blocks, pair_block)
+            present = (row_of_pair < blocks.size) & (blocks[np.minimum(row_of_pair, blocks.size - 1)] == pair_block)
+            pairs = np.flatnonzero(present)
+            values[row_of_pair[pairs, None], np.arange(slots_local.shape[1])[None, :], pair_column[pairs, None]] += \
+                y[pairs[:, None], slots_local[row_of_pair[pairs]]]
+            out[out_index[order]] = values[row_of, slot]
         return out
 
     def _solve_transposed(self, rhs: np.ndarray) -> np.ndarray:
