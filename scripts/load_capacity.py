@@ -19,8 +19,8 @@ along each family.
 
     python scripts/load_capacity.py [--disks 4] [--grid 5] [--deflection 0.01] [--strain 0.02]
                                     [--figure docs/figures/capacity_maps.png]
-    python scripts/load_capacity.py --best [--step 0.15] [--members 15]
-                                    [--figure docs/figures/best_configuration.png]
+    python scripts/load_capacity.py --best [--step 0.15] [--members 15] [--within M [--trials N]]
+                                    [--targets C1,S1,out] [--figure docs/figures/best_configuration.png]
 """
 
 from __future__ import annotations
@@ -49,8 +49,11 @@ BEST_START = (0.3, 0.1, 0.3, -0.1)
 
 
 def best_configurations(problem: Problem, criteria: CapacityCriteria, step: float, members: int,
-                        figure: str | None) -> None:
-    """The best-configuration demo: the family reaching each of BEST_TARGETS, rated, and its winner."""
+                        figure: str | None, within: float | None = None, trials: int = 100,
+                        targets: list[str] | None = None) -> None:
+    """The best-configuration demo: the family reaching each of BEST_TARGETS (or those whose names start
+    with one of `targets`), rated, and its winner; with `within` [m], then the largest capacity with the
+    tip anywhere in a box of that half-width around the target (at most `trials` trial configurations)."""
     start = time.perf_counter()
     solver = BestConfigurationSolver(configured(problem, BEST_START))
     print(f"{problem.robot.disk_count} disks, degree {problem.discretization.degree}, "
@@ -58,8 +61,11 @@ def best_configurations(problem: Problem, criteria: CapacityCriteria, step: floa
           "(forward NLP, and one optimisation NLP with the configuration and the load as unknowns)")
     results = {}
     for name, quadruple in BEST_TARGETS.items():
+        if targets and not any(name.startswith(prefix) for prefix in targets):
+            continue
         target = solver.forward.solve(configured(problem, quadruple)).tip_position
-        result = solver.solve(target, criteria, "capacity", step, members, configured(problem, BEST_START))
+        result = solver.solve(target, criteria, "capacity", step, members, configured(problem, BEST_START),
+                              within=within, trials=trials)
         results[name] = result
         print(f"\n{name}: target = tip of [{', '.join(f'{v:.4f}' for v in quadruple)}] rad; "
               f"{result.solve_time:.0f} s")
@@ -70,7 +76,9 @@ def best_configurations(problem: Problem, criteria: CapacityCriteria, step: floa
             print(f"capacity along the family: {1e3 * np.nanmin(capacities) / 9.80665:.1f} to "
                   f"{1e3 * np.nanmax(capacities) / 9.80665:.1f} g (hanging); winner "
                   f"[{', '.join(f'{v:.4f}' for v in result.configuration.ravel())}] rad, "
-                  f"{1e3 * result.capacity.capacity / 9.80665:.2f} g")
+                  f"{1e3 * result.capacity.capacity / 9.80665:.2f} g"
+                  + (f" (the region's best: the tip {1e3 * np.abs(result.region_tip - target).max():.2f} mm off "
+                     "the target along an axis)" if result.region_tip is not None else ""))
     if figure:
         import matplotlib
 
@@ -84,9 +92,12 @@ def best_configurations(problem: Problem, criteria: CapacityCriteria, step: floa
                 axis.plot(result.arc, grams, "o-", ms=3)
                 if result.success:
                     axis.plot(result.arc[result.best], grams[result.best], "r*", ms=12, label="best member")
-                    if result.refined_configuration is not None and result.capacity is not None:
-                        axis.plot(result.refined_arc, 1e3 * result.capacity.capacity / 9.80665, "kx", ms=9,
+                    if result.refined_configuration is not None:
+                        axis.plot(result.refined_arc, 1e3 * result.refined_load / 9.80665, "kx", ms=9,
                                   label="refined")
+                    if result.region_configuration is not None and result.capacity is not None:
+                        axis.axhline(1e3 * result.capacity.capacity / 9.80665, color="g", ls="--",
+                                     label=f"best within {1e3 * result.within:g} mm")
                     axis.legend()
             axis.set_title(name)
             axis.set_xlabel("arc along the family [rad]")
@@ -108,6 +119,10 @@ def main() -> None:
     parser.add_argument("--degree", type=int, default=None, help="discretization.degree")
     parser.add_argument("--step", type=float, default=0.15, help="--best: step along each family [rad]")
     parser.add_argument("--members", type=int, default=15, help="--best: largest number of members per family")
+    parser.add_argument("--within", type=float, default=None,
+                        help="--best: then the largest capacity with the tip within this half-width [m] of the target")
+    parser.add_argument("--trials", type=int, default=100, help="--best --within: the region search's budget")
+    parser.add_argument("--targets", default=None, help="--best: comma-separated name prefixes (C1, S1, out)")
     args = parser.parse_args()
     overrides = [f"modules[0].disks={args.disks}", f"modules[1].disks={args.disks}", "friction.enabled=false",
                  f"materials.niti.allowable_strain={args.strain!r}"]
@@ -116,7 +131,8 @@ def main() -> None:
     problem = load_problem(PROBLEM, overrides)
     if args.best:
         criteria = CapacityCriteria(deflection=args.deflection, stress=True, stability=not args.no_stability)
-        best_configurations(problem, criteria, args.step, args.members, args.figure)
+        best_configurations(problem, criteria, args.step, args.members, args.figure, args.within, args.trials,
+                            args.targets.split(",") if args.targets else None)
         return
     betas = np.linspace(0.0, np.pi / 4, args.grid)
     start = time.perf_counter()

@@ -175,6 +175,9 @@ class BestConfigurationSolver:
         self.direction = self.capacity.direction
         self.ik: StaticsOptimiser = self.capacity.optimiser
         self.options = options
+        # why the last configuration IK found nothing, and each first-member attempt of the last family
+        self.last_failure = ""
+        self.first_failures: list[str] = []
         self.build_time = time.perf_counter() - start
 
     @cached_property
@@ -187,11 +190,13 @@ class BestConfigurationSolver:
     # ------------------------------------------------------------------ pieces
     def _ik(self, problem: Problem, target: IKTarget, guess: np.ndarray, near: StaticsResult | None,
             held: int | None) -> StaticsResult | None:
-        """The equilibrium of the configuration reaching `target` from `guess` (4,), entry `held` fixed."""
+        """The equilibrium of the configuration reaching `target` from `guess` (4,), entry `held` fixed
+        (None if there is none; :attr:`last_failure` then says why)."""
         robot = problem.robot
         start = self.forward.solve(problem.with_rod_lengths(configuration_to_rod_lengths(robot, guess.reshape(2, 2))),
                                    warm_start=near)
         if not start.success:
+            self.last_failure = f"the forward solve at the start failed ({start.message})"
             return None
         # no bounds on the free entries: bounds on the bending angles, far from active, made the IK
         # wander off (150 iterations from a start 45 mm away, against 8 without); a negative beta is
@@ -204,10 +209,13 @@ class BestConfigurationSolver:
         outcome = self.ik.solve(objective, Limits(material=False, load_upper=0.0,
                                                   unknowns={"configuration": (lower, upper)}),
                                 problem, target, start=start, label="configuration")
-        if not outcome.success or np.linalg.norm(outcome.statics.tip_position - target.position) > \
-                self.position_tolerance:
+        miss = float(np.linalg.norm(outcome.statics.tip_position - target.position))
+        if not outcome.success or miss > self.position_tolerance:
+            self.last_failure = (f"the IK ended {1e3 * miss:.3g} mm from the target after {outcome.iterations} "
+                                 f"iterations ({outcome.message})")
             return None
         if np.any(rod_lengths_to_configuration(robot, outcome.statics.rod_lengths)[:, 0] > BETA_UPPER):
+            self.last_failure = "the configuration reaching the target bends a module beyond pi/2"
             return None  # outside the workspace
         return outcome.statics
 
@@ -268,16 +276,20 @@ class BestConfigurationSolver:
             raise ProblemError("step", f"must be a finite number > 0 [rad], got {step!r}")
         problem = problem or self.problem
         ik_target = IKTarget(np.asarray(target, dtype=float))
-        first = None
+        first, failures = None, []
         # from the problem's own configuration, else (a start whose IK fails, e.g. the paper file's
         # far C shape for an off-plane target) from the constant-curvature configuration closest
         # to the target (kinematics, within the workspace's strokes)
         for guess in (rod_lengths_to_configuration(problem.robot, problem.rod_lengths),
                       self._closest_configuration(problem, ik_target.position)):
             guess[:, 1] += SYMMETRY_BREAK * np.array([1.0, -1.0])
+            clock = time.perf_counter()
             first = self._ik(problem, ik_target, guess.ravel(), None, None)
             if first is not None:
                 break
+            failures.append(f"from [{', '.join(f'{v:.3f}' for v in guess.ravel())}] rad: {self.last_failure} "
+                            f"({time.perf_counter() - clock:.1f} s)")
+        self.first_failures = failures
         if first is None:
             return []
         origin = rod_lengths_to_configuration(problem.robot, first.rod_lengths).ravel()
@@ -591,7 +603,8 @@ class BestConfigurationSolver:
         elif traced:
             message = f"NOT found: no capacity of the {len(traced)} traced members converged"
         else:
-            message = "NOT found: the IK in configuration space did not reach the target from the problem's configuration"
+            message = ("NOT found: the IK in configuration space did not reach the target: "
+                       + "; ".join(self.first_failures))
         refined = None
         if success and objective == "capacity" and refine:
             if 0 < best < len(traced) - 1:
