@@ -31,10 +31,13 @@ from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
+# as rodbot's own import sets it, but before numpy's: one OpenBLAS thread (docs/benchmarks.md)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from rodbot import DiskLoad, ForwardSolver, SolverOptions, load_problem
-from rodbot.tasks.shooting import ShootingSolver
+import numpy as np  # noqa: E402
+
+from rodbot import DiskLoad, ForwardSolver, SolverOptions, load_problem  # noqa: E402
+from rodbot.tasks.shooting import ShootingSolver  # noqa: E402
 
 PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "paper_robot.toml"
 
@@ -438,6 +441,48 @@ def condensed_comparison(disks: int, repeats: int) -> None:
           f"back-substitution (one right-hand side).")
 
 
+def stability_comparison(disks: int, repeats: int) -> None:
+    """The stability check of the file's robot (with its friction, as `rodbot solve` runs it) through the
+    condensed factorisation's block-by-block probe solves (the default), against the same factorisation
+    solving every probe column whole, and against SuperLU of the whole Jacobian (the check's earlier
+    path); all in this process, repeats interleaved; medians [ms]."""
+    from rodbot.tasks import stability as module
+
+    problem = load_problem(PROBLEM, [f"modules[0].disks={disks}", f"modules[1].disks={disks}"])
+    condensed = ForwardSolver(problem, SolverOptions(verify=False))
+    whole = ForwardSolver(problem, SolverOptions(verify=False, condensed_lu=False))
+    results = {"condensed": condensed.solve(problem), "SuperLU": whole.solve(problem)}
+    assert all(r.success for r in results.values())
+
+    runs = {"condensed, block by block (default)": lambda: module.flexibility(condensed, results["condensed"]),
+            "condensed, whole columns": lambda: module.flexibility(condensed, results["condensed"], block_solves=False),
+            "SuperLU, whole columns": lambda: module.flexibility(whole, results["SuperLU"])}
+    samples: dict[str, list[float]] = {name: [] for name in runs}
+    matrices = {}
+    for _ in range(repeats + 1):  # the first round untimed
+        for name, run in runs.items():
+            start = time.perf_counter()
+            matrices[name] = run()
+            samples[name].append(time.perf_counter() - start)
+    report_samples = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        report = module.stability(condensed, results["condensed"])
+        report_samples.append(time.perf_counter() - start)
+    reference = matrices["SuperLU, whole columns"]
+    print(f"{disks} disks per module, the file's friction: {condensed.nlp.variable_count} unknowns, G of "
+          f"{reference.shape[0]} probes; medians of {repeats} interleaved repeats; load average at the start "
+          f"{' '.join(f'{v:.2f}' for v in os.getloadavg())}\n")
+    base = float(np.median(samples["SuperLU, whole columns"][1:]))
+    print(f"{'flexibility G':>38} {'ms':>8} {'/ SuperLU':>10} {'max |G - G_SuperLU| / max |G|':>31}")
+    for name, values in samples.items():
+        median = float(np.median(values[1:]))
+        difference = float(np.abs(matrices[name] - reference).max() / np.abs(reference).max())
+        print(f"{name:>38} {1e3 * median:>8.1f} {median / base:>10.2f} {difference:>31.1e}")
+    print(f"\nthe whole stability check (flexibility, eigenvalues of its symmetric part, norm of its skew part): "
+          f"{1e3 * float(np.median(report_samples)):.1f} ms; {report.message.split(';')[0]}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=7)
@@ -464,6 +509,9 @@ def main() -> None:
     parser.add_argument("--condensed", type=int, metavar="DISKS",
                         help="time chord Newton with the condensed factorisation against SuperLU of the whole "
                              "Jacobian (SolverOptions.condensed_lu) and stop")
+    parser.add_argument("--stability", type=int, metavar="DISKS",
+                        help="time the stability check's flexibility: the condensed factorisation block by block, "
+                             "solving whole columns, and SuperLU of the whole Jacobian, and stop")
     args, flags = parser.parse_known_args()
     if args.compiled:
         compiled_evaluation(args.compiled, flags or ["-O0"], args.repeats)
@@ -475,6 +523,9 @@ def main() -> None:
         return
     if args.condensed:
         condensed_comparison(args.condensed, args.repeats)
+        return
+    if args.stability:
+        stability_comparison(args.stability, args.repeats)
         return
     if args.quick:
         args.repeats, args.shooting_repeats, args.disks, args.no_baseline = 1, 1, [4], True

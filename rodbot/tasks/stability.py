@@ -131,8 +131,13 @@ def _conjugate_displacements(nlp: StaticsNLP, probes: _Probes, x: np.ndarray, pi
     return np.vstack(out)
 
 
-def flexibility(solver: ForwardSolver, result: StaticsResult, problem: Problem | None = None) -> np.ndarray:
+def flexibility(solver: ForwardSolver, result: StaticsResult, problem: Problem | None = None,
+                block_solves: bool = True) -> np.ndarray:
     """Dimensionless flexibility ``G`` of a solved equilibrium, shape (probes, probes).
+
+    With the condensed factorisation (the default) the probe columns are solved block by block,
+    keeping only the rows G needs (:meth:`CondensedLU.solve_rows`); `block_solves` False solves
+    every column whole instead (the same G to rounding; for comparisons).
 
     Raises
     ------
@@ -158,7 +163,7 @@ def flexibility(solver: ForwardSolver, result: StaticsResult, problem: Problem |
     lu = equilibrium_factorisation(solver, result.solution, params)
     rows = _displacement_rows(probes)
     # dx = -J^-1 rhs, of which only the conjugate displacements are kept (linear in dx)
-    if isinstance(lu, CondensedLU):  # the probes' columns touch one element each: solved block by block
+    if block_solves and isinstance(lu, CondensedLU):  # a probe's column touches one element: block by block
         dx = lu.solve_rows(rhs, rows, schur_solve=lambda b: solve_columns(lu.schur, b))
     else:  # column-major, as SuperLU reads it: its column blocks are views
         dx = solve_columns(lu, rhs.toarray(order="F"), lambda solved: solved[rows])
