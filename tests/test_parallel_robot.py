@@ -33,8 +33,10 @@ TARGETS = {
 
 @pytest.fixture(scope="module")
 def parallel_ik() -> InverseSolver:
+    # the tests here use the reduced space: building the NLP method's optimiser (its exact Hessian)
+    # took 30 s of the default suite for nothing
     return InverseSolver(load_problem(PROBLEMS / "parallel_robot.toml"), position_tolerance=1e-9,
-                         orientation_tolerance=1e-8)
+                         orientation_tolerance=1e-8, method="reduced_space")
 
 
 @pytest.fixture(scope="module")
