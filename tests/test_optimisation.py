@@ -554,6 +554,32 @@ def test_best_configuration_command_rates_a_family_that_reaches_the_target(tmp_p
                                       result.capacity.capacity * result.direction, 0.01)
 
 
+@pytest.mark.slow  # the command's two optimisation NLPs (coarse paper robot), a short family and a short search
+def test_best_capacity_command_within_a_region_writes_the_region_winner(tmp_path) -> None:
+    """`rodbot capacity --best-at ... --within M --trials N`: the JSON holds the region's winner, whose
+    tip (an independent forward solve at its configuration) is the one reported, in the box, and
+    whose capacity is at least the family's best; the message and `region_converged` agree."""
+    out = tmp_path / "region.json"
+    problem = _coarse_paper_robot()
+    forward = ForwardSolver(problem)
+    c1 = np.array([[0.4, 0.0], [0.4, 0.0]])
+    target = forward.solve(problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot, c1))).tip_position
+    settings = [item for override in COARSE_PAPER_ROBOT for item in ("--set", override)]
+    code = main(["capacity", str(PROBLEMS / "paper_robot.toml"), *settings, "--best-at",
+                 ",".join(repr(float(v)) for v in target), "--criteria", "deflection", "--deflection-limit", "0.01",
+                 "--members", "3", "--step", "0.15", "--within", "0.005", "--trials", "12", "--quiet",
+                 "--json", str(out)])
+    result = BestConfigurationResult.read_json(out)
+    assert code == 0 and result.success, result.message
+    assert result.region_configuration is not None and result.region_tip is not None and result.capacity is not None
+    np.testing.assert_array_equal(result.configuration.ravel(), result.region_configuration)
+    pose = forward.solve(problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot, result.configuration)))
+    np.testing.assert_allclose(pose.tip_position, result.region_tip, atol=1e-9)
+    assert np.abs(pose.tip_position - target).max() <= 0.005 * (1 + 1e-9)
+    assert result.capacity.capacity >= max(np.nanmax(result.capacities), np.nan_to_num(result.refined_load, nan=0.0))
+    assert result.region_converged == ("budget ran out" not in result.message)
+
+
 @pytest.mark.slow  # builds an optimisation NLP (coarse module), a few seconds on an idle machine
 def test_any_parameter_block_can_be_promoted_gravity_found_from_a_tip() -> None:
     import casadi as ca
