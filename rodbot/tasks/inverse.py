@@ -81,6 +81,17 @@ FAR_START_FACTORISATIONS = 4
 # tolerance (the regulariser's pull, or Ipopt's stopping test) is finished by the reduced space,
 # whose damping does not pull the solution off the target
 POLISH_DISTANCE = 1e-4
+# Ipopt settings of the in-NLP IK on top of the optimiser's (a user's OptimiserOptions.ipopt overrides
+# them): the NLP's unknowns and rows are scaled to order one already, and Ipopt's gradient-based
+# scaling of the objective slowed the cold IKs of bench_ik.py's reachable targets down (with casadi
+# 3.8.2: 267 against 64 iterations, 154 against 9 s on one target; docs/optimisation.md)
+IK_IPOPT: dict = {"nlp_scaling_method": "none"}
+# where a cold in-NLP IK (no warm start; a position target, a frictionless robot without tendons)
+# starts from the constant-curvature configuration closest to the target (kinematics, within the
+# strokes): "first" (before the problem's actuation), "retry" (after the direct solve from the
+# problem's actuation failed) or None (never). From the file's actuation, 2 of bench_ik.py's 50
+# reachable targets ended at Ipopt's iteration limit with casadi 3.8.2 (docs/optimisation.md)
+CONSTANT_CURVATURE_START: str | None = "first"
 # default largest tendon tension of IK on a tension-controlled tendon robot [N] (an assumed actuator rating)
 DEFAULT_TENSION_LIMIT = 20.0
 
@@ -175,7 +186,8 @@ class InverseSolver:
     def optimiser(self) -> StaticsOptimiser:
         """The optimisation solver of the ``"nlp"`` method (built on first use, sharing the forward NLP)."""
         if self._optimiser is None:
-            options = self._optimiser_options or OptimiserOptions(check_stability=False)
+            base = self._optimiser_options or OptimiserOptions(check_stability=False)
+            options = replace(base, ipopt={**IK_IPOPT, **(base.ipopt or {})})
             self._optimiser = StaticsOptimiser(self.problem, rod_lengths=True, options=options, forward=self.forward,
                                                tendons=True)
         return self._optimiser
@@ -450,8 +462,31 @@ class InverseSolver:
             position = statics.tip_position
             warm = None
         limits = Limits(bounds, material=True)
+        curved = (warm_start is None and target.rotation is None and not problem.robot.tendon_count
+                  and not self.forward.nlp.friction_crossings)
+        outcome: OptimisationResult | None = None
+        curved_outcome: OptimisationResult | None = None  # a converged closest pose from there, kept
+        if curved and CONSTANT_CURVATURE_START == "first":
+            outcome = self._from_constant_curvature(target, bounds, problem, limits)
+            if outcome is not None and outcome.success:
+                outcome = replace(outcome, message=outcome.message
+                                  + "; from the constant-curvature configuration closest to the target")
+                if _tip_distance(outcome, target) <= POLISH_DISTANCE * problem.robot.length:  # reached, or to be finished
+                    return self._nlp_result(problem, target, bounds, outcome, start)
+                curved_outcome = outcome  # a closest pose: the problem's actuation may lead closer
+        before = "" if outcome is None else f"; after the solve from the constant-curvature start failed " \
+            f"({outcome.message})"
+        spent = 0 if outcome is None else outcome.iterations
         outcome = optimiser.solve(self._objective(position, target), limits, problem, target, statics,
                                   warm=warm, reference_rod_lengths=lengths, label="closest pose")
+        outcome = replace(outcome, iterations=outcome.iterations + spent, message=outcome.message + before)
+        if not outcome.success and statics is not None and curved and CONSTANT_CURVATURE_START == "retry":
+            retry = self._from_constant_curvature(target, bounds, problem, limits)
+            if retry is not None:
+                note = (f"; from the constant-curvature configuration closest to the target after the direct "
+                        f"solve failed ({outcome.message})")
+                outcome = replace(retry, iterations=outcome.iterations + retry.iterations,
+                                  message=retry.message + note)
         if not outcome.success and statics is not None:
             # the fallback of a failed direct solve, a target homotopy: intermediate targets on the
             # line from the start's tip, each solve warm from the last. Not the first choice for far
@@ -480,7 +515,31 @@ class InverseSolver:
             assert outcome is not None
             outcome = replace(outcome, iterations=iterations, message=outcome.message
                               + f"; after the direct solve failed, by a target homotopy in {taken} of {steps} steps")
+        if curved_outcome is not None and (not outcome.success or _tip_distance(outcome, target)
+                                           > _tip_distance(curved_outcome, target)):
+            outcome = replace(curved_outcome, iterations=outcome.iterations,
+                              message=curved_outcome.message + f"; closer than from the problem's actuation "
+                              f"({outcome.message})")
         return self._nlp_result(problem, target, bounds, outcome, start)
+
+    def _from_constant_curvature(self, target: IKTarget, bounds: ActuationBounds, problem: Problem,
+                                 limits: Limits) -> OptimisationResult | None:
+        """The in-NLP IK from the equilibrium at the constant-curvature configuration closest to `target`.
+
+        The second attempt of a cold IK whose direct solve from the problem's actuation failed: the
+        rod lengths of the closest constant-curvature configuration within the strokes
+        (:func:`rodbot.tasks.closest_pose.constant_curvature_start`, kinematics), a cold forward solve
+        there, and the same optimisation from it, the regulariser's reference being those rod lengths.
+        None if that forward solve fails.
+        """
+        lengths, _ = constant_curvature_start(problem, target.position, bounds)
+        solved = problem.with_rod_lengths(lengths)
+        state = self._far_start(solved)
+        if state is None:
+            return None
+        statics = self.forward.solve_from_state(solved, state)
+        return self.optimiser.solve(self._objective(statics.tip_position, target), limits, problem, target, statics,
+                                    reference_rod_lengths=lengths, label="closest pose")
 
     def _polished(self, result: IKResult, target: IKTarget, bounds: ActuationBounds, problem: Problem,
                   max_iterations: int, start: float) -> IKResult:
@@ -612,6 +671,11 @@ class InverseSolver:
                         time.perf_counter() - start, self.forward.parameter_values(solved),
                         outcome.radius, method="reduced_space", limits=tuple(limits),
                         limit_violation=outcome.violation)
+
+
+def _tip_distance(outcome: OptimisationResult, target: IKTarget) -> float:
+    """Distance [m] of an optimisation's equilibrium tip from `target`'s position."""
+    return float(np.linalg.norm(outcome.statics.tip_position - target.position))
 
 
 def _clipped(problem: Problem, bounds: ActuationBounds) -> Problem:
