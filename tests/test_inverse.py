@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rodbot import load_problem
+from rodbot import configuration_to_rod_lengths, load_problem
 from rodbot.tasks.inverse import ActuationBounds, IKTarget, InverseSolver
 from tests.factories import PAPER_CONFIGURATIONS, PROBLEMS, configured, paper_problem
 
@@ -91,3 +91,35 @@ def test_force_limits_hold(module_ik: InverseSolver) -> None:
     forces = np.array([rod.base_axial_force for rod in limited.statics.actuation_rods])
     assert np.all(np.abs(forces) <= 0.5 * peak + 1e-4)
     assert any(".force." in name for name in limited.active_bounds)
+
+
+def _bench_configurations(count: int = 50) -> list[np.ndarray]:
+    """scripts/bench_ik.py's reachable configurations (seed 1, its order of draws), shape (2, 2) each [rad]."""
+    rng = np.random.default_rng(1)
+    return [np.column_stack([rng.uniform(0, np.pi / 4, 2), rng.uniform(0, 2 * np.pi, 2)]) for _ in range(count)]
+
+
+# two of bench_ik.py's reachable targets where the cold in-NLP IK from the file's actuation crawled
+# with casadi 3.8.2 (Ipopt 3.14.19, MUMPS 5.8.2): target 25 in 246 Ipopt iterations (240 s), target
+# 31 not ended after 7 minutes; from the constant-curvature start 16 and 21 iterations (about 2 s each)
+@pytest.mark.slow  # the 8-disk paper robot's optimisation NLP (about 15-20 s to build) and two cold IKs
+def test_cold_ik_reaches_bench_targets_that_crawled_from_the_files_actuation() -> None:
+    problem = paper_problem(8)
+    ik = InverseSolver(problem)
+    bounds = ik.default_bounds()
+    configurations = _bench_configurations()
+    for index in (25, 31):
+        lengths = configuration_to_rod_lengths(problem.robot, configurations[index])
+        ik.forward.discard_factorisation()
+        pose = ik.forward.solve(problem.with_rod_lengths(lengths))
+        assert pose.success
+        result = ik.solve(IKTarget(pose.tip_position), bounds)
+        assert result.reached and result.success, result.message
+        assert result.iterations <= 60, result.message
+        assert np.all(result.rod_lengths >= bounds.length_lower) and np.all(result.rod_lengths <= bounds.length_upper)
+        assert result.limit_violation <= 1e-6  # the material rows (the file's allowable strain)
+        # an independent cold forward solve at the rod lengths found puts the tip on the target
+        ik.forward.discard_factorisation()
+        check = ik.forward.solve(problem.with_rod_lengths(result.rod_lengths))
+        assert check.success
+        assert np.linalg.norm(check.tip_position - pose.tip_position) < 1e-6

@@ -92,6 +92,9 @@ IK_IPOPT: dict = {"nlp_scaling_method": "none"}
 # problem's actuation failed) or None (never). From the file's actuation, 2 of bench_ik.py's 50
 # reachable targets ended at Ipopt's iteration limit with casadi 3.8.2 (docs/optimisation.md)
 CONSTANT_CURVATURE_START: str | None = "first"
+# Ipopt iterations of the solve from the constant-curvature start (on bench_ik.py's 50 reachable
+# targets those that converged took 10 to 28; the two that did not ran into the limit of 150)
+CURVED_ITERATIONS = 50
 # default largest tendon tension of IK on a tension-controlled tendon robot [N] (an assumed actuator rating)
 DEFAULT_TENSION_LIMIT = 20.0
 
@@ -539,7 +542,8 @@ class InverseSolver:
             return None
         statics = self.forward.solve_from_state(solved, state)
         return self.optimiser.solve(self._objective(statics.tip_position, target), limits, problem, target, statics,
-                                    reference_rod_lengths=lengths, label="closest pose")
+                                    reference_rod_lengths=lengths, label="closest pose",
+                                    iteration_limit=CURVED_ITERATIONS)
 
     def _polished(self, result: IKResult, target: IKTarget, bounds: ActuationBounds, problem: Problem,
                   max_iterations: int, start: float) -> IKResult:

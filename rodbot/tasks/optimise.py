@@ -208,6 +208,51 @@ def optimiser_ipopt_options(options: OptimiserOptions) -> dict:
     return {"ipopt": ipopt, "print_time": False, "error_on_fail": False}
 
 
+class IterationCap(ca.Callback):
+    """Ipopt's iteration callback of :class:`StaticsOptimiser`: stops a solve after ``limit`` iterations.
+
+    CasADi sets Ipopt's ``max_iter`` when the solver is built; this callback lowers it per solve
+    (``StaticsOptimiser.solve(iteration_limit=...)``) without a rebuild. It returns 1 (stop) once
+    it was called more than ``limit`` times since ``count`` was reset (Ipopt calls it once per
+    iteration, the restoration phase's included; the stopped runs measured reported 44 to 47
+    iterations for a limit of 50).
+
+    Parameters
+    ----------
+    unknowns, rows, parameters : int
+        Sizes of the NLP's x, g and p.
+    """
+
+    def __init__(self, unknowns: int, rows: int, parameters: int) -> None:
+        ca.Callback.__init__(self)
+        self.sizes = {"x": unknowns, "lam_x": unknowns, "g": rows, "lam_g": rows, "f": 1, "lam_p": parameters}
+        self.limit: int | None = None
+        self.count = 0
+        self.stopped = False
+        self.construct("iteration_cap", {})
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        size = self.sizes.get(ca.nlpsol_out(i))
+        return ca.Sparsity(0, 0) if size is None else ca.Sparsity.dense(size)
+
+    def eval(self, arg: Sequence[ca.DM]) -> list:
+        self.count += 1
+        self.stopped = self.limit is not None and self.count > self.limit
+        return [1 if self.stopped else 0]
+
+
 class StaticsOptimiser:
     """Optimisation problems on one robot's statics NLP.
 
@@ -248,8 +293,10 @@ class StaticsOptimiser:
         self.nlp = self.forward.nlp
         self.opt = OptimisationNLP(self.nlp, rod_lengths, load is not None, configuration, promotions, tendons,
                                    compliance, tip_box)
+        self._cap = IterationCap(self.opt.size, self.opt.g.numel(), self.opt.p.numel())
         self._solver = ca.nlpsol("optimisation", "ipopt", {"x": self.opt.w, "p": self.opt.p, "f": self.opt.f,
-                                                           "g": self.opt.g}, optimiser_ipopt_options(self.options))
+                                                           "g": self.opt.g},
+                                 {**optimiser_ipopt_options(self.options), "iteration_callback": self._cap})
         # the derivatives Ipopt uses, for the KKT residuals of the result: none is built twice
         self._gradient = self.ipopt_function("nlp_grad_f")
         self._jacobian = self.ipopt_function("nlp_jac_g")
@@ -371,7 +418,7 @@ class StaticsOptimiser:
     def solve(self, objective: Objective, limits: Limits, problem: Problem | None = None,
               target: IKTarget | None = None, start: StaticsResult | None = None, load: float = 0.0,
               warm: np.ndarray | None = None, reference_rod_lengths: np.ndarray | None = None,
-              label: str = "optimum") -> OptimisationResult:
+              label: str = "optimum", iteration_limit: int | None = None) -> OptimisationResult:
         """Minimise `objective` subject to the statics and `limits`.
 
         Parameters
@@ -394,8 +441,12 @@ class StaticsOptimiser:
             L_0 of the actuation term [m]; default the problem's.
         label : str
             What the message calls a converged solution.
+        iteration_limit : int, optional
+            Ipopt iterations per Ipopt run of this solve, below ``OptimiserOptions.max_iterations``
+            (a run stopped there ends as ``Maximum_Iterations_Exceeded``); default that.
         """
         clock = time.perf_counter()
+        self._cap.limit = iteration_limit
         problem = self.problem.require_same_model(problem or self.problem)
         nlp, opt = self.nlp, self.opt
         params = self.parameters(problem, objective, target, reference_rod_lengths, limits.reference_tip)
@@ -543,8 +594,11 @@ class StaticsOptimiser:
     def _run(self, w0: np.ndarray, params: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray,
              ubg: np.ndarray, lam_g0: np.ndarray, lam_x0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
         """One Ipopt solve: unknowns, row multipliers, bound multipliers and statistics."""
+        self._cap.count, self._cap.stopped = 0, False
         solution = self._solver(x0=w0, p=params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=lam_g0, lam_x0=lam_x0)
         stats = dict(self._solver.stats())
+        if self._cap.stopped and stats["return_status"] == "User_Requested_Stop":  # the solve's iteration limit
+            stats["return_status"] = "Maximum_Iterations_Exceeded"
         self.last_stats = stats
         return (np.asarray(solution["x"]).ravel(), np.asarray(solution["lam_g"]).ravel(),
                 np.asarray(solution["lam_x"]).ravel(), stats)
