@@ -15,8 +15,13 @@ controlled tip coordinates, and each module's common pretension of its rods)
 by the actuation closest to the start; it moves a reachable target's solution
 by about ``mu`` mm. The objective is divided by its value at the start (when
 that exceeds 1), which keeps Ipopt's line search from stalling on far targets.
-The solve starts from the forward equilibrium at the starting rod lengths
-(clipped to the strokes), or from the previous solution and its multipliers.
+A cold solve of a position target on a frictionless robot without tendons starts from
+the forward equilibrium at the constant-curvature configuration closest to the target
+(kinematics, within the strokes; at most ``CURVED_ITERATIONS`` Ipopt iterations), and,
+if that does not converge near the target, from the forward equilibrium at the starting
+rod lengths (clipped to the strokes); other solves start there, or from the previous
+solution and its multipliers. Ipopt runs without its gradient-based scaling
+(``IK_IPOPT``; the NLP is scaled to order one already).
 An unreachable target ends at the closest pose that respects every limit,
 with ``reached = False``.
 
@@ -125,6 +130,7 @@ class InverseSolver:
     optimiser_options : OptimiserOptions, optional
         Ipopt settings of the ``"nlp"`` method; by default the stability of the result is not
         checked (it costs more than the solve; ``OptimiserOptions(check_stability=True)`` does).
+        Its ``ipopt`` entries apply on top of the IK's own (``IK_IPOPT``).
     target_step : float
         ``"nlp"``: if the direct solve fails, the target is approached by a target homotopy with
         steps of about this many robot lengths (at most 4).
