@@ -40,6 +40,7 @@ def _tip(nlp) -> ca.SX:
     return nlp.x[where] * ca.DM(nlp.x_scale[where])
 
 
+@pytest.mark.slow  # 6-8 s: the default run must stay within its 5 minutes on 2 cores
 def test_rod_lengths_promoted_to_unknowns_recover_the_actuation_of_a_tip_position(module_solver) -> None:
     """Rod lengths as bounded unknowns, the tip pinned: Ipopt recovers the rod lengths of a forward solve.
 
@@ -81,6 +82,7 @@ def test_rod_lengths_promoted_to_unknowns_recover_the_actuation_of_a_tip_positio
     np.testing.assert_allclose(found, truth, atol=1e-8)
 
 
+@pytest.mark.slow  # 6 s: the default run must stay within its 5 minutes on 2 cores
 def test_a_load_scale_promoted_to_an_unknown_recovers_the_load_of_a_deflection(module_solver) -> None:
     nlp, problem = module_solver.nlp, module_solver.problem
     tip = problem.robot.disk_count - 1

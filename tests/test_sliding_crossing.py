@@ -134,6 +134,7 @@ def _loaded_module(law: str):
                    discretization=Discretization(6, 16))
 
 
+@pytest.mark.slow  # 6-8 s: the default run must stay within its 5 minutes on 2 cores
 def test_shooting_follows_the_energy_consistent_crossing() -> None:
     """Shooting (reset at every disk) and collocation agree to 1e-9 L with the energy-consistent law
     (the two laws differ by 6e-5 L on this loaded module: test below)."""

@@ -140,6 +140,7 @@ def test_json_and_csv_of_a_sweep_read_back(tmp_path: Path) -> None:
     assert header.split(",")[:3] == ["case", "stage", "actuation.configuration[0][0]"] and len(lines) == 2
 
 
+@pytest.mark.slow  # 6-8 s: the default run must stay within its 5 minutes on 2 cores
 def test_local_processes_and_a_dask_cluster_agree_case_by_case(tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed")
     sweep = small_sweep()
