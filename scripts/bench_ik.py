@@ -43,6 +43,7 @@ from rodbot.tasks.optimise import OptimiserOptions
 PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "paper_robot.toml"
 METHODS = ("nlp", "reduced_space")
 PARTS = ("reachable", "unreachable", "trajectory", "capacity")
+BASELINE_SOLVES = 10  # cold forward solves of the baseline when no reachable targets are drawn
 
 
 def violation(result: IKResult, bounds: ActuationBounds) -> float:
@@ -113,6 +114,15 @@ def main() -> None:
     directions = rng.normal(size=(args.unreachable, 3))
     directions[:, 2] = np.abs(directions[:, 2])
     far = [1.2 * problem.robot.length * d / np.linalg.norm(d) for d in directions]
+    if not cold_forward:
+        # no reachable targets: the baseline's cold solves from configurations of another stream, so
+        # that the unreachable targets stay those drawn after `--reachable` configurations
+        baseline = np.random.default_rng(args.seed + 1)
+        for _ in range(BASELINE_SOLVES):
+            configuration = np.column_stack([baseline.uniform(0, np.pi / 4, 2), baseline.uniform(0, 2 * np.pi, 2)])
+            solver.forward.discard_factorisation()
+            cold_forward.append(solver.forward.solve(problem.with_rod_lengths(
+                configuration_to_rod_lengths(problem.robot, configuration))).solve_time)
     cold = float(np.median(cold_forward))
     print(f"cold forward solve (baseline): median {1e3 * cold:.0f} ms over {len(cold_forward)} configurations")
     print()

@@ -123,3 +123,75 @@ def test_cold_ik_reaches_bench_targets_that_crawled_from_the_files_actuation() -
         check = ik.forward.solve(problem.with_rod_lengths(result.rod_lengths))
         assert check.success
         assert np.linalg.norm(check.tip_position - pose.tip_position) < 1e-6
+
+
+def test_first_order_optimality_counts_only_the_limits_that_block_the_descent() -> None:
+    # phi = |e - J y|^2 / 2 by y = dL / 1 mm: its gradient at y = 0 is -J^T e (e in mm)
+    from rodbot.tasks.reduced_space import _Rows, _stationarity
+
+    jacobian = np.array([[2.0, 0.0], [0.0, 1.0]])
+    error = np.array([3.0, 0.0]) * 1e-3  # m: only rod 0 reduces it, by lengthening
+    size = np.linalg.norm(jacobian) * 3.0
+    no_rows = _Rows(np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), [], [], [], [])
+    free = ActuationBounds(np.full(2, -1.0), np.full(2, 1.0))
+    lengths = np.zeros(2)
+    assert _stationarity(error, jacobian, no_rows, np.zeros((0, 2)), lengths, free) == pytest.approx(6.0 / size)
+    # rod 0 on its upper stroke: lengthening is blocked, a KKT point with multiplier 6
+    upper = ActuationBounds(np.full(2, -1.0), np.array([0.0, 1.0]))
+    assert _stationarity(error, jacobian, no_rows, np.zeros((0, 2)), lengths, upper) == pytest.approx(0.0, abs=1e-15)
+    # ... on its lower stroke instead: lengthening is free, the gradient counts in full
+    lower = ActuationBounds(np.array([0.0, -1.0]), np.full(2, 1.0))
+    assert _stationarity(error, jacobian, no_rows, np.zeros((0, 2)), lengths, lower) == pytest.approx(6.0 / size)
+    # a row at its upper bound whose value grows with rod 0 (1 per mm) blocks it as the stroke did
+    row = _Rows(np.array([1.0]), np.array([-np.inf]), np.array([1.0]), np.ones(1), ["force"], [0], [], [])
+    slope = np.array([[1e3, 0.0]])  # per m
+    assert _stationarity(error, jacobian, row, slope, lengths, free) == pytest.approx(0.0, abs=1e-15)
+    # ... and one that grows with rod 1 does not: the gradient's rod-0 part is left
+    assert _stationarity(error, jacobian, row, np.array([[0.0, 1e3]]), lengths, free) == pytest.approx(6.0 / size)
+
+
+def _bench_unreachable_targets(problem) -> list[np.ndarray]:
+    """scripts/bench_ik.py's unreachable targets [m] (seed 1, drawn after its 50 reachable configurations)."""
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        rng.uniform(0, np.pi / 4, 2), rng.uniform(0, 2 * np.pi, 2)
+    directions = rng.normal(size=(10, 3))
+    directions[:, 2] = np.abs(directions[:, 2])
+    return [1.2 * problem.robot.length * d / np.linalg.norm(d) for d in directions]
+
+
+# bench_ik.py's unreachable target 7 (82 degrees from the axis): the closest pose bends module 1 to
+# its strokes. The reduced-space search reached it in about 30 iterations but its stopping test (the
+# predicted decrease) did not see it; after 50 it was set aside and both methods' own paths from the
+# file's actuation ended NOT converged, 303 and 315 mm away (the NLP's after 150 s, outside the limits)
+@pytest.mark.slow  # the 8-disk paper robot's optimisation NLP (about 15-20 s to build), a far IK
+def test_far_target_whose_closest_pose_sits_on_the_strokes_is_found_and_first_order_optimal() -> None:
+    problem = paper_problem(8)
+    ik = InverseSolver(problem)
+    bounds = ik.default_bounds()
+    target = _bench_unreachable_targets(problem)[7]
+    result = ik.solve(IKTarget(target), bounds)
+    assert result.success and not result.reached, result.message
+    assert result.limit_violation <= 1e-6
+    assert result.iterations <= 50, result.message
+    lengths = result.rod_lengths
+    upper = np.isclose(lengths, bounds.length_upper, rtol=0, atol=1e-12)
+    lower = np.isclose(lengths, bounds.length_lower, rtol=0, atol=1e-12)
+    assert upper.any() and lower.any()
+    # independently: no move of one rod length by 0.05 mm that the strokes allow brings the tip
+    # closer, by forward solves (a first-order descent of the rod at the smallest slope of the
+    # start, 2.5 mm per mm, would gain about 0.1 mm)
+    step = 5e-5
+    for j in range(lengths.size):
+        for sign in (1.0, -1.0):
+            if (sign > 0 and upper[j]) or (sign < 0 and lower[j]):
+                continue
+            moved = lengths.copy()
+            moved[j] += sign * step
+            pose = ik.forward.solve(problem.with_rod_lengths(moved), warm_start=result.statics)
+            assert pose.success
+            assert np.linalg.norm(pose.tip_position - target) >= result.position_error - 1e-6
+    # and the in-NLP IK from there, a different method, ends at the same distance
+    nlp = ik.solve(IKTarget(target), bounds, warm_start=result, method="nlp")
+    assert nlp.success, nlp.message
+    assert nlp.position_error == pytest.approx(result.position_error, abs=1e-6)

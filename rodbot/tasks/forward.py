@@ -334,7 +334,8 @@ class ForwardSolver:
 
     # ------------------------------------------------------------------ public API
     def solve(self, problem: Problem | None = None, warm_start: StaticsResult | None = None,
-              history: StaticsResult | None = None, cold_factorisations: int | None = None) -> StaticsResult:
+              history: StaticsResult | None = None, cold_factorisations: int | None = None,
+              cold_iterations: int | None = None) -> StaticsResult:
         """Solve the statics of `problem` (default: the one the solver was built for).
 
         Parameters
@@ -357,6 +358,9 @@ class ForwardSolver:
             with Ipopt) once it has factorised more than this many times; None: unbounded. A
             converging attempt on the paper's robot factorises twice, a failing one up to 19
             times (about 30 ms each), e.g. at the strongly bent start of a far IK.
+        cold_iterations : int, optional
+            Frictionless cold solves: the chord Newton attempt's iteration limit; None:
+            ``SolverOptions.cold_newton_iterations``.
 
         Returns
         -------
@@ -367,7 +371,7 @@ class ForwardSolver:
         problem = self.problem.require_same_model(problem or self.problem)
         references = slip_references(self.nlp, history)
         if warm_start is None:
-            return self._solve(problem, None, start, references, cold_factorisations)
+            return self._solve(problem, None, start, references, cold_factorisations, cold_iterations)
         if warm_start.solution.size != self.nlp.variable_count:
             raise ValueError("warm_start: that result does not come from this solver's NLP")
         return self._solve(problem, warm_start.solution, start, references)
@@ -407,7 +411,8 @@ class ForwardSolver:
                                params, residual, outcome, self.build_time, self.options.verify)
 
     def _solve(self, problem: Problem, x0: np.ndarray | None, start: float,
-               references: np.ndarray, cold_factorisations: int | None = None) -> StaticsResult:
+               references: np.ndarray, cold_factorisations: int | None = None,
+               cold_iterations: int | None = None) -> StaticsResult:
         params = parameter_values(self.nlp, problem, references)
         warm = x0 is not None
         newton_first, on_tendon_arc = self.options.warm_newton, False
@@ -421,7 +426,7 @@ class ForwardSolver:
         cold = None
         if not (warm or newton_first):
             if self._cold_newton_applies():
-                cold = self._cold_newton(x0, params, factorisations=cold_factorisations)
+                cold = self._cold_newton(x0, params, cold_iterations, cold_factorisations)
             elif self.options.cold_newton is None:  # with friction: bounded chord Newton, then the relaxed law
                 cold = self._cold_friction(x0, params)
         attempt = cold if cold is not None and cold.success else self._converge(x0, params, newton_first)

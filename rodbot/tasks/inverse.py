@@ -82,10 +82,18 @@ FAR_TARGET = 0.05
 # the cold forward solve at that start gives chord Newton up after this many factorisations (Ipopt
 # finishes): where it converged it needed 2 or 3, where it failed it used up to 19 (0.5 s)
 FAR_START_FACTORISATIONS = 4
+# ... and after this many iterations: at 2 of bench_ik.py's 10 unreachable targets' starts chord
+# Newton converged in 11 and 15 iterations with 3 or 4 factorisations (about 45 ms), where the
+# default limit (9) handed them to Ipopt (320 to 360 ms); where it fails it runs out of
+# factorisations first (in 4 to 6 iterations)
+FAR_START_ITERATIONS = 30
 # an in-NLP IK that converges within this many robot lengths of the target but outside the position
 # tolerance (the regulariser's pull, or Ipopt's stopping test) is finished by the reduced space,
 # whose damping does not pull the solution off the target
 POLISH_DISTANCE = 1e-4
+# a limit holds when violated by at most this fraction of its scale (the reduced space's own test
+# of its rows is 1e-7)
+LIMIT_HOLDS = 1e-6
 # Ipopt settings of the in-NLP IK on top of the optimiser's (a user's OptimiserOptions.ipopt overrides
 # them): the NLP's unknowns and rows are scaled to order one already, and Ipopt's gradient-based
 # scaling of the objective slowed the cold IKs of bench_ik.py's reachable targets down (with casadi
@@ -416,11 +424,12 @@ class InverseSolver:
                                      self.orientation_tolerance, self.regularisation, max_iterations,
                                      self.reuse_within, INITIAL_TRUST_RADIUS,
                                      lambda l, x, p, j: curvature(problem, target, l, x, p, j, self.reuse_within))
-        if outcome.iterations >= max_iterations:
+        if outcome.iterations >= max_iterations and method != "nlp":
             # a search that used up its iterations crawled, e.g. towards limits that bind at the
             # closest pose (one module at the paper's strokes: 166.5 mm after 50 iterations with a rod
             # 10 um from its stroke, where the method's own path from the file's actuation ends on
-            # the strokes at 153.5 mm in 16): the method's own path from the problem's actuation
+            # the strokes at 153.5 mm in 16): the reduced space's own path from the problem's
+            # actuation (the NLP continues from where the search ended, below)
             return None
         result = self._reduced_result(problem, target, bounds, outcome, start)
         result = replace(result, message=result.message + f"; from the constant-curvature configuration closest "
@@ -428,19 +437,31 @@ class InverseSolver:
         if result.success or method != "nlp":
             return result
         nlp = self._solve_nlp(target, bounds, problem, result, start)
-        return replace(nlp, message=nlp.message + "; in the NLP after the reduced-space search from the "
-                       f"constant-curvature start ended: {outcome.message}")
+        nlp = replace(nlp, message=nlp.message + "; in the NLP after the reduced-space search from the "
+                      f"constant-curvature start ended: {outcome.message}")
+        if nlp.success or (nlp.limit_violation <= LIMIT_HOLDS and nlp.position_error <= result.position_error):
+            return nlp
+        # neither converged: the search's end, where every limit holds (its iterates are solved
+        # equilibria within the limits), is the more useful answer than a diverged Ipopt iterate; the
+        # problem's own actuation is not tried after both (on the benchmark's far target that needed
+        # it before the search's first-order stopping test, that path took 150 s and ended 315 mm
+        # away, outside the limits)
+        return replace(result, iterations=result.iterations + nlp.iterations,
+                       solve_time=time.perf_counter() - start,
+                       message=result.message + f"; the NLP from there did not converge either ({nlp.message})")
 
     def _far_start(self, problem: Problem) -> np.ndarray | None:
         """The solved scaled state at `problem`'s rod lengths (a far IK's constant-curvature start), or None.
 
         The forward solver's cold solve, its chord Newton attempt from the constant-curvature guess
-        given up after ``FAR_START_FACTORISATIONS`` factorisations (Ipopt finishes). A ramp from
+        given up after ``FAR_START_FACTORISATIONS`` factorisations or ``FAR_START_ITERATIONS`` iterations
+        (Ipopt finishes). A ramp from
         the straight robot with chord Newton steps instead of Ipopt was tried: on one target of
         the benchmark it ended on another equilibrium, from which the search did not converge.
         """
         self.forward.discard_factorisation()
-        statics = self.forward.solve(problem, cold_factorisations=FAR_START_FACTORISATIONS)
+        statics = self.forward.solve(problem, cold_factorisations=FAR_START_FACTORISATIONS,
+                                     cold_iterations=FAR_START_ITERATIONS)
         return statics.solution if statics.success else None
 
     @property
@@ -523,7 +544,8 @@ class InverseSolver:
                     k = steps - 1
             assert outcome is not None
             outcome = replace(outcome, iterations=iterations, message=outcome.message
-                              + f"; after the direct solve failed, by a target homotopy in {taken} of {steps} steps")
+                              + f"; after the direct solve failed, by a target homotopy in {taken} of {steps} steps"
+                              + before)
         if curved_outcome is not None and (not outcome.success or _tip_distance(outcome, target)
                                            > _tip_distance(curved_outcome, target)):
             outcome = replace(curved_outcome, iterations=outcome.iterations,

@@ -72,6 +72,13 @@ TRIAL_NEWTON = 8  # chord Newton steps of a trial point: a step that needs more 
 # (0.4 to 0.6 s each on the paper's robot) before giving up, where converging ones needed at most 3
 TRIAL_FACTORISATIONS = 3
 STATIONARY_STEP = 1e-10  # m: a QP step shorter than this, inside the trust region, is a stationary point
+# first-order optimality: the objective's gradient, less the best non-negative combination of the
+# active limits' gradients, below this fraction of |A| |e| (the size the gradient has away from a
+# stationary point). At a far target's closest pose (the paper's robot, two strokes active) it
+# fell to 3e-7 and stayed there, the forward solves' resolution, while Newton's model still
+# predicted decreases above its 1e-10 of the merit along the flattest direction (a module's
+# pretension) and the search shrank its trust region for 25 iterations until it stalled
+STATIONARY_GRADIENT = 1e-6
 
 
 @dataclass(frozen=True)
@@ -258,6 +265,13 @@ class ReducedSpaceIK:
                 linear = self._linearise(state, params, rows, reuse, target)
                 exact = reuse == 0.0
             error, jacobian, row_jacobian = linear
+            if violation <= FEASIBLE and _stationarity(error, jacobian, rows, row_jacobian, lengths,
+                                                       bounds) <= STATIONARY_GRADIENT:
+                if not exact:  # a stored factorisation's Jacobian: stationary only if the exact one agrees
+                    linear, exact_next = None, True
+                    continue
+                why, converged = "closest pose found: first-order optimal within the limits", True
+                break
             extra = None
             if curvature is not None:
                 # evaluated once per iterate: after a rejected step the iterate is the same, and so is
@@ -453,6 +467,36 @@ class ReducedSpaceIK:
                 index = rows.rod[i] if rows.kind[i] == "force" else int(i) - count
                 out.append((rows.kind[i], index, side, float(rows.values[i]), float(bound[i])))
         return tuple(out)
+
+
+def _stationarity(error: np.ndarray, jacobian: np.ndarray, rows: _Rows, row_jacobian: np.ndarray,
+                  lengths: np.ndarray, bounds: ActuationBounds) -> float:
+    """First-order optimality of phi at a feasible iterate, relative to ``|A| |e|`` (0 at a KKT point).
+
+    The norm of ``grad phi + N^T lambda`` with ``lambda >= 0`` least squares (NNLS), ``N`` the
+    outward gradients of the active limits: the strokes at their bounds and the rows within 1e-6
+    of theirs, as :meth:`ReducedSpaceIK._active` names them. `error` [m] and `jacobian` [m/m] as
+    :meth:`ReducedSpaceIK._linearise` returns them, `row_jacobian` [1/m].
+    """
+    e = error / LENGTH_SCALE
+    size = float(np.linalg.norm(jacobian) * np.linalg.norm(e))
+    if size == 0.0:
+        return 0.0
+    gradient = -jacobian.T @ e  # of |e|^2 / 2 by y = dL / 1 mm
+    count = lengths.size
+    unit = np.eye(count)
+    normals = [unit[j] for j in range(count) if lengths[j] >= bounds.length_upper[j] - 1e-12]
+    normals += [-unit[j] for j in range(count) if lengths[j] <= bounds.length_lower[j] + 1e-12]
+    slope = row_jacobian * LENGTH_SCALE
+    for i in range(rows.values.size):
+        if np.isfinite(rows.upper[i]) and abs(rows.values[i] - rows.upper[i]) <= 1e-6:
+            normals.append(slope[i])
+        if np.isfinite(rows.lower[i]) and abs(rows.values[i] - rows.lower[i]) <= 1e-6:
+            normals.append(-slope[i])
+    if not normals:
+        return float(np.linalg.norm(gradient)) / size
+    _, residual = nnls(np.array(normals).T, -gradient)
+    return float(residual) / size
 
 
 def _convexified(jacobian: np.ndarray, curvature: np.ndarray, regularisation: float) -> np.ndarray:
