@@ -1,11 +1,13 @@
-"""Per-target in-NLP IK on bench_ik.py's reachable targets, with Ipopt settings from the command line.
+"""Per-target IK on bench_ik.py's targets, with Ipopt settings from the command line.
 
 The targets are ``scripts/bench_ik.py``'s reachable ones, drawn and forward-solved exactly as there
-(seed 1, 8 disks per module, frictionless, the forward solver's factorisation discarded before
-each target's solve), each IK started cold from the file's actuation with the default strokes
-and the material limits. One row per target: reached, converged, Ipopt iterations, time, tip
-error, limit violation, method of the result and its message; then the success share, the
-median and the worst time. Several settings (``--setting``, repeated) run one after the other
+(seed 1 unless ``--seed``, 8 disks per module, frictionless, the forward solver's factorisation
+discarded before each target's solve), or with ``--unreachable`` its ten unreachable ones (drawn
+after ``--after`` reachable configurations, as the script draws them after ``--reachable``), each
+IK started cold from the file's actuation with the default strokes and the material limits, by
+the in-NLP IK or (``--method``) the reduced space. One row per target: reached, converged, Ipopt
+iterations, time, tip error, limit violation, method of the result and its message; then the
+success share, the median and the worst time. Several settings (``--setting``, repeated) run one after the other
 in the same process, each with its own optimiser (built once per setting), on the same targets.
 
     python scripts/ik_reach.py                                  # all 50, the library's defaults
@@ -64,9 +66,13 @@ def main() -> None:
     parser.add_argument("--unreachable", action="store_true",
                         help="bench_ik.py's ten unreachable targets (1.2 robot lengths out) instead")
     parser.add_argument("--method", default="nlp", choices=("nlp", "reduced_space"))
+    parser.add_argument("--after", type=int, default=50,
+                        help="--unreachable: as bench_ik.py draws them after this many reachable configurations "
+                             "(its --reachable)")
     parser.add_argument("--setting", action="append", default=None, help="Ipopt options name=value,...")
     parser.add_argument("--max-iter", type=int, default=None, help="OptimiserOptions.max_iterations")
     parser.add_argument("--disks", type=int, default=8)
+    parser.add_argument("--seed", type=int, default=1, help="of the draws (bench_ik.py's default: 1)")
     args = parser.parse_args()
     settings = args.setting if args.setting is not None else [""]
     problem = load_problem(PROBLEM, [f"modules[0].disks={args.disks}", f"modules[1].disks={args.disks}",
@@ -74,9 +80,9 @@ def main() -> None:
     print(f"load average at the start: {' '.join(f'{v:.2f}' for v in os.getloadavg())}", flush=True)
     solver = InverseSolver(problem, method="square")  # the forward solver only (square builds nothing)
     bounds = solver.default_bounds()
-    rng = np.random.default_rng(1)  # bench_ik.py's seed and order of draws
+    rng = np.random.default_rng(args.seed)  # bench_ik.py's order of draws
     tips = []
-    for _ in range(50):
+    for _ in range(args.after if args.unreachable else 50):
         configuration = np.column_stack([rng.uniform(0, np.pi / 4, 2), rng.uniform(0, 2 * np.pi, 2)])
         solver.forward.discard_factorisation()
         pose = solver.forward.solve(problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot,

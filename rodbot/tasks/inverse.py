@@ -258,14 +258,27 @@ class InverseSolver:
         problem = problem or self.problem
         bounds = bounds or self.default_bounds(problem)
         # (frictionless only: with friction the equilibrium depends on the path from the start)
+        far: IKResult | None = None
         if (warm_start is None and not problem.robot.tendon_count and target.rotation is None
                 and not self.forward.nlp.friction_crossings):
             far = self._solve_far(target, bounds, problem, method or self.method, max_iterations, start)
-            if far is not None:
+            if far is not None and (far.success or (method or self.method) == "nlp"):
                 return far
-        if (method or self.method) == "square":
+        own = self._solve_own(target, bounds, problem, warm_start, max_iterations, method or self.method, start)
+        if far is None or own.success or own.position_error <= far.position_error:
+            return own
+        # a far search that did not converge, and an own path that ended farther away without
+        # converging either: the search's end, whose limits hold
+        return replace(far, iterations=far.iterations + own.iterations, solve_time=time.perf_counter() - start,
+                       message=far.message + f"; closer than the method's own path from the problem's actuation "
+                       f"({own.message})")
+
+    def _solve_own(self, target: IKTarget, bounds: ActuationBounds, problem: Problem, warm_start: IKResult | None,
+                   max_iterations: int, method: IKMethod, start: float) -> IKResult:
+        """`method`'s own path to `target`, from `warm_start` or the problem's actuation (no far-target start)."""
+        if method == "square":
             return self._solve_square(target, bounds, problem, warm_start, max_iterations, start)
-        if (method or self.method) == "nlp":
+        if method == "nlp":
             return self._polished(self._solve_nlp(target, bounds, problem, warm_start, start), target, bounds,
                                   problem, max_iterations, start)
         iterate = self._start(problem, bounds, warm_start)
@@ -411,7 +424,8 @@ class InverseSolver:
         reduced objective, :class:`rodbot.tasks.closest_pose.ReducedCurvature`): the closest pose of
         an unreachable target lies where the tip Jacobian has rank 2, which Gauss-Newton's model does
         not see (docs/optimisation.md). If that does not converge, the ``"nlp"`` method continues in
-        the NLP from where it ended.
+        the NLP from where it ended; for the other methods :meth:`solve` runs their own path from the
+        problem's actuation and keeps the converged or else the closer answer.
         """
         lengths, distance = constant_curvature_start(problem, target.position, bounds)
         if distance <= FAR_TARGET * problem.robot.length:
@@ -424,17 +438,15 @@ class InverseSolver:
                                      self.orientation_tolerance, self.regularisation, max_iterations,
                                      self.reuse_within, INITIAL_TRUST_RADIUS,
                                      lambda l, x, p, j: curvature(problem, target, l, x, p, j, self.reuse_within))
-        if outcome.iterations >= max_iterations and method != "nlp":
-            # a search that used up its iterations crawled, e.g. towards limits that bind at the
-            # closest pose (one module at the paper's strokes: 166.5 mm after 50 iterations with a rod
-            # 10 um from its stroke, where the method's own path from the file's actuation ends on
-            # the strokes at 153.5 mm in 16): the reduced space's own path from the problem's
-            # actuation (the NLP continues from where the search ended, below)
-            return None
         result = self._reduced_result(problem, target, bounds, outcome, start)
         result = replace(result, message=result.message + f"; from the constant-curvature configuration closest "
                          f"to the target ({1e3 * distance:.4g} mm away in kinematics), with Newton's model")
         if result.success or method != "nlp":
+            # a search that did not converge crawled, e.g. towards limits that bind at the closest
+            # pose (one module at the paper's strokes: 166.5 mm after 50 iterations with a rod 10 um
+            # from its stroke, where the method's own path from the file's actuation ends on the
+            # strokes at 153.5 mm in 16): the caller runs the method's own path from the problem's
+            # actuation and keeps the better answer (the NLP continues from here, below)
             return result
         nlp = self._solve_nlp(target, bounds, problem, result, start)
         nlp = replace(nlp, message=nlp.message + "; in the NLP after the reduced-space search from the "

@@ -77,8 +77,10 @@ STATIONARY_STEP = 1e-10  # m: a QP step shorter than this, inside the trust regi
 # stationary point). At a far target's closest pose (the paper's robot, two strokes active) it
 # fell to 3e-7 and stayed there, the forward solves' resolution, while Newton's model still
 # predicted decreases above its 1e-10 of the merit along the flattest direction (a module's
-# pretension) and the search shrank its trust region for 25 iterations until it stalled
-STATIONARY_GRADIENT = 1e-6
+# pretension) and the search shrank its trust region for 25 iterations until it stalled. 1e-5
+# ends two of bench_ik.py's ten far targets 6 iterations earlier than 1e-6, at the same closest
+# poses to 1 nm (`scripts/ik_reach.py --unreachable --setting "" --setting stationary=1e-6`)
+STATIONARY_GRADIENT = 1e-5
 
 
 @dataclass(frozen=True)
