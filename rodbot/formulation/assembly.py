@@ -8,11 +8,12 @@ residuals that say how far to trust it, in physical units.
 from __future__ import annotations
 
 from dataclasses import replace
+from functools import partial
 
 import numpy as np
 
 from rodbot.description.problem import Problem
-from rodbot.formulation.extraction import NlpValues, dense_segment, evaluate
+from rodbot.formulation.extraction import NlpValues, SegmentSolution, dense_segment, element_sampling, evaluate
 from rodbot.formulation.problem_values import friction_coefficients
 from rodbot.formulation.statics_nlp import StaticsNLP
 from rodbot.formulation.verification import reintegration_deviation
@@ -87,35 +88,49 @@ def _tendon_results(nlp: StaticsNLP, values: NlpValues, params: np.ndarray) -> t
 
 
 def _rod_results(nlp: StaticsNLP, values: NlpValues, problem: Problem, params: np.ndarray) -> tuple[RodResult, ...]:
+    """Every rod's result; its dense samples (:func:`_dense_samples`) are left to their first access."""
     samples = problem.discretization.samples_per_element
     crossings_by_rod: dict[int, list[int]] = {}
     for crossing in nlp.crossings:
         crossings_by_rod.setdefault(crossing.rod, []).append(crossing.index)
     contacts = _friction_contacts(nlp, values, params)
+    _, basis = element_sampling(nlp.scheme.degree, samples)
     rods = []
     for r, rod in enumerate(nlp.topology.rods):
         segments = sorted((s for s in values.segments if s.rod == r), key=lambda s: s.segment)
-        arc, states, forces = [], [], []
-        offset = 0.0
-        for k, segment in enumerate(segments):
-            tau, state, force = dense_segment(nlp, segment, samples, include_start=(k == 0))
-            arc.append(offset + segment.length * tau)
-            states.append(state)
-            forces.append(force)
-            offset += segment.length
-        state = np.hstack(states)
         lengths = np.array([s.length for s in segments])
         base_force = segments[0].start_force
-        base_tangent = rotations(state[3:7, :1])[:, 2, 0]
+        # the rod's first sample (the start of its first element), as the dense samples have it
+        base_tangent = rotations((segments[0].nodes[0] @ basis)[3:7, :1])[:, 2, 0]
         index = crossings_by_rod[r]
-        rods.append(RodResult(
-            name=rod.name, kind=rod.kind, disks=rod.disks, arc_length=np.concatenate(arc),
-            position=state[:3], rotation=rotations(state[3:7]), force=np.hstack(forces), moment=state[7:],
+        rods.append(RodResult.deferred(
+            partial(_dense_samples, nlp, segments, samples),
+            name=rod.name, kind=rod.kind, disks=rod.disks,
             segment_lengths=lengths, crossing_arc_lengths=np.concatenate([[0.0], np.cumsum(lengths)]),
             reaction_force=values.crossing_force[:, index], reaction_moment=values.crossing_moment[:, index],
             base_force=base_force.copy(), base_axial_force=float(base_force @ base_tangent),
             **contacts.get(r, {})))
     return tuple(rods)
+
+
+def _dense_samples(nlp: StaticsNLP, segments: list[SegmentSolution], samples: int) -> dict[str, np.ndarray]:
+    """A rod's dense samples from its segments' collocation polynomials, `samples` per element.
+
+    Returns the :data:`~rodbot.results.result.DENSE_FIELDS` of its
+    :class:`~rodbot.results.result.RodResult`: arc length (n,) [m], position
+    (3, n) [m], rotation (3, 3, n), force and moment (3, n) [N], [N m].
+    """
+    arc, states, forces = [], [], []
+    offset = 0.0
+    for k, segment in enumerate(segments):
+        tau, state, force = dense_segment(nlp, segment, samples, include_start=(k == 0))
+        arc.append(offset + segment.length * tau)
+        states.append(state)
+        forces.append(force)
+        offset += segment.length
+    state = np.hstack(states)
+    return dict(arc_length=np.concatenate(arc), position=state[:3], rotation=rotations(state[3:7]),
+                force=np.hstack(forces), moment=state[7:])
 
 
 def _friction_contacts(nlp: StaticsNLP, values: NlpValues, params: np.ndarray,

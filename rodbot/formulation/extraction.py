@@ -78,8 +78,23 @@ def evaluate(nlp: StaticsNLP, x: np.ndarray, p: np.ndarray, gravity: np.ndarray)
 
 
 @lru_cache(maxsize=None)
-def _sampling(degree: int, samples_per_element: int) -> tuple[np.ndarray, np.ndarray]:
-    """Sample points of an element in [0, 1] and the Lagrange basis there (read-only, computed once)."""
+def element_sampling(degree: int, samples_per_element: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sample points of an element in [0, 1] and the Lagrange basis there (read-only, computed once).
+
+    Parameters
+    ----------
+    degree : int
+        Collocation degree d.
+    samples_per_element : int
+        Intervals between samples in an element.
+
+    Returns
+    -------
+    local : numpy.ndarray
+        Sample points, shape (samples_per_element + 1,).
+    basis : numpy.ndarray
+        The element's d + 1 Lagrange polynomials at them, shape (d + 1, samples_per_element + 1).
+    """
     local = np.linspace(0.0, 1.0, samples_per_element + 1)
     basis = gauss_legendre(degree).basis(local)
     local.setflags(write=False)
@@ -101,7 +116,7 @@ def dense_segment(nlp: StaticsNLP, segment: SegmentSolution, samples_per_element
         Internal forces, shape (3, n) [N].
     """
     elements = len(segment.nodes)
-    local, basis = _sampling(nlp.scheme.degree, samples_per_element)
+    local, basis = element_sampling(nlp.scheme.degree, samples_per_element)
     tau, states = [], []
     for e, nodes in enumerate(segment.nodes):
         first = 0 if (e == 0 and include_start) else 1

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
-from typing import ClassVar, Literal, get_args
+from typing import Any, ClassVar, Literal, get_args
 
 import numpy as np
 
@@ -107,6 +108,59 @@ def _fill_friction(result: "RodResult | TendonResult", ends: tuple[ContactState,
     object.__setattr__(result, "contact", tuple(result.contact))
 
 
+# a rod's dense samples along its arc length: the RodResult fields that a solve can leave to their first access
+DENSE_FIELDS = ("arc_length", "position", "rotation", "force", "moment")
+
+
+class DeferredSamples:
+    """A rod's dense samples, computed on the first access of any of them (:meth:`RodResult.deferred`).
+
+    Parameters
+    ----------
+    compute : callable
+        () -> dict of the :data:`DENSE_FIELDS` names to their arrays (shapes as in
+        :class:`RodResult`); called once, then dropped.
+    """
+
+    __slots__ = ("_compute", "_values")
+
+    def __init__(self, compute: Callable[[], dict[str, np.ndarray]]) -> None:
+        self._compute: Callable[[], dict[str, np.ndarray]] | None = compute
+        self._values: dict[str, np.ndarray] | None = None
+
+    def value(self, name: str) -> np.ndarray:
+        """The array of field `name` (computing all of them on the first call)."""
+        if self._values is None:
+            assert self._compute is not None
+            self._values = self._compute()
+            self._compute = None
+        return self._values[name]
+
+
+class _DenseField:
+    """Data descriptor of a dense RodResult field: an array, or a :class:`DeferredSamples` until first read.
+
+    Set on the class after the dataclass is made (so the field is an ordinary
+    one without default); the dataclass's ``__init__`` stores the value through
+    ``__set__``. The instance's ``__dict__`` holds the array, or the deferred
+    samples it is replaced by on the first read.
+    """
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def __get__(self, instance: Any, owner: type | None = None) -> np.ndarray:
+        if instance is None:
+            raise AttributeError(self.name)
+        value = instance.__dict__[self.name]
+        if isinstance(value, DeferredSamples):
+            value = instance.__dict__[self.name] = value.value(self.name)
+        return value
+
+    def __set__(self, instance: Any, value: np.ndarray | DeferredSamples) -> None:
+        instance.__dict__[self.name] = value
+
+
 @dataclass(frozen=True, eq=False)
 class RodResult(JsonResult):
     """One rod of a solved robot. World frame, SI units.
@@ -185,10 +239,44 @@ class RodResult(JsonResult):
         backbone = self.kind == "backbone"
         _fill_friction(self, ("fixed", "fixed") if backbone else ("start", "clamped"), "fixed" if backbone else "free")
 
+    @classmethod
+    def deferred(cls, samples: Callable[[], dict[str, np.ndarray]], **fields: Any) -> "RodResult":
+        """A rod whose dense samples (:data:`DENSE_FIELDS`) are computed on the first access of any of them.
+
+        Reading ``arc_length``, ``position``, ``rotation``, ``force`` or ``moment``
+        gives the arrays `samples` returns (called once); until then the
+        result holds only `samples`. Pickling, copying and :meth:`to_dict` read
+        them like any field.
+
+        Parameters
+        ----------
+        samples : callable
+            () -> dict from each name of :data:`DENSE_FIELDS` to its array, shapes as the fields'.
+        **fields
+            Every other field of :class:`RodResult`.
+        """
+        holder: Any = DeferredSamples(samples)  # stored as it is by the fields' descriptors
+        return cls(**fields, **{name: holder for name in DENSE_FIELDS})
+
+    @property
+    def samples_computed(self) -> bool:
+        """Whether the dense samples are arrays yet (False while they wait for their first access)."""
+        return not any(isinstance(self.__dict__[name], DeferredSamples) for name in DENSE_FIELDS)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The fields for pickling and copying, the dense samples computed (not the function that computes them)."""
+        for name in DENSE_FIELDS:
+            getattr(self, name)
+        return dict(self.__dict__)
+
     @property
     def sticking(self) -> np.ndarray:
         """Whether each crossing sticks, shape (len(disks),) of bool."""
         return np.array([state == "stick" for state in self.contact])
+
+
+for _name in DENSE_FIELDS:
+    setattr(RodResult, _name, _DenseField(_name))
 
 
 @dataclass(frozen=True, eq=False)
