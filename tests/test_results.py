@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import copy
 import json
+import pickle
 from dataclasses import replace
 
 import numpy as np
@@ -128,3 +130,33 @@ def test_command_line_solve_writes_json_and_figure(tmp_path, capsys) -> None:
 def test_solver_refuses_a_problem_of_another_robot() -> None:
     with pytest.raises(ValueError, match="another model \\(robot, "):
         paper_solver(4).solve(paper_problem(8))
+
+
+def test_dense_samples_wait_for_their_first_access() -> None:
+    solver = paper_solver(4)
+    result = solver.solve(configured(solver.problem, PAPER_CONFIGURATIONS["Conf3"]))
+    assert result.success
+    assert not any(rod.samples_computed for rod in result.rods)
+    backbone = result.rod("backbone")
+    position = backbone.position
+    assert backbone.samples_computed and not result.rod("rod_1_1").samples_computed
+    fresh = pickle.loads(pickle.dumps(result))  # pickling computes them: nothing of the solver travels
+    assert all(rod.samples_computed for rod in fresh.rods)
+    # the backbone's centreline passes through every disk centre it is fixed to (the disks' own unknowns)
+    for disk, arc in zip(backbone.disks, backbone.crossing_arc_lengths):
+        sample = int(np.argmin(np.abs(backbone.arc_length - arc)))
+        assert abs(backbone.arc_length[sample] - arc) < 1e-12
+        assert np.linalg.norm(position[:, sample] - result.disk_positions[:, disk]) < 1e-9
+    for rod, copied in zip(result.rods, fresh.rods):
+        n = rod.arc_length.size
+        assert rod.position.shape == (3, n) and rod.rotation.shape == (3, 3, n)
+        assert rod.force.shape == (3, n) and rod.moment.shape == (3, n)
+        # the eager fields, computed without the samples: the base force and its component along the rod
+        np.testing.assert_array_equal(rod.force[:, 0], rod.base_force)
+        assert rod.base_force @ rod.rotation[:, 2, 0] == rod.base_axial_force
+        assert abs(rod.arc_length[-1] - rod.crossing_arc_lengths[-1]) < 1e-12
+        frames = np.einsum("jin,jkn->ikn", rod.rotation, rod.rotation)
+        assert np.abs(frames - np.eye(3)[:, :, None]).max() < 1e-12
+        for name in ("arc_length", "position", "rotation", "force", "moment"):
+            np.testing.assert_array_equal(getattr(copied, name), getattr(rod, name))
+    assert copy.deepcopy(result).to_dict() == result.to_dict()

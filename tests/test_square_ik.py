@@ -20,6 +20,8 @@ from rodbot import load_problem
 from rodbot.description.errors import ProblemError
 from rodbot.results.inverse import IKResult
 from rodbot.tasks.inverse import IKTarget, InverseSolver
+from rodbot.formulation.optimisation import LENGTH_SCALE
+from rodbot.tasks.square_ik import path_extrapolation
 from tests.factories import PROBLEMS
 
 PUBLISHED = IKTarget(np.array([0.0, 0.0, 0.4]), Rotation.from_euler("y", 10.0, degrees=True).as_matrix())
@@ -115,3 +117,66 @@ def test_square_ik_needs_a_square_problem(solver: InverseSolver) -> None:
     with pytest.raises(ProblemError) as error:
         solver.solve(position_only, method="square")
     assert error.value.field == "method"
+
+
+def test_path_extrapolation_is_exact_for_polynomials_of_the_arc_length() -> None:
+    # uneven steps along a straight line in 3 target coordinates: the weights are Lagrange's in the arc length
+    direction = np.array([0.6, 0.0, -0.8])
+    arc = np.array([0.0, 1.0, 2.1, 2.9, 4.0, 5.2, 6.1]) * 1e-3
+    targets = arc[:, None] * direction[None, :]
+    weights = path_extrapolation(targets[:-1], targets[-1])
+    assert weights is not None and weights.size == 6
+    for degree in range(6):
+        values = (arc / 1e-3) ** degree  # a polynomial of degree <= 5 of the arc length, extrapolated exactly
+        assert abs(weights @ values[:-1] - values[-1]) < 1e-9 * max(1.0, abs(values[-1]))
+    assert abs(weights.sum() - 1.0) < 1e-12
+
+
+def test_path_extrapolation_refuses_a_corner_and_a_long_step() -> None:
+    steps = np.arange(6)[:, None] * np.array([[1e-3, 0.0, 0.0]])
+    # a quarter turn at the last target: no degree extrapolates the targets within the tolerance
+    assert path_extrapolation(steps, steps[-1] + np.array([0.0, 1e-3, 0.0])) is None
+    # a step 20 times the earlier ones: every degree's weights are too large (a line: the targets fit)
+    weights = path_extrapolation(steps, steps[-1] + np.array([20e-3, 0.0, 0.0]))
+    assert weights is None
+    # straight on, the same step: degree five
+    weights = path_extrapolation(steps, steps[-1] + np.array([1e-3, 0.0, 0.0]))
+    assert weights is not None and weights.size == 6
+
+
+def test_trajectory_predictor_converges_to_the_cold_answers(solver: InverseSolver, published: IKResult) -> None:
+    # eight poses 1 mm apart on a circle of 20 mm: from the fifth on, the start is extrapolated along the path
+    # by a polynomial of degree 3 and more (at degree 2 it is the secant predictor: three targets span the plane)
+    angles = np.arange(1, 9) * 0.05
+    targets = [IKTarget(PUBLISHED.position + 0.02 * np.array([np.cos(a) - 1, np.sin(a), 0]), PUBLISHED.rotation)
+               for a in angles]
+    square = solver.square(PUBLISHED)
+    square.reset()
+    params = solver._square_parameters(solver.problem)
+    weights = np.concatenate([np.full(3, 1 / solver.forward.nlp.scales.length), np.full(4, 2.0)])
+    results, starts, secants, previous = [], [], [], published
+    for target in targets:
+        parameters = np.concatenate([params, square.target_values(target)])
+        history = list(square._solved)
+        if len(history) >= 4:
+            w0 = np.concatenate([previous.statics.solution, (previous.rod_lengths - square.reference) / LENGTH_SCALE])
+            starts.append(square._predicted(w0, parameters))
+            # the first-order secant predictor (the last two moves), written out here
+            (p2, w2), (p1, w1), (p0, w_last) = history[-3:]
+            moves = np.column_stack([(p0[-7:] - p1[-7:]) * weights, (p0[-7:] - p2[-7:]) * weights])
+            c = np.linalg.lstsq(moves, (parameters[-7:] - p0[-7:]) * weights, rcond=None)[0]
+            secants.append(w_last + np.column_stack([w_last - w1, w_last - w2]) @ c)
+        previous = solver.solve(target, warm_start=previous, method="square")
+        assert previous.method == "square" and previous.reached, previous.message
+        results.append(previous)
+    assert len(starts) == 4
+    # degrees 3, 4, 5, 5: each about ten times closer to the solution than the one before (measured 0.10,
+    # 0.013, 0.0014, 0.0014 times the secant predictor's distance, in the max norm of the scaled unknowns)
+    for start, secant, result, bound in zip(starts, secants, results[4:], (0.3, 0.04, 0.005, 0.005)):
+        solution = np.concatenate([result.statics.solution, (result.rod_lengths - square.reference) / LENGTH_SCALE])
+        assert np.abs(start - solution).max() < bound * np.abs(secant - solution).max()
+    # each point again by the reduced space, cold (no history, no predictor): the same rod lengths
+    for target, result in zip(targets[3:], results[3:]):
+        cold = solver.solve(target, method="reduced_space")
+        assert cold.reached, cold.message
+        assert np.abs(cold.rod_lengths - result.rod_lengths).max() < 1e-8  # measured 4e-11 to 2e-10 m

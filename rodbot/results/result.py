@@ -154,7 +154,11 @@ class _DenseField:
             raise AttributeError(self.name)
         value = instance.__dict__[self.name]
         if isinstance(value, DeferredSamples):
-            value = instance.__dict__[self.name] = value.value(self.name)
+            # every dense field of the instance that waits on these samples gets its array
+            for name in DENSE_FIELDS:
+                if instance.__dict__[name] is value:
+                    instance.__dict__[name] = value.value(name)
+            value = instance.__dict__[self.name]
         return value
 
     def __set__(self, instance: Any, value: np.ndarray | DeferredSamples) -> None:

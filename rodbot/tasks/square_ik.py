@@ -50,10 +50,18 @@ from rodbot.tasks.targets import IKTarget
 # a failing square solve (an unreachable target, a jump too far for Newton) gives up after this many
 # factorisations, so that the fallback method is not kept waiting
 MAX_FACTORISATIONS = 4
-# the secant predictor combines the moves from this many earlier solves minus one (three points span a
+# the secant predictor combines the moves from the last SECANT_MOVES earlier solves (three points span a
 # planar path's plane), with coefficients of at most MAX_EXTRAPOLATION (beyond it the start is the last solution)
-HISTORY = 3
+SECANT_MOVES = 2
 MAX_EXTRAPOLATION = 3.0
+# before it, the unknowns are extrapolated along the path by a polynomial through up to this many last solves
+# (degree one less), the highest degree whose extrapolation of the targets themselves lands within
+# PATH_TOLERANCE of the new target's step and whose weights sum to at most MAX_PATH_WEIGHTS in magnitude
+# (equal steps: 2 ** HISTORY - 1 = 63); on the benchmark's circle each degree takes about a tenth off
+# the start's residual (1e-5 with the secant predictor alone, 2e-8 at degree five)
+HISTORY = 6
+PATH_TOLERANCE = 0.05
+MAX_PATH_WEIGHTS = 100.0
 
 
 def angle_between(first: np.ndarray, second: np.ndarray) -> float:
@@ -71,6 +79,48 @@ def angle_between(first: np.ndarray, second: np.ndarray) -> float:
 def target_equations(target: IKTarget) -> int:
     """Number of equations of a tip target: 3 for a position, 6 for a position and orientation."""
     return 3 if target.rotation is None else 6
+
+
+def path_extrapolation(targets: np.ndarray, target: np.ndarray) -> np.ndarray | None:
+    """Weights of the last solves in a polynomial extrapolation along the path to `target`, or None.
+
+    The path's parameter is the arc length of the polyline through `targets` (in the pose
+    rows' units), continued by the distance from the last of them to `target`. Of the
+    Lagrange extrapolations through the last m of them (m from all of them down to 3), the
+    first whose weights sum to at most :data:`MAX_PATH_WEIGHTS` in magnitude and which
+    extrapolates the targets themselves to within :data:`PATH_TOLERANCE` times the new step
+    of `target` gives the weights (a path that turns sharply, or a step much longer than the
+    ones before, has none). The same weights extrapolate the unknowns.
+
+    Parameters
+    ----------
+    targets : numpy.ndarray
+        The targets of the last solves, oldest first, shape (count, k).
+    target : numpy.ndarray
+        The new target, shape (k,).
+
+    Returns
+    -------
+    numpy.ndarray or None
+        Weights of the last m solves, oldest first, shape (m,); they sum to one.
+    """
+    step = float(np.linalg.norm(target - targets[-1]))
+    if targets.shape[0] < 3 or step == 0.0:
+        return None
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(targets, axis=0), axis=1))])
+    new = arc[-1] + step
+    for m in range(targets.shape[0], 2, -1):
+        nodes = arc[-m:]
+        if np.any(np.diff(nodes) <= 0.0):
+            return None  # a repeated target: no parameter along the path
+        off = ~np.eye(m, dtype=bool)
+        # Lagrange: l_j = prod over i != j of (s - s_i) / (s_j - s_i)
+        weights = np.array([np.prod(new - nodes[off[j]]) / np.prod(nodes[j] - nodes[off[j]]) for j in range(m)])
+        if np.abs(weights).sum() > MAX_PATH_WEIGHTS:
+            continue
+        if np.linalg.norm(weights @ targets[-m:] - target) <= PATH_TOLERANCE * step:
+            return weights
+    return None
 
 
 @dataclass(frozen=True)
@@ -179,31 +229,44 @@ class SquareIK:
                 ca.Function("square_ik_pose_jacobian", [x, tau], [value, ca.jacobian(value, x)]))
 
     def _predicted(self, w0: np.ndarray, parameters: np.ndarray) -> np.ndarray:
-        """The start of a solve from `w0`: a secant predictor where `w0` continues a trajectory, else `w0`.
+        """The start of a solve from `w0`: a predictor where `w0` continues a trajectory, else `w0`.
 
-        Where `w0` is the last solve's solution and the solves before it were converged at the same
-        loads, the new target's move from the last one is written as a combination of the moves
-        from the earlier targets to the last, ``tau - tau_k ~ sum_j c_j (tau_k - tau_{k-j})`` (least
-        squares, in the pose rows' units), and the start is ``w_k + sum_j c_j (w_k - w_{k-j})``: along
-        a smooth planar path this is exact to first order in the step, where the chord Newton's own
-        first step from ``w_k`` is exact to first order only with the Jacobian of its (older)
-        factorisation. Whatever the combination leaves out is left to the chord Newton.
+        Where `w0` is the last solve's solution and the solves kept before it (at most
+        :data:`HISTORY` in all) were converged at the same loads, the unknowns are first
+        extrapolated along the path (:func:`path_extrapolation`: a polynomial in the targets'
+        arc length through the last solves, where the targets follow it), then the new
+        target's move from that extrapolation's target is written as a combination of the
+        moves from the :data:`SECANT_MOVES` targets before the last one to the last,
+        ``tau - tau_e ~ sum_j c_j (tau_k - tau_{k-j})`` (least squares, in the pose rows'
+        units), and the start is ``w_e + sum_j c_j (w_k - w_{k-j})``. Without an extrapolation
+        (``w_e, tau_e = w_k, tau_k``) this is the secant predictor, exact to first order in the
+        step along a smooth planar path; the extrapolation of degree m makes it exact to order
+        m there. Whatever the prediction leaves out is left to the chord Newton.
         """
         k, used = self.target_count, self._used
-        history = [w for p, w in self._solved[:-1]
-                   if np.array_equal(p[used][:-k], parameters[used][:-k])]
-        if len(history) < len(self._solved) - 1 or not self._solved:
+        solved = self._solved
+        if len(solved) < 2 or not all(np.array_equal(p[used][:-k], parameters[used][:-k]) for p, _ in solved):
             return w0
-        p_last, w_last = self._solved[-1]
-        if (np.abs(w0 - w_last).max(initial=0.0) > 1e-9 or len(history) == 0
-                or not np.array_equal(p_last[used][:-k], parameters[used][:-k])):
+        p_last, w_last = solved[-1]
+        if np.abs(w0 - w_last).max(initial=0.0) > 1e-9:
             return w0
         weights = self._target_weights
-        moves = np.column_stack([(p_last[-k:] - p[-k:]) * weights for p, _ in self._solved[:-1]])
-        coefficients = np.linalg.lstsq(moves, (parameters[-k:] - p_last[-k:]) * weights, rcond=1e-3)[0]
+        targets = np.array([p[-k:] * weights for p, _ in solved])
+        target = parameters[-k:] * weights
+        states = [w for _, w in solved]
+        coefficients_path = path_extrapolation(targets, target)
+        if coefficients_path is None:
+            w_path, tau_path = w_last, targets[-1]
+        else:
+            m = coefficients_path.size
+            w_path = sum(c * w for c, w in zip(coefficients_path, states[-m:]))
+            tau_path = coefficients_path @ targets[-m:]
+        earlier = range(max(0, len(solved) - 1 - SECANT_MOVES), len(solved) - 1)
+        moves = np.column_stack([targets[-1] - targets[j] for j in earlier])
+        coefficients = np.linalg.lstsq(moves, target - tau_path, rcond=1e-3)[0]
         if not np.all(np.isfinite(coefficients)) or np.abs(coefficients).max(initial=0.0) > MAX_EXTRAPOLATION:
             return w0
-        return w_last + np.column_stack([w_last - w for _, w in self._solved[:-1]]) @ coefficients
+        return w_path + np.column_stack([w_last - states[j] for j in earlier]) @ coefficients
 
     @property
     def timings(self) -> NewtonTimings:
