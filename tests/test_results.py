@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from rodbot import DiskLoad, ForwardSolver, SolverOptions, StaticsResult
-from rodbot.results.result import RESULT_FORMAT_VERSION
+from rodbot.results.result import DENSE_FIELDS, RESULT_FORMAT_VERSION, pending_fields
 from rodbot.cli import main
 from tests.factories import PAPER_CONFIGURATIONS, PROBLEMS, configured, paper_problem, paper_solver, sleeve_jumps
 
@@ -133,15 +133,20 @@ def test_solver_refuses_a_problem_of_another_robot() -> None:
 
 
 def test_dense_samples_wait_for_their_first_access() -> None:
-    solver = paper_solver(4)
-    result = solver.solve(configured(solver.problem, PAPER_CONFIGURATIONS["Conf3"]))
+    # without the re-integration check (the IK's default), nothing needs the rods until they are read
+    solver = ForwardSolver(paper_problem(4), SolverOptions(verify=False))
+    problem = configured(solver.problem, PAPER_CONFIGURATIONS["Conf3"])
+    result = solver.solve(problem)
     assert result.success
-    assert not any(rod.samples_computed for rod in result.rods)
+    # the rods wait for their first access, and then their dense samples for theirs
+    assert pending_fields(result) == ("rods",)
+    assert all(pending_fields(rod) == DENSE_FIELDS for rod in result.rods)
+    assert pending_fields(result) == ()
     backbone = result.rod("backbone")
     position = backbone.position
-    assert backbone.samples_computed and not result.rod("rod_1_1").samples_computed
+    assert pending_fields(backbone) == () and pending_fields(result.rod("rod_1_1")) == DENSE_FIELDS
     fresh = pickle.loads(pickle.dumps(result))  # pickling computes them: nothing of the solver travels
-    assert all(rod.samples_computed for rod in fresh.rods)
+    assert all(pending_fields(rod) == () for rod in fresh.rods)
     # the backbone's centreline passes through every disk centre it is fixed to (the disks' own unknowns)
     for disk, arc in zip(backbone.disks, backbone.crossing_arc_lengths):
         sample = int(np.argmin(np.abs(backbone.arc_length - arc)))
@@ -153,10 +158,17 @@ def test_dense_samples_wait_for_their_first_access() -> None:
         assert rod.force.shape == (3, n) and rod.moment.shape == (3, n)
         # the eager fields, computed without the samples: the base force and its component along the rod
         np.testing.assert_array_equal(rod.force[:, 0], rod.base_force)
-        assert rod.base_force @ rod.rotation[:, 2, 0] == rod.base_axial_force
+        assert abs(rod.base_force @ rod.rotation[:, 2, 0] - rod.base_axial_force) <= 1e-12 * abs(rod.base_axial_force)
         assert abs(rod.arc_length[-1] - rod.crossing_arc_lengths[-1]) < 1e-12
         frames = np.einsum("jin,jkn->ikn", rod.rotation, rod.rotation)
         assert np.abs(frames - np.eye(3)[:, :, None]).max() < 1e-12
         for name in ("arc_length", "position", "rotation", "force", "moment"):
             np.testing.assert_array_equal(getattr(copied, name), getattr(rod, name))
     assert copy.deepcopy(result).to_dict() == result.to_dict()
+    # the same solve with the re-integration check builds everything at once: the same rods
+    checked = paper_solver(4).solve(problem, warm_start=result)
+    assert np.isfinite(checked.verification_deviation)
+    assert pending_fields(checked) == () and pending_fields(checked.rods[0]) == DENSE_FIELDS
+    for rod, eager in zip(result.rods, checked.rods):
+        assert np.abs(rod.position - eager.position).max() < 1e-9
+        assert abs(rod.base_axial_force - eager.base_axial_force) < 1e-6

@@ -56,15 +56,21 @@ def assemble_result(nlp: StaticsNLP, problem: Problem, x: np.ndarray, lam: np.nd
     verify : bool
         Re-integrate every segment (``verification_deviation``; :mod:`rodbot.formulation.verification`).
     """
-    values = evaluate(nlp, x, params, problem.gravity)
     physical = x * nlp.x_scale
     disks = range(1, nlp.topology.disk_count)
     disk_positions = np.column_stack([np.zeros(3)] + [physical[nlp.variables.index(("disk_position", d))]
                                                       for d in disks])
     disk_rotations = rotations(np.column_stack([np.array([1.0, 0, 0, 0])] + [
         physical[nlp.variables.index(("disk_quaternion", d))] for d in disks]))
+    verified = verify and bool(np.all(np.isfinite(x)))
+    if not verified and not nlp.topology.tendons:
+        # nothing else needs the NLP's outputs: they and the rods wait for the first access of ``rods``
+        return StaticsResult.of_shape(outcome, "collocation", build_time, disk_positions, disk_rotations,
+                                      partial(_deferred_rods, nlp, x.copy(), np.array(params, dtype=float), problem),
+                                      problem.rod_lengths, residuals(nlp, residual), x, lam)
+    values = evaluate(nlp, x, params, problem.gravity)
     deviation = float("nan")
-    if verify and np.all(np.isfinite(x)):
+    if verified:
         deviation = reintegration_deviation(nlp, values, problem.discretization.samples_per_element)
     rods = _rod_results(nlp, values, problem, params)
     result = StaticsResult.of_shape(outcome, "collocation", build_time, disk_positions, disk_rotations, rods,
@@ -73,6 +79,11 @@ def assemble_result(nlp: StaticsNLP, problem: Problem, x: np.ndarray, lam: np.nd
         return result
     return replace(result, tendon_tensions=values.tendons[0].copy(), tendon_path_lengths=values.tendons[1].copy(),
                    tendons=_tendon_results(nlp, values, params))
+
+
+def _deferred_rods(nlp: StaticsNLP, x: np.ndarray, params: np.ndarray, problem: Problem) -> tuple[RodResult, ...]:
+    """The rods of the solution `x` at parameters `params`, from the NLP's outputs evaluated now."""
+    return _rod_results(nlp, evaluate(nlp, x, params, problem.gravity), problem, params)
 
 
 def _tendon_results(nlp: StaticsNLP, values: NlpValues, params: np.ndarray) -> tuple[TendonResult, ...]:
@@ -95,13 +106,15 @@ def _rod_results(nlp: StaticsNLP, values: NlpValues, problem: Problem, params: n
         crossings_by_rod.setdefault(crossing.rod, []).append(crossing.index)
     contacts = _friction_contacts(nlp, values, params)
     _, basis = element_sampling(nlp.scheme.degree, samples)
+    by_rod = [sorted((s for s in values.segments if s.rod == r), key=lambda s: s.segment)
+              for r in range(len(nlp.topology.rods))]
+    # every rod's first sample (the start of its first element), as its dense samples have it: the base tangents
+    tangents = rotations(np.column_stack([(segments[0].nodes[0] @ basis)[3:7, 0] for segments in by_rod]))[:, 2]
     rods = []
-    for r, rod in enumerate(nlp.topology.rods):
-        segments = sorted((s for s in values.segments if s.rod == r), key=lambda s: s.segment)
+    for r, (rod, segments) in enumerate(zip(nlp.topology.rods, by_rod)):
         lengths = np.array([s.length for s in segments])
         base_force = segments[0].start_force
-        # the rod's first sample (the start of its first element), as the dense samples have it
-        base_tangent = rotations((segments[0].nodes[0] @ basis)[3:7, :1])[:, 2, 0]
+        base_tangent = tangents[:, r]
         index = crossings_by_rod[r]
         rods.append(RodResult.deferred(
             partial(_dense_samples, nlp, segments, samples),

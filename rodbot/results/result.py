@@ -112,24 +112,28 @@ def _fill_friction(result: "RodResult | TendonResult", ends: tuple[ContactState,
 DENSE_FIELDS = ("arc_length", "position", "rotation", "force", "moment")
 
 
-class DeferredSamples:
-    """A rod's dense samples, computed on the first access of any of them (:meth:`RodResult.deferred`).
+class Deferred:
+    """Values of some fields of a result, computed together on the first access of any of them.
+
+    A result field set to a :class:`Deferred` (only those the class makes deferrable:
+    RodResult's :data:`DENSE_FIELDS`, StaticsResult's ``rods``) holds it until the
+    field is first read; that read calls `compute` once and every field of the
+    instance that holds this object gets its value.
 
     Parameters
     ----------
     compute : callable
-        () -> dict of the :data:`DENSE_FIELDS` names to their arrays (shapes as in
-        :class:`RodResult`); called once, then dropped.
+        () -> dict from each deferred field's name to its value; called once, then dropped.
     """
 
     __slots__ = ("_compute", "_values")
 
-    def __init__(self, compute: Callable[[], dict[str, np.ndarray]]) -> None:
-        self._compute: Callable[[], dict[str, np.ndarray]] | None = compute
-        self._values: dict[str, np.ndarray] | None = None
+    def __init__(self, compute: Callable[[], dict[str, Any]]) -> None:
+        self._compute: Callable[[], dict[str, Any]] | None = compute
+        self._values: dict[str, Any] | None = None
 
-    def value(self, name: str) -> np.ndarray:
-        """The array of field `name` (computing all of them on the first call)."""
+    def value(self, name: str) -> Any:
+        """The value of field `name` (computing all of them on the first call)."""
         if self._values is None:
             assert self._compute is not None
             self._values = self._compute()
@@ -137,32 +141,52 @@ class DeferredSamples:
         return self._values[name]
 
 
-class _DenseField:
-    """Data descriptor of a dense RodResult field: an array, or a :class:`DeferredSamples` until first read.
+class _DeferrableField:
+    """Data descriptor of a result field that may hold a :class:`Deferred` until its first read.
 
-    Set on the class after the dataclass is made (so the field is an ordinary
-    one without default); the dataclass's ``__init__`` stores the value through
-    ``__set__``. The instance's ``__dict__`` holds the array, or the deferred
-    samples it is replaced by on the first read.
+    Set on the class after the dataclass is made (:func:`_deferrable`: the field
+    stays an ordinary one, without default); the dataclass's ``__init__`` stores
+    the value through ``__set__``. The instance's ``__dict__`` holds the value,
+    or the :class:`Deferred` that the first read replaces by it.
     """
 
-    def __init__(self, name: str) -> None:
-        self.name = name
+    def __init__(self, name: str, group: tuple[str, ...]) -> None:
+        self.name, self.group = name, group
 
-    def __get__(self, instance: Any, owner: type | None = None) -> np.ndarray:
+    def __get__(self, instance: Any, owner: type | None = None) -> Any:
         if instance is None:
             raise AttributeError(self.name)
         value = instance.__dict__[self.name]
-        if isinstance(value, DeferredSamples):
-            # every dense field of the instance that waits on these samples gets its array
-            for name in DENSE_FIELDS:
+        if isinstance(value, Deferred):
+            for name in self.group:
                 if instance.__dict__[name] is value:
                     instance.__dict__[name] = value.value(name)
             value = instance.__dict__[self.name]
         return value
 
-    def __set__(self, instance: Any, value: np.ndarray | DeferredSamples) -> None:
+    def __set__(self, instance: Any, value: Any) -> None:
         instance.__dict__[self.name] = value
+
+
+def _deferrable(cls: type, names: tuple[str, ...]) -> None:
+    """Make the fields `names` of the dataclass `cls` accept a :class:`Deferred` (computed on first read)."""
+    for name in names:
+        setattr(cls, name, _DeferrableField(name, names))
+    cls._deferrable = names  # type: ignore[attr-defined]
+
+
+def pending_fields(result: Any) -> tuple[str, ...]:
+    """The fields of `result` whose values wait for their first access (empty once every one was read)."""
+    names: tuple[str, ...] = getattr(type(result), "_deferrable", ())
+    return tuple(name for name in names if isinstance(result.__dict__[name], Deferred))
+
+
+def _resolved_state(result: Any) -> dict[str, Any]:
+    """``__getstate__`` of a result with deferrable fields: every one computed (not the function that computes
+    them), so that pickles and copies carry values only."""
+    for name in getattr(type(result), "_deferrable", ()):
+        getattr(result, name)
+    return dict(result.__dict__)
 
 
 @dataclass(frozen=True, eq=False)
@@ -249,8 +273,8 @@ class RodResult(JsonResult):
 
         Reading ``arc_length``, ``position``, ``rotation``, ``force`` or ``moment``
         gives the arrays `samples` returns (called once); until then the
-        result holds only `samples`. Pickling, copying and :meth:`to_dict` read
-        them like any field.
+        result holds only `samples` (:func:`pending_fields`). Pickling, copying
+        and :meth:`to_dict` read them like any field.
 
         Parameters
         ----------
@@ -259,28 +283,15 @@ class RodResult(JsonResult):
         **fields
             Every other field of :class:`RodResult`.
         """
-        holder: Any = DeferredSamples(samples)  # stored as it is by the fields' descriptors
+        holder: Any = Deferred(samples)  # stored as it is by the fields' descriptors
         return cls(**fields, **{name: holder for name in DENSE_FIELDS})
 
-    @property
-    def samples_computed(self) -> bool:
-        """Whether the dense samples are arrays yet (False while they wait for their first access)."""
-        return not any(isinstance(self.__dict__[name], DeferredSamples) for name in DENSE_FIELDS)
-
     def __getstate__(self) -> dict[str, Any]:
-        """The fields for pickling and copying, the dense samples computed (not the function that computes them)."""
-        for name in DENSE_FIELDS:
-            getattr(self, name)
-        return dict(self.__dict__)
-
-    @property
-    def sticking(self) -> np.ndarray:
-        """Whether each crossing sticks, shape (len(disks),) of bool."""
-        return np.array([state == "stick" for state in self.contact])
+        """The fields for pickling and copying, the dense samples computed."""
+        return _resolved_state(self)
 
 
-for _name in DENSE_FIELDS:
-    setattr(RodResult, _name, _DenseField(_name))
+_deferrable(RodResult, DENSE_FIELDS)
 
 
 @dataclass(frozen=True, eq=False)
@@ -419,7 +430,8 @@ class StaticsResult(JsonResult):
 
     @classmethod
     def of_shape(cls, outcome: SolveOutcome, method: MethodName, build_time: float, disk_positions: np.ndarray,
-                 disk_rotations: np.ndarray, rods: tuple[RodResult, ...], rod_lengths: np.ndarray,
+                 disk_rotations: np.ndarray, rods: tuple[RodResult, ...] | Callable[[], tuple[RodResult, ...]],
+                 rod_lengths: np.ndarray,
                  residuals: Residuals, solution: np.ndarray, multipliers: np.ndarray | None = None,
                  verification_deviation: float = float("nan")) -> "StaticsResult":
         """The result of a solve from its outcome and its shape; the tip is the last disk.
@@ -433,7 +445,9 @@ class StaticsResult(JsonResult):
             [s]
         disk_positions, disk_rotations : numpy.ndarray
             Shapes (3, disk_count) [m] and (3, 3, disk_count).
-        rods : tuple of RodResult
+        rods : tuple of RodResult, or callable
+            The rods, or a function () -> the rods, called on the first access of ``rods``
+            (:func:`pending_fields`; pickling and copying call it too).
         rod_lengths : numpy.ndarray
             Shape (rod_count,) [m].
         residuals : Residuals
@@ -442,11 +456,13 @@ class StaticsResult(JsonResult):
         verification_deviation : float
             [m], NaN if not checked.
         """
+        rod_values: Any = (Deferred(lambda: {"rods": tuple(rods())}) if callable(rods)
+                           else tuple(rods))
         return cls(success=outcome.status.converged, status=outcome.status, message=outcome.message,
                    iterations=int(outcome.iterations), build_time=build_time, solve_time=outcome.solve_time,
                    method=method, continuation_steps=outcome.continuation_steps,
                    tip_position=disk_positions[:, -1].copy(), tip_rotation=disk_rotations[:, :, -1].copy(),
-                   disk_positions=disk_positions, disk_rotations=disk_rotations, rods=tuple(rods),
+                   disk_positions=disk_positions, disk_rotations=disk_rotations, rods=rod_values,
                    rod_lengths=np.array(rod_lengths, dtype=float), max_residual=residuals.scaled,
                    force_residual=residuals.force, moment_residual=residuals.moment,
                    verification_deviation=verification_deviation, solution=np.array(solution, dtype=float),
@@ -462,6 +478,10 @@ class StaticsResult(JsonResult):
         return cls.of_shape(outcome, method, build_time, np.full((3, disk_count), nan),
                             np.full((3, 3, disk_count), nan), (), rod_lengths,
                             Residuals(float("inf"), float("inf"), float("inf")), solution)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The fields for pickling and copying, the rods computed."""
+        return _resolved_state(self)
 
     @property
     def actuation_rods(self) -> tuple[RodResult, ...]:
@@ -508,3 +528,7 @@ class StaticsResult(JsonResult):
         rows = [[d, *self.disk_positions[:, d], *self.disk_rotations[:, 2, d]]
                 for d in range(self.disk_positions.shape[1])]
         write_csv(path, ["disk", "x", "y", "z", "axis_x", "axis_y", "axis_z"], rows)
+
+
+# the rods (their reactions, base forces and, deferred in turn, dense samples) may wait for their first access
+_deferrable(StaticsResult, ("rods",))

@@ -259,7 +259,9 @@ class SquareIK:
             w_path, tau_path = w_last, targets[-1]
         else:
             m = coefficients_path.size
-            w_path = sum(c * w for c, w in zip(coefficients_path, states[-m:]))
+            w_path = np.zeros_like(w_last)
+            for c, w in zip(coefficients_path, states[-m:]):
+                w_path += c * w
             tau_path = coefficients_path @ targets[-m:]
         earlier = range(max(0, len(solved) - 1 - SECANT_MOVES), len(solved) - 1)
         moves = np.column_stack([targets[-1] - targets[j] for j in earlier])
