@@ -65,7 +65,10 @@ def test_quaternions_of_rotations_on_every_branch() -> None:
     recovered = matrices_to_quaternions(matrices)
     np.testing.assert_allclose(recovered, q, atol=1e-12)
     np.testing.assert_allclose(rotations(recovered), matrices, atol=1e-12)
-    np.testing.assert_array_equal(matrix_to_quaternion(matrices[:, :, 7]), recovered[:, 7])
+    # the one-matrix version: every branch of Shepperd's method (the trace, and each axis near a half turn)
+    # gives the batch's numbers to the last bit
+    for n in range(matrices.shape[2]):
+        np.testing.assert_array_equal(matrix_to_quaternion(matrices[:, :, n]), recovered[:, n])
 
 
 @pytest.mark.parametrize("quadruple", [[np.pi / 6, np.pi, np.pi / 6, np.pi], [0.8, 0.4, 0.5, -2.0]])

@@ -170,9 +170,9 @@ def test_trajectory_predictor_converges_to_the_cold_answers(solver: InverseSolve
         assert previous.method == "square" and previous.reached, previous.message
         results.append(previous)
     assert len(starts) == 4
-    # degrees 3, 4, 5, 5: each about ten times closer to the solution than the one before (measured 0.10,
-    # 0.013, 0.0014, 0.0014 times the secant predictor's distance, in the max norm of the scaled unknowns)
-    for start, secant, result, bound in zip(starts, secants, results[4:], (0.3, 0.04, 0.005, 0.005)):
+    # degrees 3, 4, 5, 6: each about ten times closer to the solution than the one before (measured 0.10,
+    # 0.013, 0.0014, 0.0002 times the secant predictor's distance, in the max norm of the scaled unknowns)
+    for start, secant, result, bound in zip(starts, secants, results[4:], (0.3, 0.04, 0.005, 0.001)):
         solution = np.concatenate([result.statics.solution, (result.rod_lengths - square.reference) / LENGTH_SCALE])
         assert np.abs(start - solution).max() < bound * np.abs(secant - solution).max()
     # each point again by the reduced space, cold (no history, no predictor): the same rod lengths

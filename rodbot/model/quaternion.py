@@ -7,6 +7,8 @@ counterparts for results and initial guesses.
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 
@@ -55,8 +57,27 @@ def rotations(quaternions: np.ndarray) -> np.ndarray:
 
 
 def matrix_to_quaternion(rotation: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w, x, y, z) of a rotation matrix, w >= 0, shape (4,)."""
-    return matrices_to_quaternions(np.asarray(rotation, dtype=float)[:, :, None])[:, 0]
+    """Unit quaternion (w, x, y, z) of a rotation matrix, w >= 0, shape (4,).
+
+    :func:`matrices_to_quaternions` of one matrix, written for one (a tenth of its time; the same
+    operations in the same order, so the same numbers to the last bit).
+    """
+    t = np.asarray(rotation, dtype=float).tolist()
+    diagonal = (t[0][0], t[1][1], t[2][2])
+    if diagonal[0] + diagonal[1] + diagonal[2] > max(diagonal):
+        w = 0.5 * math.sqrt(1.0 + t[0][0] + t[1][1] + t[2][2])
+        q = [w, (t[2][1] - t[1][2]) / (4 * w), (t[0][2] - t[2][0]) / (4 * w), (t[1][0] - t[0][1]) / (4 * w)]
+    else:
+        i = diagonal.index(max(diagonal))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        v = 0.5 * math.sqrt(1.0 + t[i][i] - t[j][j] - t[k][k])
+        q = [(t[k][j] - t[j][k]) / (4 * v), 0.0, 0.0, 0.0]
+        q[1 + i] = v
+        q[1 + j] = (t[j][i] + t[i][j]) / (4 * v)
+        q[1 + k] = (t[k][i] + t[i][k]) / (4 * v)
+    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    out = np.array(q) / norm
+    return out if out[0] >= 0 else -out
 
 
 def matrices_to_quaternions(rotations: np.ndarray) -> np.ndarray:

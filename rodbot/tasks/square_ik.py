@@ -57,11 +57,12 @@ MAX_EXTRAPOLATION = 3.0
 # before it, the unknowns are extrapolated along the path by a polynomial through up to this many last solves
 # (degree one less), the highest degree whose extrapolation of the targets themselves lands within
 # PATH_TOLERANCE of the new target's step and whose weights sum to at most MAX_PATH_WEIGHTS in magnitude
-# (equal steps: 2 ** HISTORY - 1 = 63); on the benchmark's circle each degree takes about a tenth off
-# the start's residual (1e-5 with the secant predictor alone, 2e-8 at degree five)
-HISTORY = 6
+# (equal steps: 2 ** HISTORY - 1 = 127). On the benchmark's circle each degree takes about a tenth off the
+# start's residual, from 1e-5 with the secant predictor alone to 2e-8 at degree five and 4e-9 at six, about
+# where the converged states' own errors, amplified by the weights, stop it (degree seven gains nothing)
+HISTORY = 7
 PATH_TOLERANCE = 0.05
-MAX_PATH_WEIGHTS = 100.0
+MAX_PATH_WEIGHTS = 130.0
 
 
 def angle_between(first: np.ndarray, second: np.ndarray) -> float:
@@ -109,13 +110,15 @@ def path_extrapolation(targets: np.ndarray, target: np.ndarray) -> np.ndarray | 
         return None
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(targets, axis=0), axis=1))])
     new = arc[-1] + step
+    if np.any(np.diff(arc) <= 0.0):
+        return None  # a repeated target: no parameter along the path
     for m in range(targets.shape[0], 2, -1):
         nodes = arc[-m:]
-        if np.any(np.diff(nodes) <= 0.0):
-            return None  # a repeated target: no parameter along the path
-        off = ~np.eye(m, dtype=bool)
-        # Lagrange: l_j = prod over i != j of (s - s_i) / (s_j - s_i)
-        weights = np.array([np.prod(new - nodes[off[j]]) / np.prod(nodes[j] - nodes[off[j]]) for j in range(m)])
+        # Lagrange: l_j = prod over i != j of (s - s_i) / (s_j - s_i); s is beyond every node
+        differences = nodes[:, None] - nodes[None, :]
+        np.fill_diagonal(differences, 1.0)
+        ahead = new - nodes
+        weights = np.prod(ahead) / ahead / np.prod(differences, axis=1)
         if np.abs(weights).sum() > MAX_PATH_WEIGHTS:
             continue
         if np.linalg.norm(weights @ targets[-m:] - target) <= PATH_TOLERANCE * step:
@@ -243,11 +246,11 @@ class SquareIK:
         step along a smooth planar path; the extrapolation of degree m makes it exact to order
         m there. Whatever the prediction leaves out is left to the chord Newton.
         """
-        k, used = self.target_count, self._used
-        solved = self._solved
-        if len(solved) < 2 or not all(np.array_equal(p[used][:-k], parameters[used][:-k]) for p, _ in solved):
+        k = self.target_count
+        solved = self._solved  # all at the same loads (see solve)
+        if len(solved) < 2 or not self._same_loads(solved[-1][0], parameters):
             return w0
-        p_last, w_last = solved[-1]
+        w_last = solved[-1][1]
         if np.abs(w0 - w_last).max(initial=0.0) > 1e-9:
             return w0
         weights = self._target_weights
@@ -269,6 +272,11 @@ class SquareIK:
         if not np.all(np.isfinite(coefficients)) or np.abs(coefficients).max(initial=0.0) > MAX_EXTRAPOLATION:
             return w0
         return w_path + np.column_stack([w_last - states[j] for j in earlier]) @ coefficients
+
+    def _same_loads(self, first: np.ndarray, second: np.ndarray) -> bool:
+        """Whether two parameter vectors of the square functions differ in their targets alone."""
+        used, k = self._used, self.target_count
+        return bool(np.array_equal(first[used][:-k], second[used][:-k]))
 
     @property
     def timings(self) -> NewtonTimings:
@@ -311,7 +319,9 @@ class SquareIK:
         n = self.state_count
         converged = bool(outcome.converged and np.all(np.isfinite(outcome.x)))
         if converged:
-            self._solved = [*self._solved[1 - HISTORY:], (parameters, outcome.x.copy())]
+            # the kept solves share their loads: a solve at other loads starts the history again
+            kept = self._solved[1 - HISTORY:] if self._solved and self._same_loads(self._solved[-1][0], parameters) else []
+            self._solved = [*kept, (parameters, outcome.x.copy())]
         else:
             self._solved.clear()
         return SquareOutcome(self.reference + LENGTH_SCALE * outcome.x[n:], outcome.x[:n].copy(), converged,
