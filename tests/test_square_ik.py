@@ -175,6 +175,14 @@ def test_trajectory_predictor_converges_to_the_cold_answers(solver: InverseSolve
     for start, secant, result, bound in zip(starts, secants, results[4:], (0.3, 0.04, 0.005, 0.001)):
         solution = np.concatenate([result.statics.solution, (result.rod_lengths - square.reference) / LENGTH_SCALE])
         assert np.abs(start - solution).max() < bound * np.abs(secant - solution).max()
+    # the next target at the same loads is predicted; under other gravity the history does not apply
+    w_last = np.concatenate([results[-1].statics.solution, (results[-1].rod_lengths - square.reference) / LENGTH_SCALE])
+    following = square.target_values(IKTarget(PUBLISHED.position + 0.02 * np.array([np.cos(0.45) - 1, np.sin(0.45), 0]),
+                                              PUBLISHED.rotation))
+    assert square._predicted(w_last, np.concatenate([params, following])) is not w_last
+    heavier = solver.forward.parameter_values(replace(solver.problem, gravity=1.5 * solver.problem.gravity))
+    assert not np.array_equal(heavier, params)
+    assert square._predicted(w_last, np.concatenate([heavier, following])) is w_last
     # each point again by the reduced space, cold (no history, no predictor): the same rod lengths
     for target, result in zip(targets[3:], results[3:]):
         cold = solver.solve(target, method="reduced_space")

@@ -134,11 +134,17 @@ class Deferred:
 
     def value(self, name: str) -> Any:
         """The value of field `name` (computing all of them on the first call)."""
-        if self._values is None:
-            assert self._compute is not None
-            self._values = self._compute()
-            self._compute = None
-        return self._values[name]
+        values = self._values
+        if values is None:
+            compute = self._compute
+            if compute is None:  # another thread has just computed them (the values are set first)
+                values = self._values
+            else:
+                values = compute()
+                self._values = values
+                self._compute = None
+        assert values is not None
+        return values[name]
 
 
 class _DeferrableField:

@@ -320,7 +320,8 @@ class SquareIK:
         converged = bool(outcome.converged and np.all(np.isfinite(outcome.x)))
         if converged:
             # the kept solves share their loads: a solve at other loads starts the history again
-            kept = self._solved[1 - HISTORY:] if self._solved and self._same_loads(self._solved[-1][0], parameters) else []
+            same = bool(self._solved) and self._same_loads(self._solved[-1][0], parameters)
+            kept = self._solved[1 - HISTORY:] if same else []
             self._solved = [*kept, (parameters, outcome.x.copy())]
         else:
             self._solved.clear()
