@@ -64,6 +64,9 @@ def test_square_ik_answer_is_an_equilibrium(solver: InverseSolver, published: IK
     target = POSES[0]
     square = solver.solve(target, warm_start=published, method="square")
     assert square.method == "square", square.message
+    # its parameters are the forward solver's own packing of the problem at those rod lengths
+    np.testing.assert_array_equal(square.parameters,
+                                  solver.forward.parameter_values(solver.problem.with_rod_lengths(square.rod_lengths)))
     # a cold forward solve at those rod lengths, from the constant-curvature guess: nothing of the IK's state
     forward = solver.forward.solve(solver.problem.with_rod_lengths(square.rod_lengths))
     assert forward.success, forward.message

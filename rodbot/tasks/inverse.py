@@ -303,6 +303,7 @@ class InverseSolver:
         """
         results: list[IKResult] = []
         previous = start
+        bounds = bounds or self.default_bounds(problem)  # once for every point
         for k, target in enumerate(targets):
             warm: IKMethod = method or ("square" if self.square_applies(target) else "reduced_space")
             result = self.solve(target, bounds, problem, previous, method=None if k == 0 else warm)
@@ -365,7 +366,7 @@ class InverseSolver:
             return (f"ended outside the strokes ({self.names[j]} at {1e3 * lengths[j]:.6g} mm, {side} limit "
                     f"{1e3 * bound:.6g} mm)")
         solved = problem.with_rod_lengths(lengths)
-        params = self.forward.parameter_values(solved)
+        params = self.square(target).forward_parameters(self._square_parameters(problem), lengths)
         if bounds.force_lower is not None or bounds.force_upper is not None:
             forces = np.asarray(self.forward.nlp.actuation_force_values(outcome.state, params)[0]).ravel()
             low = -np.inf if bounds.force_lower is None else bounds.force_lower

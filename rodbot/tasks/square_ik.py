@@ -188,6 +188,7 @@ class SquareIK:
             raise ProblemError("method", "the square IK is for frictionless models (with friction the equilibrium "
                                "depends on the path); use 'reduced_space' or 'nlp'")
         self.reference = np.asarray(forward.problem.robot.reference_rod_lengths(), dtype=float)
+        self._lengths_slice = lengths_slice
         n, n_p = nlp.variable_count, int(nlp.p.numel())
         self.state_count = n
         x, u = ca.MX.sym("x", n), ca.MX.sym("u", rods)
@@ -256,22 +257,34 @@ class SquareIK:
         weights = self._target_weights
         targets = np.array([p[-k:] * weights for p, _ in solved])
         target = parameters[-k:] * weights
-        states = [w for _, w in solved]
-        coefficients_path = path_extrapolation(targets, target)
-        if coefficients_path is None:
-            w_path, tau_path = w_last, targets[-1]
-        else:
-            m = coefficients_path.size
-            w_path = np.zeros_like(w_last)
-            for c, w in zip(coefficients_path, states[-m:]):
-                w_path += c * w
-            tau_path = coefficients_path @ targets[-m:]
-        earlier = range(max(0, len(solved) - 1 - SECANT_MOVES), len(solved) - 1)
-        moves = np.column_stack([targets[-1] - targets[j] for j in earlier])
-        coefficients = np.linalg.lstsq(moves, target - tau_path, rcond=1e-3)[0]
+        # the start as a combination of the kept solves, sum_j a_j w_j (the a_j sum to one)
+        combination = np.zeros(len(solved))
+        combination[-1] = 1.0
+        path = path_extrapolation(targets, target)
+        if path is not None:
+            combination[-path.size:] = path
+        earlier = np.arange(max(0, len(solved) - 1 - SECANT_MOVES), len(solved) - 1)
+        moves = (targets[-1] - targets[earlier]).T
+        coefficients = np.linalg.lstsq(moves, target - combination @ targets, rcond=1e-3)[0]
         if not np.all(np.isfinite(coefficients)) or np.abs(coefficients).max(initial=0.0) > MAX_EXTRAPOLATION:
             return w0
-        return w_path + np.column_stack([w_last - states[j] for j in earlier]) @ coefficients
+        combination[-1] += coefficients.sum()
+        combination[earlier] -= coefficients
+        start = combination[-1] * w_last
+        for a, (_, w) in zip(combination[:-1], solved[:-1]):
+            if a != 0.0:
+                start += a * w
+        return start
+
+    def forward_parameters(self, params: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+        """The forward NLP's parameters `params` with the rod lengths `lengths` [m] in their place.
+
+        What :meth:`ForwardSolver.parameter_values` gives for the problem of `params` at those rod
+        lengths (frictionless: nothing else depends on them), without packing them again.
+        """
+        out = np.array(params, dtype=float)
+        out[self._lengths_slice] = lengths
+        return out
 
     def _same_loads(self, first: np.ndarray, second: np.ndarray) -> bool:
         """Whether two parameter vectors of the square functions differ in their targets alone."""
