@@ -164,6 +164,7 @@ def test_dense_samples_wait_for_their_first_access() -> None:
         assert np.abs(frames - np.eye(3)[:, :, None]).max() < 1e-12
         for name in ("arc_length", "position", "rotation", "force", "moment"):
             np.testing.assert_array_equal(getattr(copied, name), getattr(rod, name))
+        assert rod.sticking.shape == (len(rod.disks),) and not rod.sticking.any()  # frictionless: nothing sticks
     assert copy.deepcopy(result).to_dict() == result.to_dict()
     # the same solve with the re-integration check builds everything at once: the same rods
     checked = paper_solver(4).solve(problem, warm_start=result)

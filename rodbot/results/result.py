@@ -296,6 +296,11 @@ class RodResult(JsonResult):
         """The fields for pickling and copying, the dense samples computed."""
         return _resolved_state(self)
 
+    @property
+    def sticking(self) -> np.ndarray:
+        """Whether each crossing sticks, shape (len(disks),) of bool."""
+        return np.array([state == "stick" for state in self.contact])
+
 
 _deferrable(RodResult, DENSE_FIELDS)
 
