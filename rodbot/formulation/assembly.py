@@ -8,11 +8,12 @@ residuals that say how far to trust it, in physical units.
 from __future__ import annotations
 
 from dataclasses import replace
+from functools import partial
 
 import numpy as np
 
 from rodbot.description.problem import Problem
-from rodbot.formulation.extraction import NlpValues, dense_segment, evaluate
+from rodbot.formulation.extraction import NlpValues, SegmentSolution, dense_segment, element_sampling, evaluate
 from rodbot.formulation.problem_values import friction_coefficients
 from rodbot.formulation.statics_nlp import StaticsNLP
 from rodbot.formulation.verification import reintegration_deviation
@@ -55,15 +56,21 @@ def assemble_result(nlp: StaticsNLP, problem: Problem, x: np.ndarray, lam: np.nd
     verify : bool
         Re-integrate every segment (``verification_deviation``; :mod:`rodbot.formulation.verification`).
     """
-    values = evaluate(nlp, x, params, problem.gravity)
     physical = x * nlp.x_scale
     disks = range(1, nlp.topology.disk_count)
     disk_positions = np.column_stack([np.zeros(3)] + [physical[nlp.variables.index(("disk_position", d))]
                                                       for d in disks])
     disk_rotations = rotations(np.column_stack([np.array([1.0, 0, 0, 0])] + [
         physical[nlp.variables.index(("disk_quaternion", d))] for d in disks]))
+    verified = verify and bool(np.all(np.isfinite(x)))
+    if not verified and not nlp.topology.tendons:
+        # nothing else needs the NLP's outputs: they and the rods wait for the first access of ``rods``
+        return StaticsResult.of_shape(outcome, "collocation", build_time, disk_positions, disk_rotations,
+                                      partial(_deferred_rods, nlp, x.copy(), np.array(params, dtype=float), problem),
+                                      problem.rod_lengths, residuals(nlp, residual), x, lam)
+    values = evaluate(nlp, x, params, problem.gravity)
     deviation = float("nan")
-    if verify and np.all(np.isfinite(x)):
+    if verified:
         deviation = reintegration_deviation(nlp, values, problem.discretization.samples_per_element)
     rods = _rod_results(nlp, values, problem, params)
     result = StaticsResult.of_shape(outcome, "collocation", build_time, disk_positions, disk_rotations, rods,
@@ -72,6 +79,11 @@ def assemble_result(nlp: StaticsNLP, problem: Problem, x: np.ndarray, lam: np.nd
         return result
     return replace(result, tendon_tensions=values.tendons[0].copy(), tendon_path_lengths=values.tendons[1].copy(),
                    tendons=_tendon_results(nlp, values, params))
+
+
+def _deferred_rods(nlp: StaticsNLP, x: np.ndarray, params: np.ndarray, problem: Problem) -> tuple[RodResult, ...]:
+    """The rods of the solution `x` at parameters `params`, from the NLP's outputs evaluated now."""
+    return _rod_results(nlp, evaluate(nlp, x, params, problem.gravity), problem, params)
 
 
 def _tendon_results(nlp: StaticsNLP, values: NlpValues, params: np.ndarray) -> tuple[TendonResult, ...]:
@@ -87,35 +99,51 @@ def _tendon_results(nlp: StaticsNLP, values: NlpValues, params: np.ndarray) -> t
 
 
 def _rod_results(nlp: StaticsNLP, values: NlpValues, problem: Problem, params: np.ndarray) -> tuple[RodResult, ...]:
+    """Every rod's result; its dense samples (:func:`_dense_samples`) are left to their first access."""
     samples = problem.discretization.samples_per_element
     crossings_by_rod: dict[int, list[int]] = {}
     for crossing in nlp.crossings:
         crossings_by_rod.setdefault(crossing.rod, []).append(crossing.index)
     contacts = _friction_contacts(nlp, values, params)
+    _, basis = element_sampling(nlp.scheme.degree, samples)
+    by_rod = [sorted((s for s in values.segments if s.rod == r), key=lambda s: s.segment)
+              for r in range(len(nlp.topology.rods))]
+    # every rod's first sample (the start of its first element), as its dense samples have it: the base tangents
+    tangents = rotations(np.column_stack([(segments[0].nodes[0] @ basis)[3:7, 0] for segments in by_rod]))[:, 2]
     rods = []
-    for r, rod in enumerate(nlp.topology.rods):
-        segments = sorted((s for s in values.segments if s.rod == r), key=lambda s: s.segment)
-        arc, states, forces = [], [], []
-        offset = 0.0
-        for k, segment in enumerate(segments):
-            tau, state, force = dense_segment(nlp, segment, samples, include_start=(k == 0))
-            arc.append(offset + segment.length * tau)
-            states.append(state)
-            forces.append(force)
-            offset += segment.length
-        state = np.hstack(states)
+    for r, (rod, segments) in enumerate(zip(nlp.topology.rods, by_rod)):
         lengths = np.array([s.length for s in segments])
         base_force = segments[0].start_force
-        base_tangent = rotations(state[3:7, :1])[:, 2, 0]
+        base_tangent = tangents[:, r]
         index = crossings_by_rod[r]
-        rods.append(RodResult(
-            name=rod.name, kind=rod.kind, disks=rod.disks, arc_length=np.concatenate(arc),
-            position=state[:3], rotation=rotations(state[3:7]), force=np.hstack(forces), moment=state[7:],
+        rods.append(RodResult.deferred(
+            partial(_dense_samples, nlp, segments, samples),
+            name=rod.name, kind=rod.kind, disks=rod.disks,
             segment_lengths=lengths, crossing_arc_lengths=np.concatenate([[0.0], np.cumsum(lengths)]),
             reaction_force=values.crossing_force[:, index], reaction_moment=values.crossing_moment[:, index],
             base_force=base_force.copy(), base_axial_force=float(base_force @ base_tangent),
             **contacts.get(r, {})))
     return tuple(rods)
+
+
+def _dense_samples(nlp: StaticsNLP, segments: list[SegmentSolution], samples: int) -> dict[str, np.ndarray]:
+    """A rod's dense samples from its segments' collocation polynomials, `samples` per element.
+
+    Returns the :data:`~rodbot.results.result.DENSE_FIELDS` of its
+    :class:`~rodbot.results.result.RodResult`: arc length (n,) [m], position
+    (3, n) [m], rotation (3, 3, n), force and moment (3, n) [N], [N m].
+    """
+    arc, states, forces = [], [], []
+    offset = 0.0
+    for k, segment in enumerate(segments):
+        tau, state, force = dense_segment(nlp, segment, samples, include_start=(k == 0))
+        arc.append(offset + segment.length * tau)
+        states.append(state)
+        forces.append(force)
+        offset += segment.length
+    state = np.hstack(states)
+    return dict(arc_length=np.concatenate(arc), position=state[:3], rotation=rotations(state[3:7]),
+                force=np.hstack(forces), moment=state[7:])
 
 
 def _friction_contacts(nlp: StaticsNLP, values: NlpValues, params: np.ndarray,

@@ -50,10 +50,19 @@ from rodbot.tasks.targets import IKTarget
 # a failing square solve (an unreachable target, a jump too far for Newton) gives up after this many
 # factorisations, so that the fallback method is not kept waiting
 MAX_FACTORISATIONS = 4
-# the secant predictor combines the moves from this many earlier solves minus one (three points span a
+# the secant predictor combines the moves from the last SECANT_MOVES earlier solves (three points span a
 # planar path's plane), with coefficients of at most MAX_EXTRAPOLATION (beyond it the start is the last solution)
-HISTORY = 3
+SECANT_MOVES = 2
 MAX_EXTRAPOLATION = 3.0
+# before it, the unknowns are extrapolated along the path by a polynomial through up to this many last solves
+# (degree one less), the highest degree whose extrapolation of the targets themselves lands within
+# PATH_TOLERANCE of the new target's step and whose weights sum to at most MAX_PATH_WEIGHTS in magnitude
+# (equal steps: 2 ** HISTORY - 1 = 127). On the benchmark's circle each degree takes about a tenth off the
+# start's residual, from 1e-5 with the secant predictor alone to 2e-8 at degree five and 4e-9 at six, about
+# where the converged states' own errors, amplified by the weights, stop it (degree seven gains nothing)
+HISTORY = 7
+PATH_TOLERANCE = 0.05
+MAX_PATH_WEIGHTS = 130.0
 
 
 def angle_between(first: np.ndarray, second: np.ndarray) -> float:
@@ -71,6 +80,50 @@ def angle_between(first: np.ndarray, second: np.ndarray) -> float:
 def target_equations(target: IKTarget) -> int:
     """Number of equations of a tip target: 3 for a position, 6 for a position and orientation."""
     return 3 if target.rotation is None else 6
+
+
+def path_extrapolation(targets: np.ndarray, target: np.ndarray) -> np.ndarray | None:
+    """Weights of the last solves in a polynomial extrapolation along the path to `target`, or None.
+
+    The path's parameter is the arc length of the polyline through `targets` (in the pose
+    rows' units), continued by the distance from the last of them to `target`. Of the
+    Lagrange extrapolations through the last m of them (m from all of them down to 3), the
+    first whose weights sum to at most :data:`MAX_PATH_WEIGHTS` in magnitude and which
+    extrapolates the targets themselves to within :data:`PATH_TOLERANCE` times the new step
+    of `target` gives the weights (a path that turns sharply, or a step much longer than the
+    ones before, has none). The same weights extrapolate the unknowns.
+
+    Parameters
+    ----------
+    targets : numpy.ndarray
+        The targets of the last solves, oldest first, shape (count, k).
+    target : numpy.ndarray
+        The new target, shape (k,).
+
+    Returns
+    -------
+    numpy.ndarray or None
+        Weights of the last m solves, oldest first, shape (m,); they sum to one.
+    """
+    step = float(np.linalg.norm(target - targets[-1]))
+    if targets.shape[0] < 3 or step == 0.0:
+        return None
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(targets, axis=0), axis=1))])
+    new = arc[-1] + step
+    if np.any(np.diff(arc) <= 0.0):
+        return None  # a repeated target: no parameter along the path
+    for m in range(targets.shape[0], 2, -1):
+        nodes = arc[-m:]
+        # Lagrange: l_j = prod over i != j of (s - s_i) / (s_j - s_i); s is beyond every node
+        differences = nodes[:, None] - nodes[None, :]
+        np.fill_diagonal(differences, 1.0)
+        ahead = new - nodes
+        weights = np.prod(ahead) / ahead / np.prod(differences, axis=1)
+        if np.abs(weights).sum() > MAX_PATH_WEIGHTS:
+            continue
+        if np.linalg.norm(weights @ targets[-m:] - target) <= PATH_TOLERANCE * step:
+            return weights
+    return None
 
 
 @dataclass(frozen=True)
@@ -135,6 +188,7 @@ class SquareIK:
             raise ProblemError("method", "the square IK is for frictionless models (with friction the equilibrium "
                                "depends on the path); use 'reduced_space' or 'nlp'")
         self.reference = np.asarray(forward.problem.robot.reference_rod_lengths(), dtype=float)
+        self._lengths_slice = lengths_slice
         n, n_p = nlp.variable_count, int(nlp.p.numel())
         self.state_count = n
         x, u = ca.MX.sym("x", n), ca.MX.sym("u", rods)
@@ -179,31 +233,63 @@ class SquareIK:
                 ca.Function("square_ik_pose_jacobian", [x, tau], [value, ca.jacobian(value, x)]))
 
     def _predicted(self, w0: np.ndarray, parameters: np.ndarray) -> np.ndarray:
-        """The start of a solve from `w0`: a secant predictor where `w0` continues a trajectory, else `w0`.
+        """The start of a solve from `w0`: a predictor where `w0` continues a trajectory, else `w0`.
 
-        Where `w0` is the last solve's solution and the solves before it were converged at the same
-        loads, the new target's move from the last one is written as a combination of the moves
-        from the earlier targets to the last, ``tau - tau_k ~ sum_j c_j (tau_k - tau_{k-j})`` (least
-        squares, in the pose rows' units), and the start is ``w_k + sum_j c_j (w_k - w_{k-j})``: along
-        a smooth planar path this is exact to first order in the step, where the chord Newton's own
-        first step from ``w_k`` is exact to first order only with the Jacobian of its (older)
-        factorisation. Whatever the combination leaves out is left to the chord Newton.
+        Where `w0` is the last solve's solution and the solves kept before it (at most
+        :data:`HISTORY` in all) were converged at the same loads, the unknowns are first
+        extrapolated along the path (:func:`path_extrapolation`: a polynomial in the targets'
+        arc length through the last solves, where the targets follow it), then the new
+        target's move from that extrapolation's target is written as a combination of the
+        moves from the :data:`SECANT_MOVES` targets before the last one to the last,
+        ``tau - tau_e ~ sum_j c_j (tau_k - tau_{k-j})`` (least squares, in the pose rows'
+        units), and the start is ``w_e + sum_j c_j (w_k - w_{k-j})``. Without an extrapolation
+        (``w_e, tau_e = w_k, tau_k``) this is the secant predictor, exact to first order in the
+        step along a smooth planar path; the extrapolation of degree m makes it exact to order
+        m there. Whatever the prediction leaves out is left to the chord Newton.
         """
-        k, used = self.target_count, self._used
-        history = [w for p, w in self._solved[:-1]
-                   if np.array_equal(p[used][:-k], parameters[used][:-k])]
-        if len(history) < len(self._solved) - 1 or not self._solved:
+        k = self.target_count
+        solved = self._solved  # all at the same loads (see solve)
+        if len(solved) < 2 or not self._same_loads(solved[-1][0], parameters):
             return w0
-        p_last, w_last = self._solved[-1]
-        if (np.abs(w0 - w_last).max(initial=0.0) > 1e-9 or len(history) == 0
-                or not np.array_equal(p_last[used][:-k], parameters[used][:-k])):
+        w_last = solved[-1][1]
+        if np.abs(w0 - w_last).max(initial=0.0) > 1e-9:
             return w0
         weights = self._target_weights
-        moves = np.column_stack([(p_last[-k:] - p[-k:]) * weights for p, _ in self._solved[:-1]])
-        coefficients = np.linalg.lstsq(moves, (parameters[-k:] - p_last[-k:]) * weights, rcond=1e-3)[0]
+        targets = np.array([p[-k:] * weights for p, _ in solved])
+        target = parameters[-k:] * weights
+        # the start as a combination of the kept solves, sum_j a_j w_j (the a_j sum to one)
+        combination = np.zeros(len(solved))
+        combination[-1] = 1.0
+        path = path_extrapolation(targets, target)
+        if path is not None:
+            combination[-path.size:] = path
+        earlier = np.arange(max(0, len(solved) - 1 - SECANT_MOVES), len(solved) - 1)
+        moves = (targets[-1] - targets[earlier]).T
+        coefficients = np.linalg.lstsq(moves, target - combination @ targets, rcond=1e-3)[0]
         if not np.all(np.isfinite(coefficients)) or np.abs(coefficients).max(initial=0.0) > MAX_EXTRAPOLATION:
             return w0
-        return w_last + np.column_stack([w_last - w for _, w in self._solved[:-1]]) @ coefficients
+        combination[-1] += coefficients.sum()
+        combination[earlier] -= coefficients
+        start = combination[-1] * w_last
+        for a, (_, w) in zip(combination[:-1], solved[:-1]):
+            if a != 0.0:
+                start += a * w
+        return start
+
+    def forward_parameters(self, params: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+        """The forward NLP's parameters `params` with the rod lengths `lengths` [m] in their place.
+
+        What :meth:`ForwardSolver.parameter_values` gives for the problem of `params` at those rod
+        lengths (frictionless: nothing else depends on them), without packing them again.
+        """
+        out = np.array(params, dtype=float)
+        out[self._lengths_slice] = lengths
+        return out
+
+    def _same_loads(self, first: np.ndarray, second: np.ndarray) -> bool:
+        """Whether two parameter vectors of the square functions differ in their targets alone."""
+        used, k = self._used, self.target_count
+        return bool(np.array_equal(first[used][:-k], second[used][:-k]))
 
     @property
     def timings(self) -> NewtonTimings:
@@ -246,7 +332,10 @@ class SquareIK:
         n = self.state_count
         converged = bool(outcome.converged and np.all(np.isfinite(outcome.x)))
         if converged:
-            self._solved = [*self._solved[1 - HISTORY:], (parameters, outcome.x.copy())]
+            # the kept solves share their loads: a solve at other loads starts the history again
+            same = bool(self._solved) and self._same_loads(self._solved[-1][0], parameters)
+            kept = self._solved[1 - HISTORY:] if same else []
+            self._solved = [*kept, (parameters, outcome.x.copy())]
         else:
             self._solved.clear()
         return SquareOutcome(self.reference + LENGTH_SCALE * outcome.x[n:], outcome.x[:n].copy(), converged,
