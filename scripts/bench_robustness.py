@@ -55,12 +55,13 @@ def cases(problem: Problem, betas: list[float], per_pair: int) -> list[tuple[str
     return out
 
 
-def _collocation(friction, cold_newton: bool | None) -> Callable[[Problem, argparse.Namespace], Callable[[Problem], StaticsResult]]:
+def _collocation(friction, cold_newton: bool | None, **options: object
+                 ) -> Callable[[Problem, argparse.Namespace], Callable[[Problem], StaticsResult]]:
     def column(problem: Problem, args: argparse.Namespace) -> Callable[[Problem], StaticsResult]:
         solver = ForwardSolver(problem.with_friction(friction(problem)),
-                               SolverOptions(verify=False, cold_newton=cold_newton))
+                               SolverOptions(verify=False, cold_newton=cold_newton, **options))  # type: ignore[arg-type]
         return lambda case: solver.solve(case.with_friction(friction(problem)))
-    column.__doc__ = f"Cold collocation solves (rodbot.tasks.forward), cold_newton={cold_newton}."
+    column.__doc__ = f"Cold collocation solves (rodbot.tasks.forward), cold_newton={cold_newton}, {options}."
     return column
 
 
@@ -73,6 +74,8 @@ def shooting_column(problem: Problem, args: argparse.Namespace) -> Callable[[Pro
 COLUMNS = {
     "collocation": _collocation(lambda problem: None, cold_newton=False),
     "newton": _collocation(lambda problem: None, cold_newton=True),
+    # chord Newton alone before Ipopt, without the line-search Newton between them
+    "newton-chord": _collocation(lambda problem: None, cold_newton=True, cold_line_search=False),
     "friction": _collocation(lambda problem: problem.friction, cold_newton=False),
     "fr-newton": _collocation(lambda problem: problem.friction, cold_newton=True),
     # the default with friction: bounded chord Newton, then Ipopt on the relaxed friction law
@@ -92,7 +95,8 @@ COLUMNS = {
 
 
 # the column each chord-Newton column is compared with, case by case
-BASELINES = {"newton": "collocation", "fr-newton": "friction", "fr-default": "friction"}
+BASELINES = {"newton": "collocation", "newton-chord": "collocation", "fr-newton": "friction",
+             "fr-default": "friction"}
 
 
 def run_column(name: str, solve: Callable[[Problem], StaticsResult],
@@ -107,9 +111,11 @@ def run_column(name: str, solve: Callable[[Problem], StaticsResult],
     success = np.array([r.success for r in results])
     continued = np.array([r.continuation_steps > 0 for r in results])
     tried = [r for r in results if "cold start" in r.message and "chord Newton" in r.message]
-    fell_back = sum("did not converge" in r.message for r in tried)
+    fell_back = sum("Ipopt" in r.message for r in tried)
+    searched = sum("Newton with a line search" in r.message and "Ipopt" not in r.message for r in tried)
     times = np.array([r.solve_time for r in results])
-    newton = f", cold chord Newton alone {len(tried) - fell_back}, then Ipopt {fell_back}" if tried else ""
+    newton = (f", cold chord Newton alone {len(tried) - fell_back - searched}, then the line-search Newton "
+              f"{searched}, then Ipopt {fell_back}" if tried else "")
     return (f"{name:>12}: {100 * success.mean():5.1f} % converged ({continued.sum()} by continuation{newton}); "
             f"solve time median {1e3 * np.median(times):.0f} ms, largest {times.max():.1f} s"), results
 
@@ -126,9 +132,12 @@ def comparison(name: str, results: list[StaticsResult], baseline: list[StaticsRe
     differ = sum(r.success != b.success for r, b in zip(results, baseline))
     largest = max((largest_distance(r, b) for r, b in both), default=float("nan"))
     alone = [r.solve_time / b.solve_time for r, b in both if "did not converge" not in r.message]
-    fallback = [r.solve_time / b.solve_time for r, b in both if "did not converge" in r.message]
+    searched = [r.solve_time / b.solve_time for r, b in both if "did not converge" in r.message
+                and "Ipopt" not in r.message]
+    fallback = [r.solve_time / b.solve_time for r, b in both if "Ipopt" in r.message]
     ratios = ", ".join(f"{np.median(t):.2f} over {len(t)} cases {kind}" for t, kind in
-                       ((alone, "by chord Newton alone"), (fallback, "that fell back")) if t)
+                       ((alone, "by chord Newton alone"), (searched, "by the line-search Newton"),
+                        (fallback, "that fell back to Ipopt")) if t)
     return (f"{name:>12} against {BASELINES[name]}: {differ} cases converge in one only; largest centreline "
             f"distance {largest:.1e} robot lengths over {len(both)} cases; solve-time ratio median {ratios}")
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rodbot import ForwardSolver, SolverOptions, load_problem
+from rodbot import ForwardSolver, SolverOptions, configuration_to_rod_lengths, load_problem
 from tests.factories import PROBLEMS
 
 RELATIVE_TOLERANCE = 1e-10  # of the robot length
@@ -52,7 +52,7 @@ def test_cold_newton_that_runs_out_of_iterations_falls_back_to_ipopt() -> None:
     problem = load_problem(PROBLEMS / "cantilever.toml")
     ipopt = _solve(problem, cold_newton=False)
     # one iteration cannot reach 1e-10 from the constant-curvature guess of a loaded cantilever
-    newton = _solve(problem, cold_newton=True, cold_newton_iterations=1)
+    newton = _solve(problem, cold_newton=True, cold_newton_iterations=1, cold_line_search=False)
     assert "did not converge" in newton.message and "then Ipopt: Solve_Succeeded" in newton.message, newton.message
     assert newton.success and newton.status == ipopt.status
     assert _largest_difference(newton, ipopt) <= RELATIVE_TOLERANCE
@@ -60,7 +60,7 @@ def test_cold_newton_that_runs_out_of_iterations_falls_back_to_ipopt() -> None:
 
 def test_cold_newton_bounded_in_factorisations_falls_back_to_ipopt() -> None:
     problem = load_problem(PROBLEMS / "cantilever.toml")
-    solver = ForwardSolver(problem, SolverOptions(verify=False))
+    solver = ForwardSolver(problem, SolverOptions(verify=False, cold_line_search=False))
     ipopt = _solve(problem, cold_newton=False)
     unbounded = solver.solve()
     assert unbounded.success and "Ipopt" not in unbounded.message, unbounded.message
@@ -71,3 +71,35 @@ def test_cold_newton_bounded_in_factorisations_falls_back_to_ipopt() -> None:
     # a bound above it changes nothing
     generous = solver.solve(cold_factorisations=50)
     assert generous.message == unbounded.message and _largest_difference(generous, unbounded) == 0.0
+
+
+def test_line_search_newton_solves_a_strongly_bent_start_where_chord_newton_stops() -> None:
+    # both modules of the coarse paper robot bent by pi/2, in opposite directions: the chord
+    # iteration from the constant-curvature guess does not converge within its limit
+    problem = load_problem(PROBLEMS / "paper_robot.toml", ["modules[0].disks=4", "modules[1].disks=4",
+                                                           "friction.enabled=false"])
+    bent = problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot,
+                                                                 np.array([[np.pi / 2, 0.0], [np.pi / 2, np.pi]])))
+    ipopt = ForwardSolver(bent, SolverOptions(verify=False, cold_newton=False)).solve()
+    chord_only = ForwardSolver(bent, SolverOptions(verify=False, cold_line_search=False)).solve()
+    searched = ForwardSolver(bent, SolverOptions(verify=False)).solve()
+    assert ipopt.success and chord_only.success and searched.success, searched.message
+    assert "did not converge" in chord_only.message and "Ipopt" in chord_only.message, chord_only.message
+    # the line search finishes without Ipopt, at Ipopt's equilibrium
+    assert "Newton with a line search" in searched.message and "Ipopt" not in searched.message, searched.message
+    assert _largest_difference(searched, ipopt) <= RELATIVE_TOLERANCE
+    assert searched.max_residual <= SolverOptions().tolerance
+
+
+def test_line_search_newton_never_returns_a_failed_iterate() -> None:
+    # one iteration cannot solve a loaded cantilever from its guess: not converged, and says so
+    problem = load_problem(PROBLEMS / "cantilever.toml")
+    solver = ForwardSolver(problem, SolverOptions(verify=False))
+    params = solver.parameter_values(problem)
+    guess = solver.solve().solution + 1e-3  # a start off the solution
+    outcome = solver._newton.line_search_newton(guess, params, max_iterations=1, tolerance=1e-14)
+    assert not outcome.converged and outcome.iterations == 1
+    assert outcome.residual == pytest.approx(float(np.abs(outcome.g).max()))
+    # enough iterations: Newton's quadratic convergence from there
+    outcome = solver._newton.line_search_newton(guess, params, max_iterations=15, tolerance=1e-12)
+    assert outcome.converged and outcome.residual <= 1e-12

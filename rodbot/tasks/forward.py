@@ -22,7 +22,7 @@ from rodbot.description.configuration import rod_lengths_to_configuration
 from rodbot.description.problem import Problem
 from rodbot.formulation.assembly import assemble_result
 from rodbot.formulation.build_cache import DeferredFunction, cache_enabled, cache_key, cached_build
-from rodbot.formulation.chord_newton import ChordNewton, NewtonTimings
+from rodbot.formulation.chord_newton import ChordNewton, NewtonOutcome, NewtonTimings
 from rodbot.formulation.condensed_lu import collocation_blocks
 from rodbot.formulation.compiled import load_compiled, start_compiling
 from rodbot.formulation.initial_guess import constant_curvature_guess, friction_start
@@ -114,6 +114,12 @@ class SolverOptions:
         sends cold solves to Ipopt.
     cold_newton_iterations : int
         Iteration limit of the cold chord Newton attempt.
+    cold_line_search : bool
+        A frictionless cold chord Newton attempt that fails is followed by Newton's method with a
+        fresh factorisation per iterate and a line search on ``|g|^2`` from the guess
+        (:meth:`rodbot.formulation.chord_newton.ChordNewton.line_search_newton`, at most
+        ``LINE_SEARCH_ITERATIONS``) before Ipopt: at strongly bent configurations of the paper's
+        robot it converged in 6 to 9 iterations where Ipopt took 18 to 43 (0.1 against 0.5-1.6 s).
     broyden : bool
         Warm chord Newton solves correct their steps on a stored factorisation
         by Broyden's rank-one updates
@@ -160,6 +166,7 @@ class SolverOptions:
     ipopt: dict = field(default_factory=dict)
     cold_newton: bool | None = None
     cold_newton_iterations: int = 10
+    cold_line_search: bool = True
     broyden: bool = False
     cache: bool = True
     compiled: bool = False
@@ -168,6 +175,9 @@ class SolverOptions:
 
 # the cold chord Newton iterates towards this fraction of the tolerance (ForwardSolver._cold_newton)
 COLD_NEWTON_POLISH = 1e-2
+# iterations of the line-search Newton after a failed cold chord attempt (it converged in 6 to 9 at
+# the strongly bent starts of far IKs on the paper's robot, each a factorisation, about 12 ms)
+LINE_SEARCH_ITERATIONS = 15
 # the iterations and factorisations allowed to friction's cold chord Newton attempt (ForwardSolver._cold_friction)
 FRICTION_COLD_NEWTON_LIMITS = (10, 2)
 # the tolerance of its Ipopt solve of the relaxed friction law, a start for the requested relaxation
@@ -616,9 +626,18 @@ class ForwardSolver:
         self._newton.reset()
         # plain chord steps: Broyden's updates saved none of the 7 iterations of the paper's robot
         # from its guess (two factorisations either way), and the cold solution stays chord Newton's
-        attempt = self._newton_attempt(friction_start(self.nlp, guess, params), params,
-                                       iterations or self.options.cold_newton_iterations, start,
+        x0 = friction_start(self.nlp, guess, params)
+        attempt = self._newton_attempt(x0, params, iterations or self.options.cold_newton_iterations, start,
                                        COLD_NEWTON_POLISH * self.options.tolerance, factorisations, broyden=False)
+        if not attempt.success and self.options.cold_line_search and not self.nlp.friction_crossings:
+            # Newton with a line search on |g|^2 from the guess again, before Ipopt (its docstring);
+            # not with friction, whose cold start goes on to the relaxed law (its sign changes make
+            # the sum of squares a poor merit)
+            outcome = self._newton.line_search_newton(x0, params, LINE_SEARCH_ITERATIONS,
+                                                      COLD_NEWTON_POLISH * self.options.tolerance)
+            searched = self._attempt_of(outcome, params, "Newton with a line search")
+            attempt = replace(searched, iterations=attempt.iterations + searched.iterations,
+                              message=f"{attempt.message}; {searched.message}")
         if not attempt.success:
             self._newton.reset()
         return attempt
@@ -671,8 +690,12 @@ class ForwardSolver:
         """Chord Newton alone from `x0` (towards `tolerance`; converged if within the solver's tolerance;
         `broyden` None: ``SolverOptions.broyden``)."""
         outcome = self._newton.solve(x0, params, max_iterations, tolerance, max_factorisations, broyden=broyden)
+        return self._attempt_of(outcome, params, f"{start}: chord Newton")
+
+    def _attempt_of(self, outcome: NewtonOutcome, params: np.ndarray, method: str) -> "_Attempt":
+        """The attempt of a Newton `outcome` at `params`, converged if within the solver's tolerance."""
         converged = outcome.residual <= self.options.tolerance  # False for a non-finite residual
-        message = f"{start}: chord Newton, {outcome.iterations} iterations, {outcome.factorisations} factorisations"
+        message = f"{method}, {outcome.iterations} iterations, {outcome.factorisations} factorisations"
         if not converged:
             message += f" did not converge (residual {outcome.residual:.1e})"
         # with a zero objective the multipliers of the square system are zero
