@@ -102,10 +102,13 @@ def _bench_configurations(count: int = 50) -> list[np.ndarray]:
 # two of bench_ik.py's reachable targets where the cold in-NLP IK from the file's actuation crawled
 # with casadi 3.8.2 (Ipopt 3.14.19, MUMPS 5.8.2): target 25 in 246 Ipopt iterations (240 s), target
 # 31 not ended after 7 minutes; from the constant-curvature start 16 and 21 iterations (about 2 s each)
+# The reduced space from the file's actuation reached 6 of the 50 (target 25 NOT converged 20.95 mm
+# away after 50 iterations); from the constant-curvature start all 50
 @pytest.mark.slow  # the 8-disk paper robot's optimisation NLP (about 15-20 s to build) and two cold IKs
-def test_cold_ik_reaches_bench_targets_that_crawled_from_the_files_actuation() -> None:
+@pytest.mark.parametrize("method", ["nlp", "reduced_space"])
+def test_cold_ik_reaches_bench_targets_that_crawled_from_the_files_actuation(method: str) -> None:
     problem = paper_problem(8)
-    ik = InverseSolver(problem)
+    ik = InverseSolver(problem, method=method)  # type: ignore[arg-type]
     bounds = ik.default_bounds()
     configurations = _bench_configurations()
     for index in (25, 31):

@@ -264,7 +264,13 @@ class InverseSolver:
             far = self._solve_far(target, bounds, problem, method or self.method, max_iterations, start)
             if far is not None and (far.success or (method or self.method) == "nlp"):
                 return far
-        own = self._solve_own(target, bounds, problem, warm_start, max_iterations, method or self.method, start)
+        # a cold near target in the reduced space starts where the NLP's does, at the closest
+        # constant-curvature configuration (from the problem's actuation it reached 6 of
+        # bench_ik.py's 50 reachable targets); a far one's search started there already
+        curved = (far is None and warm_start is None and not problem.robot.tendon_count and target.rotation is None
+                  and not self.forward.nlp.friction_crossings)
+        own = self._solve_own(target, bounds, problem, warm_start, max_iterations, method or self.method, start,
+                              curved)
         if far is None or own.success or own.position_error <= far.position_error:
             return own
         # a far search that did not converge, and an own path that ended farther away without
@@ -274,13 +280,40 @@ class InverseSolver:
                        f"({own.message})")
 
     def _solve_own(self, target: IKTarget, bounds: ActuationBounds, problem: Problem, warm_start: IKResult | None,
-                   max_iterations: int, method: IKMethod, start: float) -> IKResult:
-        """`method`'s own path to `target`, from `warm_start` or the problem's actuation (no far-target start)."""
+                   max_iterations: int, method: IKMethod, start: float, curved: bool = False) -> IKResult:
+        """`method`'s own path to `target`, from `warm_start` or the problem's actuation (no far-target start).
+
+        `curved`: the reduced space starts at the constant-curvature configuration closest to the
+        target first, and from the problem's actuation only if that does not reach it.
+        """
         if method == "square":
             return self._solve_square(target, bounds, problem, warm_start, max_iterations, start)
         if method == "nlp":
             return self._polished(self._solve_nlp(target, bounds, problem, warm_start, start), target, bounds,
                                   problem, max_iterations, start)
+        first: IKResult | None = None
+        if curved:
+            lengths, _ = constant_curvature_start(problem, target.position, bounds)
+            state = self._far_start(problem.with_rod_lengths(lengths))
+            if state is not None:
+                outcome = self.reduced.solve(problem, target, bounds, lengths, state, self.position_tolerance,
+                                             self.orientation_tolerance, self.regularisation, max_iterations,
+                                             self.reuse_within, INITIAL_TRUST_RADIUS)
+                first = self._reduced_result(problem, target, bounds, outcome, start)
+                first = replace(first, message=first.message + "; from the constant-curvature configuration "
+                                "closest to the target")
+                if first.reached:
+                    return first
+        own = self._reduced_from(target, bounds, problem, warm_start, max_iterations, start)
+        if first is None or (own.success and not first.success) or (
+                own.success == first.success and own.position_error <= first.position_error):
+            return own
+        return replace(first, iterations=first.iterations + own.iterations, solve_time=time.perf_counter() - start,
+                       message=first.message + f"; closer than from the problem's actuation ({own.message})")
+
+    def _reduced_from(self, target: IKTarget, bounds: ActuationBounds, problem: Problem, warm_start: IKResult | None,
+                      max_iterations: int, start: float) -> IKResult:
+        """The reduced-space search from `warm_start`, or from the problem's actuation clipped into `bounds`."""
         iterate = self._start(problem, bounds, warm_start)
         if isinstance(iterate, StaticsResult):
             return self._result(problem, target, bounds, iterate.rod_lengths, iterate, False, 0, start,
