@@ -79,6 +79,10 @@ TARGET_STEPS = 4
 # a cold IK to a target farther than this many robot lengths from the constant-curvature workspace
 # (kinematics) starts there, by the reduced space with Newton's model (InverseSolver._solve_far)
 FAR_TARGET = 0.05
+# iterations of that search for the methods other than "nlp" (at least their max_iterations): on
+# two of bench_ik.py's unreachable targets (--reachable 0) it converged in 74 and 76, with material
+# limits binding; the "nlp" method continues in the NLP after max_iterations instead
+FAR_ITERATIONS = 100
 # the cold forward solve at that start gives chord Newton up after this many factorisations (Ipopt
 # finishes): where it converged it needed 2 or 3, where it failed it used up to 19 (0.5 s)
 FAR_START_FACTORISATIONS = 4
@@ -468,8 +472,9 @@ class InverseSolver:
         if state is None:
             return None
         curvature = self.curvature
+        budget = max_iterations if method == "nlp" else max(max_iterations, FAR_ITERATIONS)
         outcome = self.reduced.solve(problem, target, bounds, lengths, state, self.position_tolerance,
-                                     self.orientation_tolerance, self.regularisation, max_iterations,
+                                     self.orientation_tolerance, self.regularisation, budget,
                                      self.reuse_within, INITIAL_TRUST_RADIUS,
                                      lambda l, x, p, j: curvature(problem, target, l, x, p, j, self.reuse_within))
         result = self._reduced_result(problem, target, bounds, outcome, start)
