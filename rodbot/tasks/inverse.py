@@ -52,7 +52,7 @@ chooses it for the warm points when the problem is square (frictionless, no tend
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -298,14 +298,10 @@ class InverseSolver:
         first: IKResult | None = None
         if curved:
             lengths, _ = constant_curvature_start(problem, target.position, bounds)
-            state = self._far_start(problem.with_rod_lengths(lengths))
-            if state is not None:
-                outcome = self.reduced.solve(problem, target, bounds, lengths, state, self.position_tolerance,
-                                             self.orientation_tolerance, self.regularisation, max_iterations,
-                                             self.reuse_within, INITIAL_TRUST_RADIUS)
-                first = self._reduced_result(problem, target, bounds, outcome, start)
-                first = replace(first, message=first.message + "; from the constant-curvature configuration "
-                                "closest to the target")
+            searched = self._search_from(target, bounds, problem, lengths, max_iterations, start)
+            if searched is not None:
+                first = replace(searched[1], message=searched[1].message + "; from the constant-curvature "
+                                "configuration closest to the target")
                 if first.reached:
                     return first
         own = self._reduced_from(target, bounds, problem, warm_start, max_iterations, start)
@@ -314,6 +310,20 @@ class InverseSolver:
             return own
         return replace(first, iterations=first.iterations + own.iterations, solve_time=time.perf_counter() - start,
                        message=first.message + f"; closer than from the problem's actuation ({own.message})")
+
+    def _search_from(self, target: IKTarget, bounds: ActuationBounds, problem: Problem, lengths: np.ndarray,
+                     max_iterations: int, start: float,
+                     curvature: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None
+                     ) -> tuple[ReducedOutcome, IKResult] | None:
+        """The reduced-space search from the cold equilibrium at `lengths` [m] (a constant-curvature start),
+        with `curvature` (Newton's model) if given; None if that equilibrium is not found."""
+        state = self._far_start(problem.with_rod_lengths(lengths))
+        if state is None:
+            return None
+        outcome = self.reduced.solve(problem, target, bounds, lengths, state, self.position_tolerance,
+                                     self.orientation_tolerance, self.regularisation, max_iterations,
+                                     self.reuse_within, INITIAL_TRUST_RADIUS, curvature)
+        return outcome, self._reduced_result(problem, target, bounds, outcome, start)
 
     def _reduced_from(self, target: IKTarget, bounds: ActuationBounds, problem: Problem, warm_start: IKResult | None,
                       max_iterations: int, start: float) -> IKResult:
@@ -468,16 +478,13 @@ class InverseSolver:
         lengths, distance = constant_curvature_start(problem, target.position, bounds)
         if distance <= FAR_TARGET * problem.robot.length:
             return None
-        state = self._far_start(problem.with_rod_lengths(lengths))
-        if state is None:
-            return None
         curvature = self.curvature
         budget = max_iterations if method == "nlp" else max(max_iterations, FAR_ITERATIONS)
-        outcome = self.reduced.solve(problem, target, bounds, lengths, state, self.position_tolerance,
-                                     self.orientation_tolerance, self.regularisation, budget,
-                                     self.reuse_within, INITIAL_TRUST_RADIUS,
+        searched = self._search_from(target, bounds, problem, lengths, budget, start,
                                      lambda l, x, p, j: curvature(problem, target, l, x, p, j, self.reuse_within))
-        result = self._reduced_result(problem, target, bounds, outcome, start)
+        if searched is None:
+            return None
+        outcome, result = searched
         result = replace(result, message=result.message + f"; from the constant-curvature configuration closest "
                          f"to the target ({1e3 * distance:.4g} mm away in kinematics), with Newton's model")
         if result.success or method != "nlp":
