@@ -33,6 +33,18 @@ def with_tip_wrench(problem: Problem, force=(0.0, 0.0, 0.0), moment=(0.0, 0.0, 0
                                         np.array(moment, float)),))
 
 
+# allowable stress of the bundled single module's NiTi [Pa] in the IK tests: above the stresses of
+# their start and of most targets, below those of the material-limit test's target. One value for
+# tests/test_inverse.py and tests/test_optimisation.py, so that one optimiser build (the session's
+# build cache) serves both
+MODULE_ALLOWABLE = 560e6
+
+
+def limited_module() -> Problem:
+    """The bundled single module with the allowable stress :data:`MODULE_ALLOWABLE`."""
+    return load_problem(PROBLEMS / "single_module.toml", [f"materials.niti.allowable_stress={MODULE_ALLOWABLE!r}"])
+
+
 @lru_cache(maxsize=None)
 def paper_problem(disks: int = 8, friction: bool = False) -> Problem:
     """The paper's robot file, with `disks` per module; frictionless unless asked.

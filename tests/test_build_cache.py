@@ -226,3 +226,109 @@ def test_the_background_compile_writes_the_library_once(cache: Path, monkeypatch
     assert not (cache / f"{key}.so.lock").exists()
     assert ForwardSolver(problem, SolverOptions(compiled=True)).compiled
     assert not start_compiling(key)  # done
+
+
+# ---------------------------------------------------------------------------- the optimiser's build
+def _optimiser_module():
+    """The bundled single module, coarse (2 disks, 2 elements per length): an optimiser builds in about a second."""
+    return load_problem(PROBLEMS / "single_module.toml", ["modules[0].disks=2", "discretization.elements_per_length=2"])
+
+
+def _ik(optimiser, problem):
+    """A pose IK with 3 mm strokes towards a target the strokes let it reach: the tip of a forward
+    solve at 1.5 and -1 mm from the straight lengths, so that the answer is known without the optimiser."""
+    from rodbot.tasks.optimise import Limits, Objective
+    from rodbot.tasks.targets import ActuationBounds, IKTarget
+
+    reference = problem.robot.reference_rod_lengths()
+    pose = optimiser.forward.solve(problem.with_rod_lengths(reference + 1e-3 * np.array([1.5, -1.0, 0.0])))
+    assert pose.success
+    # from the straight module (within the strokes)
+    result = optimiser.solve(Objective(pose=1.0), Limits(ActuationBounds.stroke(problem, 0.003)),
+                             problem=problem.with_rod_lengths(reference), target=IKTarget(pose.tip_position))
+    return result, pose
+
+
+def test_a_cached_optimiser_solves_exactly_like_a_fresh_one(cache: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from rodbot.tasks.optimise import OptimiserOptions, StaticsOptimiser
+
+    problem = _optimiser_module()
+    monkeypatch.setenv("RODBOT_NO_CACHE", "1")
+    fresh = StaticsOptimiser(problem)
+    assert not fresh.from_cache and _entries(cache) == []  # RODBOT_NO_CACHE stores nothing
+    monkeypatch.delenv("RODBOT_NO_CACHE")
+    stored = StaticsOptimiser(problem)
+    assert not stored.from_cache and len(_entries(cache)) == 2  # the forward NLP's entry and the optimiser's
+    cached = StaticsOptimiser(problem)
+    assert cached.from_cache and cached.forward.from_cache and len(_entries(cache)) == 2
+    (expected, pose), (result, _) = _ik(fresh, problem), _ik(cached, problem)
+    assert expected.success and result.success, (expected.message, result.message)
+    # the forward solve's tip is reached (independent of the optimiser)
+    assert np.linalg.norm(expected.statics.tip_position - pose.tip_position) < 1e-9
+    # the same Ipopt iterates: the same iterations, unknowns and multipliers, to the last bit
+    assert result.iterations == expected.iterations
+    assert np.array_equal(result.solution, expected.solution) and np.array_equal(result.multipliers,
+                                                                                expected.multipliers)
+    assert result.objective == expected.objective and result.active_limits == expected.active_limits
+    # the Ipopt options are not part of the entry: other options load it and take effect
+    capped = StaticsOptimiser(problem, options=OptimiserOptions(max_iterations=3))
+    assert capped.from_cache
+    stopped, _ = _ik(capped, problem)
+    assert not stopped.success and stopped.iterations <= 3
+    # other rows: another NLP, another entry
+    assert not StaticsOptimiser(problem, tip_box=True).from_cache and len(_entries(cache)) == 3
+
+
+@pytest.mark.slow  # six optimiser builds, 10 s; the default run has the tip box's miss above
+def test_a_change_of_what_the_optimiser_promotes_misses_the_cache(cache: Path) -> None:
+    from rodbot.tasks.forward import ForwardSolver as Forward
+    from rodbot.tasks.optimise import LoadDirection, StaticsOptimiser
+
+    problem = _optimiser_module()
+    # a forward solver built without the cache: the optimiser does not use the cache either
+    uncached = StaticsOptimiser(problem, forward=Forward(problem, SolverOptions(verify=False, cache=False)))
+    assert not uncached.from_cache and _entries(cache) == []
+    assert not StaticsOptimiser(problem).from_cache
+    # tendons promoted on a robot without tendons: the same optimisation NLP
+    assert StaticsOptimiser(problem, tendons=True).from_cache
+    load = LoadDirection(problem.robot.disk_count - 1, np.array([1.0, 0.0, 0.0]))
+    changed = [dict(tip_box=True), dict(rod_lengths=False, configuration=True), dict(rod_lengths=False, load=load)]
+    for flags in changed:
+        optimiser = StaticsOptimiser(problem, **flags)
+        assert optimiser.forward.from_cache and not optimiser.from_cache, flags
+    assert len(_entries(cache)) == 2 + len(changed)
+    # another load direction is a parameter of the same NLP
+    other = LoadDirection(problem.robot.disk_count - 1, np.array([0.0, 1.0, 0.0]))
+    assert StaticsOptimiser(problem, rod_lengths=False, load=other).from_cache
+    # another robot: both entries anew
+    assert not StaticsOptimiser(load_problem(PROBLEMS / "single_module.toml", [
+        "modules[0].disks=2", "discretization.elements_per_length=2", "modules[0].length=0.21"])).from_cache
+    assert len(_entries(cache)) == 4 + len(changed)
+
+
+def test_cached_material_rows_evaluate_like_freshly_derived_ones(cache: Path) -> None:
+    from rodbot.formulation.optimisation import material_rows
+    from rodbot.tasks.reduced_space import cached_material_rows
+
+    problem = _module("materials.niti.allowable_strain=0.02")
+    forward = ForwardSolver(problem)
+    fresh = material_rows(forward.nlp)
+    assert fresh is not None
+    stored = cached_material_rows(forward)
+    assert len(_entries(cache)) == 2  # the forward NLP's and the rows'
+    cached = cached_material_rows(forward)
+    assert len(_entries(cache)) == 2
+    solved = forward.solve(problem)
+    assert solved.success
+    x, p = solved.solution, forward.parameter_values(problem)
+    for rows in (stored, cached):
+        assert rows is not None and np.array_equal(rows.rods, fresh.rods)
+        assert np.array_equal(np.asarray(rows.function(x, p)), np.asarray(fresh.function(x, p)))
+        assert np.array_equal(np.asarray(rows.arcs(x, p)), np.asarray(fresh.arcs(x, p)))
+        for mine, theirs in zip(rows.jacobian(x, p), fresh.jacobian(x, p)):
+            assert np.array_equal(np.asarray(mine), np.asarray(theirs))
+    # the allowable stress is a constant of the rows: another allowable, other entries and other rows
+    weaker = ForwardSolver(_module("materials.niti.allowable_strain=0.01"))
+    rows = cached_material_rows(weaker)
+    assert rows is not None and len(_entries(cache)) == 4
+    assert not np.allclose(np.asarray(rows.function(x, p)), np.asarray(fresh.function(x, p)))

@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 
 from rodbot import configuration_to_rod_lengths, load_problem
+from rodbot.tasks.forward import ForwardSolver
 from rodbot.tasks.inverse import ActuationBounds, IKTarget, InverseSolver
-from tests.factories import PAPER_CONFIGURATIONS, PROBLEMS, configured, paper_problem
+from tests.factories import PAPER_CONFIGURATIONS, PROBLEMS, configured, limited_module, paper_problem
 
 
 @pytest.fixture(scope="module")
 def module_ik() -> InverseSolver:
-    return InverseSolver(load_problem(PROBLEMS / "single_module.toml"))
+    return InverseSolver(limited_module())  # tests/test_optimisation.py's robot: one optimiser build for both
 
 
 @pytest.fixture(scope="module")
@@ -198,3 +199,30 @@ def test_far_target_whose_closest_pose_sits_on_the_strokes_is_found_and_first_or
     nlp = ik.solve(IKTarget(target), bounds, warm_start=result, method="nlp")
     assert nlp.success, nlp.message
     assert nlp.position_error == pytest.approx(result.position_error, abs=1e-6)
+
+
+# Tips of forward solves with the file's friction at random configurations (seed 11, drawn as
+# scripts/bench_ik.py draws its reachable ones): on 9 and 14 the in-NLP IK from the file's actuation
+# ended NOT converged after 430 and 442 Ipopt iterations (445 s and 58 s), and the reduced-space
+# search at the friction law's own relaxation stalled 0.09 and 1.8 mm away after 50 iterations
+@pytest.mark.slow  # the 8-disk paper robot with friction: the optimisation NLP (15-20 s to build), two IKs
+def test_friction_ik_reaches_tips_of_friction_solves_through_the_looser_relaxations() -> None:
+    problem = paper_problem(8, friction=True)
+    ik = InverseSolver(problem)
+    rng = np.random.default_rng(11)
+    configurations = [np.column_stack([rng.uniform(0, np.pi / 4, 2), rng.uniform(0, 2 * np.pi, 2)])
+                      for _ in range(15)]
+    bounds = ik.default_bounds()
+    for index in (9, 14):
+        lengths = configuration_to_rod_lengths(problem.robot, configurations[index])
+        pose = ik.forward.solve(problem.with_rod_lengths(lengths))
+        assert pose.success, pose.message
+        result = ik.solve(IKTarget(pose.tip_position), bounds)
+        assert result.reached and result.success, result.message
+        assert result.iterations <= 60, result.message
+        assert np.all(result.rod_lengths >= bounds.length_lower) and np.all(result.rod_lengths <= bounds.length_upper)
+        # independently: a cold forward solve with friction (from the straight state, as the target's
+        # own) at the rod lengths found puts the tip on the target
+        check = ForwardSolver(problem).solve(problem.with_rod_lengths(result.rod_lengths))
+        assert check.success, check.message
+        assert np.linalg.norm(check.tip_position - pose.tip_position) < 1e-6

@@ -24,18 +24,16 @@ from rodbot.tasks.forward import ForwardSolver
 from rodbot.tasks.inverse import ActuationBounds, IKTarget, InverseSolver
 from rodbot.tasks.optimise import Limits, Objective, StaticsOptimiser
 from rodbot.tasks.sensitivity import compliance_along
-from tests.factories import PAPER_CONFIGURATIONS, PROBLEMS, cantilever, configured, paper_problem
+from tests.factories import (MODULE_ALLOWABLE, PAPER_CONFIGURATIONS, PROBLEMS, cantilever, configured, limited_module,
+                             paper_problem)
 
 LIMIT_TOLERANCE = 1e-6  # of the limit's scale
-# allowable stress of the module's NiTi [Pa]: above the stresses of the start and of the targets of
-# the first tests, below those of the material-limit test's target
-ALLOWABLE = 560e6
+ALLOWABLE = MODULE_ALLOWABLE  # [Pa]
 
 
 @pytest.fixture(scope="module")
 def module_ik() -> InverseSolver:
-    problem = load_problem(PROBLEMS / "single_module.toml", [f"materials.niti.allowable_stress={ALLOWABLE!r}"])
-    return InverseSolver(problem)
+    return InverseSolver(limited_module())
 
 
 def _pose_at(ik: InverseSolver, change_mm) -> np.ndarray:

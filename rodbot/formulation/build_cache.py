@@ -10,6 +10,19 @@ The Jacobian comes last in the stream and is read on first use only
 (:class:`DeferredFunction`): a process that evaluates its compiled library
 (:mod:`rodbot.formulation.compiled`) never deserialises it.
 
+:class:`~rodbot.tasks.optimise.StaticsOptimiser` keeps its build here too, one entry per
+optimisation NLP: the :class:`~rodbot.formulation.optimisation.OptimisationNLP` (without the
+statics NLP, which is the forward entry's) and the objective's gradient, the constraint Jacobian
+and the exact Hessian of the Lagrangian that Ipopt would otherwise derive (CasADi's
+``nlp_grad_f``, ``nlp_jac_g`` and ``nlp_hess_l``, given back to ``nlpsol`` as ``grad_f``,
+``jac_g`` and ``hess_lag``). Its key (:func:`rodbot.tasks.optimise.optimiser_key`) is the
+statics NLP's with what the optimisation promotes and builds (rod lengths, a load, the
+configuration, tendons, the compliance tangent, the tip box rows) and the source of the module
+that derives the functions; not the Ipopt options, which go to the solver built from the entry.
+On the paper's robot without friction such an entry is about 330 MB (the Hessian 70 % of it) and
+loads in about 3.5 s, where the build takes 13 to 19 s; it is not compressed (zlib at level 1
+makes it 43 MB, but inflating takes longer than reading the whole file from the page cache).
+
 Entries are keyed by a hash of everything the equations depend on (the robot, the
 strain model, the discretisation, friction on or off, the tendon model and control,
 what is prebuilt) and of the code that writes them (the rodbot and CasADi versions
@@ -45,7 +58,7 @@ import numpy as np
 CACHE_DIR_VARIABLE = "RODBOT_CACHE_DIR"
 NO_CACHE_VARIABLE = "RODBOT_NO_CACHE"
 # the folder's size limit [MB]; the least recently used entries go first (an entry of the
-# paper's robot at 8 disks per module is about 70 MB)
+# paper's robot at 8 disks per module is about 70 MB, an optimiser's of its IK about 330 MB)
 SIZE_LIMIT_VARIABLE = "RODBOT_CACHE_MAX_MB"
 DEFAULT_SIZE_LIMIT_MB = 2000.0
 # bumped when the layout of an entry changes

@@ -85,6 +85,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Literal
 
 import casadi as ca
@@ -292,9 +293,7 @@ class OptimisationNLP:
         if rod_lengths:
             self.u = ca.SX.sym("u", robot.rod_count)
             chosen.append(Promotion("rod_lengths", self.u, np.full(robot.rod_count, LENGTH_SCALE),
-                                    {"rod_lengths": reference + LENGTH_SCALE * self.u},
-                                    lambda problem: (problem.rod_lengths - problem.robot.reference_rod_lengths())
-                                    / LENGTH_SCALE))
+                                    {"rod_lengths": reference + LENGTH_SCALE * self.u}, _rod_length_start))
         if configuration:
             modules = len(robot.modules)
             self.configuration = ca.SX.sym("c", 2 * modules)
@@ -302,14 +301,13 @@ class OptimisationNLP:
             planar = ca.vec(ca.horzcat(beta * ca.cos(phi), beta * ca.sin(phi)).T)
             chosen.append(Promotion("configuration", self.configuration, np.ones(2 * modules),
                                     {"rod_lengths": reference + ca.DM(length_change_matrix(robot)) @ planar},
-                                    lambda problem: rod_lengths_to_configuration(problem.robot,
-                                                                                 problem.rod_lengths).ravel()))
+                                    _configuration_start))
         self.v = ca.SX(0, 1)
         if self.promotes_tendons:
             count, scale = len(nlp.topology.tendons), self.tendon_scale
             self.v = ca.SX.sym("v", count)
             chosen.append(Promotion("tendons", self.v, np.full(count, scale), {tendon_block: scale * self.v},
-                                    lambda problem: problem.applied_tendon_actuation / scale))
+                                    partial(_tendon_start, scale=scale)))
         if load:
             self.s = ca.SX.sym("s")
             disks = nlp.topology.disk_count
@@ -451,6 +449,23 @@ class OptimisationNLP:
     def limit_rows(self, kind: LimitKind) -> list[LimitRow]:
         """The rows of one kind, in order."""
         return [row for row in self.rows if row.kind == kind]
+
+
+# the start values of the built-in promotions: module-level functions, so that an OptimisationNLP
+# pickles (the optimiser's build cache, rodbot.tasks.optimise)
+def _rod_length_start(problem: Problem) -> np.ndarray:
+    """The scaled rod-length unknowns of `problem`'s rod lengths."""
+    return (problem.rod_lengths - problem.robot.reference_rod_lengths()) / LENGTH_SCALE
+
+
+def _configuration_start(problem: Problem) -> np.ndarray:
+    """The configuration unknowns ``[beta_1, phi_1, ...]`` [rad] of `problem`'s rod lengths."""
+    return rod_lengths_to_configuration(problem.robot, problem.rod_lengths).ravel()
+
+
+def _tendon_start(problem: Problem, scale: float) -> np.ndarray:
+    """The scaled tendon unknowns of `problem`'s tendon actuation (one unit is `scale`)."""
+    return problem.applied_tendon_actuation / scale
 
 
 def tendon_actuation_block(nlp: StaticsNLP) -> tuple[str, float]:

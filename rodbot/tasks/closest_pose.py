@@ -57,16 +57,27 @@ class ReducedCurvature:
         self._hessian = optimiser.ipopt_function("nlp_hess_l")
         self._gradient = optimiser.ipopt_function("nlp_grad_f")
         self.slice = optimiser.opt.unknown_slices["rod_lengths"]
-        # the Hessian's CSC pattern, kept: CasADi's DM.sparse() converts through Python lists (18 ms
-        # of the 56 ms of one evaluation on the paper's robot)
+        # the Hessian's CSC pattern, kept, and its values written by CasADi straight into a numpy
+        # array (DM.sparse() converts through Python lists: 18 ms of the 56 ms of one evaluation on
+        # the paper's robot; DM.nonzeros() 2.6 ms of 16.5)
         pattern = self._hessian.sparsity_out(0)
         self._pattern = (np.array(pattern.row()), np.array(pattern.colind()), (pattern.size1(), pattern.size2()))
         # Ipopt's Hessian holds the upper triangle only
         self._upper = not sp.tril(sp.csc_matrix((np.ones(pattern.nnz()), *self._pattern[:2]),
                                                 shape=self._pattern[2]), -1).nnz
+        self._w = np.zeros(optimiser.opt.size)
+        self._p = np.zeros(optimiser.opt.p.numel())
+        self._lam_f = np.ones(1)
+        self._lam_g = np.zeros(optimiser.opt.g.numel())
+        self._values = np.zeros(pattern.nnz())
+        self._buffer, self._evaluate = self._hessian.buffer()
+        for i, argument in enumerate((self._w, self._p, self._lam_f, self._lam_g)):
+            self._buffer.set_arg(i, memoryview(argument))  # type: ignore[call-arg, arg-type]
+        self._buffer.set_res(0, memoryview(self._values))  # type: ignore[call-arg, arg-type]
 
     def __call__(self, problem: Problem, target: IKTarget, lengths: np.ndarray, state: np.ndarray,
-                 params: np.ndarray, jacobian: np.ndarray, reuse_within: float = 0.0) -> np.ndarray:
+                 params: np.ndarray, jacobian: np.ndarray, reuse_within: float = 0.0,
+                 state_derivative: np.ndarray | None = None) -> np.ndarray:
         """``H - J^T J`` of ``|e / 1 mm|^2 / 2`` by the rod lengths in mm, at a solved `state` at `lengths` [m].
 
         Parameters
@@ -87,6 +98,9 @@ class ReducedCurvature:
             Use the forward solver's stored factorisation of dg/dx when it was made within this
             distance (max norm, scaled state) of `state` (e.g. the one the tip Jacobian was just
             taken with); 0 factorises afresh (the exact curvature).
+        state_derivative : numpy.ndarray, optional
+            dx/dL of the scaled state by the rod lengths [1/m], shape (n_x, rods), if already
+            solved with the same factorisation (:func:`rodbot.tasks.sensitivity.state_derivative_at`).
 
         Returns
         -------
@@ -99,26 +113,26 @@ class ReducedCurvature:
         solved = problem.with_rod_lengths(lengths)
         # pose term alone, weight 1: |e|^2 / (2 POSE_SCALE^2)
         p = optimiser.parameters(solved, Objective(pose=1.0), IKTarget(target.position), lengths)
-        w = np.zeros(optimiser.opt.size)
+        w = self._w
         w[:n] = state
         w[self.slice] = (lengths - problem.robot.reference_rod_lengths()) / LENGTH_SCALE
         gradient = np.asarray(self._gradient(w, p)[1]).ravel()
         lu = equilibrium_factorisation(forward, state, params, reuse_within)
-        adjoint = -lu.solve(gradient[:n], trans="T")
-        lam_g = np.zeros(optimiser.opt.g.numel())
-        lam_g[:n] = adjoint
+        self._p[:] = p
+        self._lam_g[:n] = -lu.solve(gradient[:n], trans="T")  # the adjoint; the other rows' multipliers are 0
+        self._evaluate()
         rows, colind, shape = self._pattern
-        h = sp.csc_matrix((np.asarray(self._hessian(w, p, 1.0, lam_g).nonzeros()), rows, colind), shape=shape)
-        if self._upper:  # Ipopt's Hessian: the upper triangle only
-            h = h + h.T - sp.diags(h.diagonal())
-        columns = np.arange(self.slice.start, self.slice.stop)
-        rhs = -np.asarray(forward.nlp.parameter_derivative(state, params, forward.nlp.parameter_slices()
-                                                           ["rod_lengths"].start + np.arange(lengths.size)))
-        dx_du = lu.solve(rhs) * LENGTH_SCALE  # scaled state per mm of rod length
+        h = sp.csc_matrix((self._values, rows, colind), shape=shape)
+        if state_derivative is None:
+            rhs = -np.asarray(forward.nlp.parameter_derivative(state, params, forward.nlp.parameter_slices()
+                                                               ["rod_lengths"].start + np.arange(lengths.size)))
+            state_derivative = lu.solve(rhs)
         z = np.zeros((optimiser.opt.size, lengths.size))
-        z[:n] = dx_du
-        z[columns, np.arange(lengths.size)] = 1.0
+        z[:n] = state_derivative * LENGTH_SCALE  # scaled state per mm of rod length
+        z[np.arange(self.slice.start, self.slice.stop), np.arange(lengths.size)] = 1.0
         reduced = z.T @ (h @ z)
+        if self._upper:  # Ipopt's Hessian holds the upper triangle U only: H = U + U^T - diag(U)
+            reduced = reduced + reduced.T - (z.T * h.diagonal()) @ z
         a = jacobian * (LENGTH_SCALE / POSE_SCALE)
         return np.asarray(0.5 * (reduced + reduced.T) - a.T @ a)
 

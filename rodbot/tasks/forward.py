@@ -545,17 +545,22 @@ class ForwardSolver:
         """Solve `problem` from the scaled state `state` without building a result (inner loops such as IK).
 
         Chord Newton with the stored factorisation first, then Ipopt; no
-        continuation. With `newton_only` (and no friction), chord Newton alone: a
-        trial step of an outer iteration that can shrink its step instead of
-        waiting for Ipopt, at most `max_iterations` chord Newton steps and (if given)
-        `max_factorisations` factorisations, which bounds what a failing attempt costs.
+        continuation. With `newton_only`, no Ipopt: a trial step of an outer iteration that can
+        shrink its step instead of waiting for Ipopt. Chord Newton, at most `max_iterations` steps
+        and (if given) `max_factorisations` factorisations, which bounds what a failing attempt
+        costs; with friction from the law's unknowns made consistent with the slip at `state`, and
+        if chord Newton fails, Newton with a line search on |g|^2 / 2 (at most `max_iterations`
+        factorisations: chord steps stall at the friction law's stick/slip kinks).
         Returns the scaled solution, shape (nlp.variable_count,), and whether it converged.
         """
         params = self.parameter_values(problem)
         x0 = np.asarray(state, dtype=float)
-        if newton_only and not self.nlp.friction_crossings:
-            attempt = self._newton_attempt(friction_start(self.nlp, x0, params), params, max_iterations,
-                                           max_factorisations=max_factorisations)
+        if newton_only:
+            x0 = friction_start(self.nlp, x0, params)
+            attempt = self._newton_attempt(x0, params, max_iterations, max_factorisations=max_factorisations)
+            if not attempt.success and self.nlp.friction_crossings:
+                outcome = self._newton.line_search_newton(x0, params, max_iterations)
+                attempt = self._attempt_of(outcome, params, "Newton with a line search")
         else:
             attempt = self._converge(x0, params, self.options.warm_newton)
         return attempt.x, attempt.success

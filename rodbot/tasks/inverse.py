@@ -65,7 +65,7 @@ from rodbot.results.inverse import INITIAL_TRUST_RADIUS, IKMethod, IKResult
 from rodbot.results.optimisation import ActiveLimit, OptimisationResult
 from rodbot.results.result import StaticsResult
 from rodbot.tasks.closest_pose import ReducedCurvature, constant_curvature_start
-from rodbot.tasks.forward import ForwardSolver, SolverOptions
+from rodbot.tasks.forward import RELAXATION_LEVELS, ForwardSolver, SolverOptions
 from rodbot.tasks.optimise import Limits, Objective, OptimiserOptions, StaticsOptimiser
 from rodbot.tasks.reduced_space import ReducedOutcome, ReducedSpaceIK
 from rodbot.tasks.square_ik import SquareIK, SquareOutcome, angle_between, target_equations
@@ -109,6 +109,13 @@ IK_IPOPT: dict = {"nlp_scaling_method": "none"}
 # problem's actuation failed) or None (never). From the file's actuation, 2 of bench_ik.py's 50
 # reachable targets ended at Ipopt's iteration limit with casadi 3.8.2 (docs/optimisation.md)
 CONSTANT_CURVATURE_START: str | None = "first"
+# a cold in-NLP IK with friction to a near target first runs the reduced-space search from the
+# constant-curvature configuration closest to it, through looser relaxations of the friction law
+# (InverseSolver._search_from), and the NLP only if that does not converge: from the problem's
+# actuation the NLP took 64 to 208 Ipopt iterations (17 to 280 s) on 5 reachable targets of the paper's
+# robot and ended NOT converged on others (`scripts/ik_friction.py 14 --no-search`); the search reached
+# all 20 of `scripts/ik_friction.py`'s targets in 0.6 to 2.4 s (docs/optimisation.md)
+FRICTION_SEARCH = True
 # Ipopt iterations of the solve from the constant-curvature start (on bench_ik.py's 50 reachable
 # targets those that converged took 10 to 28; the two that did not ran into the limit of 150)
 CURVED_ITERATIONS = 50
@@ -177,15 +184,22 @@ class InverseSolver:
         self.names = [rod.name for rod in self.forward.topology.rods if rod.kind == "actuation"]
         self._reduced: ReducedSpaceIK | None = None
         self._curvature: ReducedCurvature | None = None
-        if method == "reduced_space":
+        # the reduced space serves the nlp method too (far targets, friction, the finish of a near miss):
+        # built here, not in the first solve that needs it (its material rows: 0.26 s from the build
+        # cache, 1.4 s derived, on the paper's robot)
+        if method in ("nlp", "reduced_space"):
             self.reduced
-        if method == "nlp":
+        # with friction a cold IK to a near target is answered by the reduced-space search, which does not
+        # need the optimiser: built on first use there (loading it from the build cache took 3.5 s of
+        # the CLI's 8.9 s on the paper's robot)
+        if method == "nlp" and not (FRICTION_SEARCH and self.forward.nlp.friction_crossings):
             self.optimiser
         self.build_time = time.perf_counter() - start
 
     @property
     def reduced(self) -> ReducedSpaceIK:
-        """The reduced-space SQP (built on first use: the material rows, if any rod has an allowable stress)."""
+        """The reduced-space SQP (built with the solver for the ``"nlp"`` and ``"reduced_space"`` methods, else on
+        first use: the material rows, if any rod has an allowable stress)."""
         if self._reduced is None:
             self._reduced = ReducedSpaceIK(self.forward)
         return self._reduced
@@ -261,18 +275,17 @@ class InverseSolver:
         start = time.perf_counter()
         problem = problem or self.problem
         bounds = bounds or self.default_bounds(problem)
-        # (frictionless only: with friction the equilibrium depends on the path from the start)
         far: IKResult | None = None
-        if (warm_start is None and not problem.robot.tendon_count and target.rotation is None
-                and not self.forward.nlp.friction_crossings):
+        # (frictionless: with friction a far search with the force limit at zero stalled, and the NLP from
+        # its end failed, where the NLP from the problem's actuation converges; tests/test_optimisation.py)
+        if self._starts_curved(problem, target, warm_start) and not self.forward.nlp.friction_crossings:
             far = self._solve_far(target, bounds, problem, method or self.method, max_iterations, start)
             if far is not None and (far.success or (method or self.method) == "nlp"):
                 return far
         # a cold near target in the reduced space starts where the NLP's does, at the closest
         # constant-curvature configuration (from the problem's actuation it reached 6 of
         # bench_ik.py's 50 reachable targets); a far one's search started there already
-        curved = (far is None and warm_start is None and not problem.robot.tendon_count and target.rotation is None
-                  and not self.forward.nlp.friction_crossings)
+        curved = far is None and self._starts_curved(problem, target, warm_start)
         own = self._solve_own(target, bounds, problem, warm_start, max_iterations, method or self.method, start,
                               curved)
         if far is None or own.success or own.position_error <= far.position_error:
@@ -293,6 +306,15 @@ class InverseSolver:
         if method == "square":
             return self._solve_square(target, bounds, problem, warm_start, max_iterations, start)
         if method == "nlp":
+            if FRICTION_SEARCH and curved and self.forward.nlp.friction_crossings:
+                # with friction Ipopt crosses the friction law's stick/slip kinks from the problem's
+                # actuation (minutes, or no convergence); the search: about a second (FRICTION_SEARCH)
+                lengths, distance = constant_curvature_start(problem, target.position, bounds)
+                searched = (self._search_from(target, bounds, problem, lengths, max_iterations, start)
+                            if distance <= FAR_TARGET * problem.robot.length else None)
+                if searched is not None and searched[1].success:
+                    return replace(searched[1], message=searched[1].message + "; in the reduced space from the "
+                                   "constant-curvature configuration closest to the target (with friction)")
             return self._polished(self._solve_nlp(target, bounds, problem, warm_start, start), target, bounds,
                                   problem, max_iterations, start)
         first: IKResult | None = None
@@ -312,17 +334,46 @@ class InverseSolver:
                        message=first.message + f"; closer than from the problem's actuation ({own.message})")
 
     def _search_from(self, target: IKTarget, bounds: ActuationBounds, problem: Problem, lengths: np.ndarray,
-                     max_iterations: int, start: float,
-                     curvature: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None
-                     ) -> tuple[ReducedOutcome, IKResult] | None:
+                     max_iterations: int, start: float, newton: bool = False) -> tuple[ReducedOutcome, IKResult] | None:
         """The reduced-space search from the cold equilibrium at `lengths` [m] (a constant-curvature start),
-        with `curvature` (Newton's model) if given; None if that equilibrium is not found."""
-        state = self._far_start(problem.with_rod_lengths(lengths))
+        with Newton's model (the exact curvature of the reduced objective) if `newton`; None if that
+        equilibrium is not found.
+
+        With friction the search runs at looser relaxations of the friction law first
+        (:func:`relaxed_problems`), each from where the last ended. At the law's own relaxation
+        (1e-9 m) a crossing that changes between sticking and slipping turns its friction force
+        around within nanometres of slip, so the tip moves with the rod lengths through kinks that a
+        Gauss-Newton model does not see: from the constant-curvature start 4 of 20 reachable targets
+        on the paper's robot stalled 0.09 to 1.8 mm away after 50 iterations with the trust region at
+        1e-6 m; through 1e-4 and 1e-6 m they converged in 7 to 16 iterations, then 2 to 4 and 2 to 3
+        (docs/optimisation.md).
+        """
+        levels = relaxed_problems(problem)
+        state = self._far_start(levels[0].with_rod_lengths(lengths))
         if state is None:
             return None
-        outcome = self.reduced.solve(problem, target, bounds, lengths, state, self.position_tolerance,
-                                     self.orientation_tolerance, self.regularisation, max_iterations,
-                                     self.reuse_within, INITIAL_TRUST_RADIUS, curvature)
+        spent, notes = 0, []
+        for k, level in enumerate(levels):
+            if k:
+                state, solved = self.forward.converge(level.with_rod_lengths(lengths), state)
+                if not solved:
+                    return None
+            curvature = None
+            if newton:
+                model = self.curvature
+                curvature = (lambda l, x, p, j, dx, level=level:
+                             model(level, target, l, x, p, j, self.reuse_within, dx))
+            outcome = self.reduced.solve(level, target, bounds, lengths, state, self.position_tolerance,
+                                         self.orientation_tolerance, self.regularisation, max_iterations,
+                                         self.reuse_within, INITIAL_TRUST_RADIUS, curvature)
+            spent += outcome.iterations
+            lengths, state = outcome.lengths, outcome.state
+            if len(levels) > 1:
+                notes.append(f"{outcome.iterations} at {level.friction.regularisation:.0e} m"  # type: ignore[union-attr]
+                             + ("" if outcome.converged else " (not converged)"))
+        if notes:
+            outcome = replace(outcome, iterations=spent, message=outcome.message + "; iterations at the friction "
+                              "law's relaxations " + ", ".join(notes))
         return outcome, self._reduced_result(problem, target, bounds, outcome, start)
 
     def _reduced_from(self, target: IKTarget, bounds: ActuationBounds, problem: Problem, warm_start: IKResult | None,
@@ -463,6 +514,12 @@ class InverseSolver:
                         method="square", limit_violation=0.0)
 
     # ------------------------------------------------------------------ far targets
+    def _starts_curved(self, problem: Problem, target: IKTarget, warm_start: IKResult | None) -> bool:
+        """Whether a solve starts at the constant-curvature configuration closest to the target: a cold
+        position IK of a robot without tendons (far targets by :meth:`_solve_far`, near ones by each
+        method's own path)."""
+        return warm_start is None and not problem.robot.tendon_count and target.rotation is None
+
     def _solve_far(self, target: IKTarget, bounds: ActuationBounds, problem: Problem, method: IKMethod,
                    max_iterations: int, start: float) -> IKResult | None:
         """A cold IK to a target outside the constant-curvature workspace (None for a target near it).
@@ -478,10 +535,8 @@ class InverseSolver:
         lengths, distance = constant_curvature_start(problem, target.position, bounds)
         if distance <= FAR_TARGET * problem.robot.length:
             return None
-        curvature = self.curvature
         budget = max_iterations if method == "nlp" else max(max_iterations, FAR_ITERATIONS)
-        searched = self._search_from(target, bounds, problem, lengths, budget, start,
-                                     lambda l, x, p, j: curvature(problem, target, l, x, p, j, self.reuse_within))
+        searched = self._search_from(target, bounds, problem, lengths, budget, start, newton=True)
         if searched is None:
             return None
         outcome, result = searched
@@ -550,8 +605,8 @@ class InverseSolver:
             position = statics.tip_position
             warm = None
         limits = Limits(bounds, material=True)
-        curved = (warm_start is None and target.rotation is None and not problem.robot.tendon_count
-                  and not self.forward.nlp.friction_crossings)
+        # (frictionless: with friction Ipopt took 41-60 iterations from there, and once failed)
+        curved = self._starts_curved(problem, target, warm_start) and not self.forward.nlp.friction_crossings
         outcome: OptimisationResult | None = None
         curved_outcome: OptimisationResult | None = None  # a converged closest pose from there, kept
         if curved and CONSTANT_CURVATURE_START == "first":
@@ -779,3 +834,14 @@ def _clipped(problem: Problem, bounds: ActuationBounds) -> Problem:
     lower = -np.inf if bounds.tendon_lower is None else bounds.tendon_lower
     upper = np.inf if bounds.tendon_upper is None else bounds.tendon_upper
     return clipped.with_tendon_actuation(np.clip(tendons, lower, upper))
+
+
+def relaxed_problems(problem: Problem) -> list[Problem]:
+    """`problem` with its friction law relaxed: at each of the forward solver's looser relaxation lengths
+    (:data:`rodbot.tasks.forward.RELAXATION_LEVELS`) more than ten times its own, loosest first, then
+    `problem` itself (alone when it has no friction)."""
+    friction = problem.friction
+    if friction is None:
+        return [problem]
+    looser = [level for level in RELAXATION_LEVELS if level > 10 * friction.regularisation]
+    return [problem.with_friction(replace(friction, regularisation=level)) for level in looser] + [problem]

@@ -28,9 +28,12 @@ What makes Ipopt converge here (measured on the paper's robot, docs/optimisation
 
 from __future__ import annotations
 
+import copy
+import hashlib
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -38,13 +41,14 @@ import numpy as np
 from rodbot.description.errors import ProblemError
 from rodbot.description.problem import DiskLoad, Problem
 from rodbot.formulation.assembly import assemble_result
+from rodbot.formulation.build_cache import cached_build
 from rodbot.description.configuration import configuration_to_rod_lengths, rod_lengths_to_configuration
 from rodbot.formulation.optimisation import LENGTH_SCALE, WEIGHTS, LimitRow, OptimisationNLP, Promotion
 from rodbot.formulation.problem_values import parameter_values
 from rodbot.model.quaternion import matrix_to_quaternion
 from rodbot.results.optimisation import ActiveLimit, OptimisationResult
 from rodbot.results.result import SolveOutcome, SolveStatus, StaticsResult
-from rodbot.tasks.forward import ForwardSolver, SolverOptions, residual_is_small
+from rodbot.tasks.forward import ForwardSolver, SolverOptions, model_key, residual_is_small
 from rodbot.tasks.sensitivity import state_derivative_at
 from rodbot.tasks.stability import stability
 from rodbot.tasks.targets import ActuationBounds, IKTarget
@@ -205,7 +209,33 @@ def optimiser_ipopt_options(options: OptimiserOptions) -> dict:
              "mu_init": 1e-3,
              "mumps_pivot_order": 0, "mumps_permuting_scaling": 0, "mumps_scaling": 0}
     ipopt.update(options.ipopt or {})
-    return {"ipopt": ipopt, "print_time": False, "error_on_fail": False}
+    # no multipliers of the parameters: CasADi would derive the Lagrangian's gradient for them (0.7 s
+    # of a solver built from the cache on the paper's robot); Ipopt's iterates do not use it
+    return {"ipopt": ipopt, "print_time": False, "error_on_fail": False, "calc_lam_p": False, "no_nlp_grad": True}
+
+
+# the derivative functions of Ipopt's solver that a build cache entry keeps: nlpsol's option, the function's name
+DERIVATIVES = (("grad_f", "nlp_grad_f"), ("jac_g", "nlp_jac_g"), ("hess_lag", "nlp_hess_l"))
+
+
+def optimiser_key(problem: Problem, rod_lengths: bool, load: bool, configuration: bool, tendons: bool,
+                  compliance: bool, tip_box: bool) -> dict:
+    """What an optimiser's build depends on: the key of its entry in the build cache.
+
+    The statics NLP's key (:func:`rodbot.tasks.forward.model_key`), the flags of
+    :class:`~rodbot.formulation.optimisation.OptimisationNLP` (what is promoted, the rows built)
+    and the source of this module, which derives the functions; not the Ipopt options, which
+    are given to the solver built from the entry. Arguments as :class:`StaticsOptimiser`'s,
+    `load` whether a load direction is given.
+    """
+    return {**model_key(problem), "kind": "optimisation", "rod_lengths": rod_lengths, "load": load,
+            "configuration": configuration, "tendons": tendons, "compliance": compliance, "tip_box": tip_box,
+            "optimiser_source": hashlib.sha256(Path(__file__).read_bytes()).hexdigest()}
+
+
+def _oracle(opt: OptimisationNLP) -> dict:
+    """nlpsol's symbolic problem of `opt`."""
+    return {"x": opt.w, "p": opt.p, "f": opt.f, "g": opt.g}
 
 
 class IterationCap(ca.Callback):
@@ -279,6 +309,16 @@ class StaticsOptimiser:
         objective (``Objective.compliance``); the build takes about three times as long.
     tip_box : bool
         Build the rows of ``Limits.tip_box`` (the tip at the target, or in a box around it).
+
+    Attributes
+    ----------
+    build_time : float
+        Time to build (or load) this optimiser [s], the forward solver's build included if it is built here.
+    from_cache : bool
+        Whether the build came from the build cache (:mod:`rodbot.formulation.build_cache`): the
+        optimisation NLP and the gradient, Jacobian and exact Hessian Ipopt would otherwise derive,
+        keyed by :func:`optimiser_key`; the Ipopt options are not part of it. Not with custom
+        `promotions`, a forward solver built without the cache or a Hessian approximation.
     """
 
     def __init__(self, problem: Problem, rod_lengths: bool = True, load: LoadDirection | None = None,
@@ -291,12 +331,38 @@ class StaticsOptimiser:
         self.forward = forward or ForwardSolver(problem, SolverOptions(verify=False))
         self.load_direction = load
         self.nlp = self.forward.nlp
-        self.opt = OptimisationNLP(self.nlp, rod_lengths, load is not None, configuration, promotions, tendons,
-                                   compliance, tip_box)
-        self._cap = IterationCap(self.opt.size, self.opt.g.numel(), self.opt.p.numel())
-        self._solver = ca.nlpsol("optimisation", "ipopt", {"x": self.opt.w, "p": self.opt.p, "f": self.opt.f,
-                                                           "g": self.opt.g},
-                                 {**optimiser_ipopt_options(self.options), "iteration_callback": self._cap})
+        ipopt_options = optimiser_ipopt_options(self.options)
+        built: dict = {}
+        # custom promotions (their own symbols and callables) and a Hessian other than the exact one: not cached
+        cacheable = (not promotions and self.forward.options.tuned and self.forward.options.cache
+                     and ipopt_options["ipopt"].get("hessian_approximation", "exact") == "exact")
+
+        def build() -> dict:
+            # the symbolic NLP, and Ipopt on it deriving the gradient, the Jacobian and the exact Hessian
+            opt = OptimisationNLP(self.nlp, rod_lengths, load is not None, configuration, promotions, tendons,
+                                  compliance, tip_box)
+            cap = IterationCap(opt.size, opt.g.numel(), opt.p.numel())
+            built.update(opt=opt, cap=cap, solver=ca.nlpsol("optimisation", "ipopt", _oracle(opt),
+                                                            {**ipopt_options, "iteration_callback": cap}))
+            if not cacheable:
+                return {}
+            stored = copy.copy(opt)  # the entry's copy leaves out the statics NLP, the forward entry's
+            stored.nlp = None  # type: ignore[assignment]
+            return {"opt": stored, **{option: built["solver"].get_function(name) for option, name in DERIVATIVES}}
+
+        # tendons promoted on a robot without any: the same NLP as without
+        key = optimiser_key(self.forward.problem, rod_lengths, load is not None, configuration,
+                            tendons and bool(self.nlp.topology.tendons), compliance, tip_box)
+        entry, self.from_cache = cached_build(key, build, use_cache=cacheable)
+        if built:
+            self.opt, self._cap, self._solver = built["opt"], built["cap"], built["solver"]
+        else:  # from the cache: Ipopt on the stored NLP with the stored derivatives, nothing derived
+            self.opt = entry["opt"]
+            self.opt.nlp = self.nlp
+            self._cap = IterationCap(self.opt.size, self.opt.g.numel(), self.opt.p.numel())
+            self._solver = ca.nlpsol("optimisation", "ipopt", _oracle(self.opt),
+                                     {**ipopt_options, "iteration_callback": self._cap,
+                                      **{option: entry[option] for option, _ in DERIVATIVES}})
         # the derivatives Ipopt uses, for the KKT residuals of the result: none is built twice
         self._gradient = self.ipopt_function("nlp_grad_f")
         self._jacobian = self.ipopt_function("nlp_jac_g")

@@ -52,10 +52,11 @@ from scipy.optimize import linprog, lsq_linear, nnls
 from scipy.spatial.transform import Rotation
 
 from rodbot.description.problem import Problem
-from rodbot.formulation.optimisation import material_rows
+from rodbot.formulation.build_cache import cached_build
+from rodbot.formulation.optimisation import MaterialRows, material_rows
 from rodbot.results.inverse import INITIAL_TRUST_RADIUS
 from rodbot.model.quaternion import rotations
-from rodbot.tasks.forward import ForwardSolver
+from rodbot.tasks.forward import ForwardSolver, model_key
 from rodbot.tasks.sensitivity import state_derivative_at, tip_twist
 from rodbot.tasks.targets import ActuationBounds, IKTarget
 
@@ -140,6 +141,35 @@ class ReducedOutcome:
     radius: float
 
 
+def cached_material_rows(forward: ForwardSolver) -> MaterialRows | None:
+    """The material rows of `forward`'s NLP (:func:`~rodbot.formulation.optimisation.material_rows`),
+    from the build cache where the forward solver uses it.
+
+    Deriving them (their Jacobian by the state) took 1.4 to 1.9 s on the paper's robot with 8 disks
+    per module, paid by every process that builds a reduced-space IK; loading them 0.26 s
+    (docs/benchmarks.md). The entry's key is the statics NLP's (the robot, with its allowable
+    stresses, which are constants of the rows).
+
+    Parameters
+    ----------
+    forward : ForwardSolver
+        Its NLP, problem (the key) and options (``tuned`` and ``cache``: whether the cache is used).
+
+    Returns
+    -------
+    MaterialRows or None
+        None if no rod's material has an allowable stress.
+    """
+    def build() -> dict:
+        rows = material_rows(forward.nlp)
+        return {} if rows is None else {"function": rows.function, "jacobian": rows.jacobian, "rods": rows.rods,
+                                        "arcs": rows.arcs}
+
+    entry, _ = cached_build({**model_key(forward.problem), "kind": "material_rows"}, build,
+                            use_cache=forward.options.tuned and forward.options.cache)
+    return MaterialRows(**entry) if entry else None
+
+
 class ReducedSpaceIK:
     """SQP in the space of rod lengths over the forward statics of one robot (see the module docstring).
 
@@ -155,7 +185,7 @@ class ReducedSpaceIK:
         self.forward = forward
         nlp = forward.nlp
         nlp.actuation_force_jacobians  # built now, not in the first solve
-        self.material = material_rows(nlp) if material else None
+        self.material = cached_material_rows(forward) if material else None
         slices = nlp.parameter_slices()
         self.columns = np.arange(slices["rod_lengths"].start, slices["rod_lengths"].stop)
 
@@ -213,8 +243,8 @@ class ReducedSpaceIK:
               state: np.ndarray, position_tolerance: float, orientation_tolerance: float,
               regularisation: float = 1e-8, max_iterations: int = 50, reuse_within: float = 1.0,
               radius: float = INITIAL_TRUST_RADIUS,
-              curvature: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None
-              ) -> ReducedOutcome:
+              curvature: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+              | None = None) -> ReducedOutcome:
         """Rod lengths minimising the tip error within every limit, from a solved `state` at `lengths`.
 
         Parameters
@@ -239,8 +269,9 @@ class ReducedSpaceIK:
         radius : float
             Initial trust region [m].
         curvature : callable, optional
-            ``curvature(lengths, state, params, jacobian)`` (rod lengths [m], the solved scaled state,
-            its NLP parameters, the tip position Jacobian (3, rods) [m/m]): the second-order term of
+            ``curvature(lengths, state, params, jacobian, dx)`` (rod lengths [m], the solved scaled
+            state, its NLP parameters, the tip position Jacobian (3, rods) [m/m] and the state's
+            derivative by the rod lengths (n_x, rods) [1/m] it came from): the second-order term of
             the Hessian of ``|e / 1 mm|^2 / 2`` by the rod lengths in mm (the Hessian minus
             ``J^T J``), shape (rods, rods); e.g. :class:`rodbot.tasks.closest_pose.ReducedCurvature`.
             Gauss-Newton alone leaves it out, which is fine for small
@@ -254,7 +285,7 @@ class ReducedSpaceIK:
         params = self.forward.parameter_values(problem.with_rod_lengths(lengths))
         rows = self.rows(state, params, bounds)
         phi = self._objective(target, state, lengths, reference, regularisation, scale)
-        linear: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        linear: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         held: tuple[np.ndarray, np.ndarray] | None = None  # the iterate's state and its curvature
         exact_next, exact, iteration, why, converged = False, False, 0, "iteration limit reached", False
         for iteration in range(1, max_iterations + 1):
@@ -266,7 +297,7 @@ class ReducedSpaceIK:
                 reuse = 0.0 if exact_next else reuse_within
                 linear = self._linearise(state, params, rows, reuse, target)
                 exact = reuse == 0.0
-            error, jacobian, row_jacobian = linear
+            error, jacobian, row_jacobian, state_derivative = linear
             if violation <= FEASIBLE and _stationarity(error, jacobian, rows, row_jacobian, lengths,
                                                        bounds) <= STATIONARY_GRADIENT:
                 if not exact:  # a stored factorisation's Jacobian: stationary only if the exact one agrees
@@ -279,7 +310,7 @@ class ReducedSpaceIK:
                 # evaluated once per iterate: after a rejected step the iterate is the same, and so is
                 # the second-order term (only the linearisation may be made exact)
                 if held is None or held[0] is not state:
-                    held = (state, curvature(lengths, state, params, jacobian[:3]))
+                    held = (state, curvature(lengths, state, params, jacobian[:3], state_derivative))
                 extra = _convexified(jacobian, held[1], regularisation)
             step, inside, linear_violation = self._step(error, jacobian, rows, row_jacobian, lengths, reference,
                                                         bounds, regularisation, scale, radius, extra)
@@ -381,8 +412,9 @@ class ReducedSpaceIK:
         return (0.5 * (float(e @ e) - float(after @ after)) - second) / scale
 
     def _linearise(self, state: np.ndarray, params: np.ndarray, rows: _Rows, reuse_within: float,
-                   target: IKTarget) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Weighted tip error [m], its Jacobian by the rod lengths [m/m] and the rows' Jacobian [1/m]."""
+                   target: IKTarget) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Weighted tip error [m], its Jacobian by the rod lengths [m/m], the rows' Jacobian [1/m] and
+        the scaled state's derivative by the rod lengths [1/m] (n_x, rods)."""
         nlp = self.forward.nlp
         dx = state_derivative_at(self.forward, state, params, self.columns, reuse_within)
         twist = tip_twist(nlp, state, dx)
@@ -391,7 +423,7 @@ class ReducedSpaceIK:
         if count == 6:
             jacobian[3:] *= target.orientation_weight
         row_jacobian = np.vstack([np.asarray(px @ dx) + pl for px, pl in zip(rows.partial_x, rows.partial_lengths)])
-        return self.error(target, state), jacobian, row_jacobian
+        return self.error(target, state), jacobian, row_jacobian, dx
 
     def _step(self, error: np.ndarray, jacobian: np.ndarray, rows: _Rows, row_jacobian: np.ndarray,
               lengths: np.ndarray, reference: np.ndarray, bounds: ActuationBounds, regularisation: float,
@@ -490,11 +522,10 @@ def _stationarity(error: np.ndarray, jacobian: np.ndarray, rows: _Rows, row_jaco
     normals = [unit[j] for j in range(count) if lengths[j] >= bounds.length_upper[j] - 1e-12]
     normals += [-unit[j] for j in range(count) if lengths[j] <= bounds.length_lower[j] + 1e-12]
     slope = row_jacobian * LENGTH_SCALE
-    for i in range(rows.values.size):
-        if np.isfinite(rows.upper[i]) and abs(rows.values[i] - rows.upper[i]) <= 1e-6:
-            normals.append(slope[i])
-        if np.isfinite(rows.lower[i]) and abs(rows.values[i] - rows.lower[i]) <= 1e-6:
-            normals.append(-slope[i])
+    with np.errstate(invalid="ignore"):  # infinite bounds are never active
+        at_upper = np.abs(rows.values - rows.upper) <= 1e-6
+        at_lower = np.abs(rows.values - rows.lower) <= 1e-6
+    normals += list(slope[at_upper]) + list(-slope[at_lower])
     if not normals:
         return float(np.linalg.norm(gradient)) / size
     _, residual = nnls(np.array(normals).T, -gradient)
