@@ -84,6 +84,7 @@ def test_a_changed_discretisation_or_model_option_misses_the_cache(cache: Path) 
     assert ForwardSolver(changed[0]).from_cache
 
 
+@pytest.mark.slow  # an entry written, damaged and rebuilt (about 10 s)
 def test_a_corrupt_cache_entry_is_rebuilt_with_a_warning(cache: Path) -> None:
     problem = _module()
     expected = ForwardSolver(problem, SolverOptions(cache=False)).solve(problem)
@@ -111,6 +112,7 @@ def test_the_command_line_no_cache_flag_stores_nothing(cache: Path, tmp_path: Pa
     assert len(_entries(cache)) == 1
 
 
+@pytest.mark.slow  # several entries of the single module written and read back (about 10 s)
 def test_the_least_recently_used_entries_go_beyond_the_size_limit(cache: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     # three robots of one structure (other lengths): entries of about one size
     first, second, third = (_module(f"modules[0].length={length}") for length in (0.24, 0.25, 0.26))
@@ -249,6 +251,7 @@ def _ik(optimiser, problem):
     return result, pose
 
 
+@pytest.mark.slow  # an optimiser built, cached and read back (about 8 s); the forward entry's test stays default
 def test_a_cached_optimiser_solves_exactly_like_a_fresh_one(cache: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from rodbot.tasks.optimise import OptimiserOptions, StaticsOptimiser
 

@@ -16,6 +16,7 @@ must say it did not converge.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
@@ -62,6 +63,7 @@ def _largest_difference(a, b) -> float:
     return max(float(np.abs(ra.position - rb.position).max()) for ra, rb in zip(a.rods, b.rods)) / length
 
 
+@pytest.mark.slow  # warm solves in two orderings on the paper's robot (about 7 s)
 def test_warm_solves_in_the_kept_order_agree_with_a_colamd_factorisation() -> None:
     problem = paper_problem(4)
     # plain chord steps (the default), SuperLU of the whole Jacobian (tests/test_condensed_lu.py: condensed)

@@ -52,6 +52,7 @@ def test_ik_json_reads_back_and_its_rod_lengths_reach_the_target(tmp_path: Path)
     np.testing.assert_allclose(result.statics.tip_position, forward.tip_position, atol=1e-8)
 
 
+@pytest.mark.slow  # the square method's command-line IK (about 5 s); the default IK command stays default
 def test_ik_square_method_reaches_the_target_or_names_the_option(tmp_path: Path,
                                                                 capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "ik.json"
@@ -207,6 +208,7 @@ def test_study_configurations_hangs_each_weight_on_its_configuration(tmp_path: P
     assert (tmp_path / "out" / "configurations_frictionless.png").stat().st_size > 10_000
 
 
+@pytest.mark.slow  # a capacity sweep (about 8 s); the capacity command's own test stays default
 def test_sweep_capacity_json_reads_back_with_the_beam_capacity_of_each_case(tmp_path: Path, capsys) -> None:
     # a bare cantilever's transverse tip capacity under an allowable stress at the clamp:
     # P z_tip = sigma I / r (the clamp moment of the whole rod), per swept diameter

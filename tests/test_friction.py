@@ -51,7 +51,7 @@ def test_zero_coefficient_reproduces_the_frictionless_solution() -> None:
         assert set(rod.contact[1:-1]) == {"free"}
 
 
-@pytest.mark.parametrize("direction", [+1.0, -1.0])
+@pytest.mark.parametrize("direction", [pytest.param(+1.0, marks=pytest.mark.slow), -1.0])
 def test_straight_module_pushed_or_pulled_against_the_rope(direction: float) -> None:
     """Three rods pushed (or pulled) alike keep the module straight; friction sums in closed form.
 
@@ -191,6 +191,7 @@ def test_a_solver_refuses_a_problem_with_other_friction_structure() -> None:
         paper_solver(4).solve(paper_problem(4, friction=True))
 
 
+@pytest.mark.slow  # a friction path through the command line (about 6 s)
 def test_command_line_path_runs_waypoints_and_rejects_bad_columns(tmp_path, capsys) -> None:
     from rodbot.cli import main
 

@@ -197,6 +197,7 @@ def test_random_argument_lists(tmp_path_factory, argv) -> None:
     assert field.strip()
 
 
+@pytest.mark.slow  # a cold solve at the largest accepted load (about 8 s)
 def test_a_load_at_the_accepted_limit_solves_without_warnings(capfd, monkeypatch) -> None:
     """1e6 N, the largest accepted load, reaches the solver; Ipopt may fail, but quietly (exit 0 or 1)."""
     monkeypatch.undo()  # this one builds its NLP

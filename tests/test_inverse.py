@@ -30,8 +30,10 @@ def _pose_at(ik: InverseSolver, change: np.ndarray):
 
 # The full rod-length change moves the tip by 72 mm and takes 16 Gauss-Newton iterations, 10 of whose
 # trial steps fail their forward solve after 100 Ipopt iterations each (about 50 s); a quarter of it
-# (40 mm, 5 iterations, about 1 s) checks the same round trip on the redundant robot by default.
-@pytest.mark.parametrize("scale", [0.25, pytest.param(1.0, marks=pytest.mark.slow)])
+# (40 mm, 5 iterations, about 1 s) checks the same round trip quicker. Both are slow: the 4-disk paper
+# robot's optimisation NLP takes about 30 s to build; the single module's full-pose round trip stays default.
+@pytest.mark.slow
+@pytest.mark.parametrize("scale", [0.25, 1.0])
 def test_round_trip_to_a_tip_position(robot_ik: InverseSolver, scale: float) -> None:
     pose = _pose_at(robot_ik, scale * np.array([1.5, -0.7, 0.4, -1.0, 0.8, 0.3]) * 1e-3)
     result = robot_ik.solve(IKTarget(pose.tip_position))

@@ -50,7 +50,7 @@ def test_problem_file_is_the_reference_robot(parallel_ik: InverseSolver, referen
     assert np.allclose(module.rods.holes_end, reference.platform_holes[:2], atol=1e-10, rtol=0)
 
 
-@pytest.mark.parametrize("name", sorted(TARGETS))
+@pytest.mark.parametrize("name", [pytest.param("general", marks=pytest.mark.slow), "published"])
 def test_ik_matches_independent_shooting(parallel_ik: InverseSolver, reference: StewartGoughShooting,
                                          name: str) -> None:
     position, rotation = TARGETS[name]

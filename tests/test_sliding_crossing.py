@@ -71,7 +71,8 @@ def _sleeve_problem(strain: str, law: str):
     return problem, forces, theta
 
 
-@pytest.mark.parametrize("strain, law", [("kirchhoff", "energy_consistent"), ("cosserat", "energy_consistent"),
+@pytest.mark.parametrize("strain, law", [pytest.param("kirchhoff", "energy_consistent", marks=pytest.mark.slow),
+                                         ("cosserat", "energy_consistent"),
                                          pytest.param("kirchhoff", "plain", marks=pytest.mark.slow),
                                          pytest.param("cosserat", "plain", marks=pytest.mark.slow)])
 def test_rod_leaving_a_straight_sleeve_feels_the_eshelby_force(strain: str, law: str) -> None:

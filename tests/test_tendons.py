@@ -91,6 +91,7 @@ def two_module_problem(disks: int, model: str) -> Problem:
                    tendon_actuation=np.array([4.0, 2.0]), discretization=Discretization(4, 16))
 
 
+@pytest.mark.slow  # a refinement sequence of both tendon models (about 7 s)
 def test_per_disk_and_continuous_models_converge_to_each_other() -> None:
     gaps = []
     for disks in (4, 8, 16):
