@@ -18,7 +18,10 @@ in the same process, each with its own optimiser (built once per setting), on th
 A setting is a comma-separated list of Ipopt options ``name=value`` (numbers are converted; an
 empty setting is the library's defaults, ``rodbot.tasks.inverse.IK_IPOPT`` on the optimiser's; the
 pseudo-option ``cc=first|retry|off`` sets ``CONSTANT_CURVATURE_START``, ``stationary=X`` the
-reduced space's ``STATIONARY_GRADIENT``); ``--max-iter`` sets ``OptimiserOptions.max_iterations``.
+reduced space's ``STATIONARY_GRADIENT``, ``trials=full|chord`` how a far search solves its trial
+points, ``FAR_FULL_STEPS``); ``--max-iter`` sets ``OptimiserOptions.max_iterations``.
+
+    python scripts/ik_reach.py --unreachable --method reduced_space --setting "" --setting trials=chord
 """
 
 from __future__ import annotations
@@ -101,6 +104,8 @@ def main() -> None:
         inverse.CONSTANT_CURVATURE_START = None if mode == "off" else mode
         # pseudo-option stationary=X: rodbot.tasks.reduced_space.STATIONARY_GRADIENT for this setting
         reduced_space.STATIONARY_GRADIENT = float(ipopt.pop("stationary", STATIONARY_GRADIENT))
+        # pseudo-option trials=full|chord: rodbot.tasks.inverse.FAR_FULL_STEPS for this setting
+        inverse.FAR_FULL_STEPS = str(ipopt.pop("trials", "full")) == "full"
         options = OptimiserOptions(check_stability=False, ipopt=ipopt or None,
                                    **({} if args.max_iter is None else {"max_iterations": args.max_iter}))
         ik = InverseSolver(problem, method="nlp", optimiser_options=options)
@@ -114,8 +119,9 @@ def main() -> None:
             return out
 
         optimiser._run = counted  # type: ignore[method-assign]
+        trials = "full Newton steps" if inverse.FAR_FULL_STEPS else "chord Newton"
         print(f"\nsetting: {ipopt or 'defaults'} on the IK's {inverse.IK_IPOPT}; constant-curvature start "
-              f"{inverse.CONSTANT_CURVATURE_START}; max_iterations {options.max_iterations}; "
+              f"{inverse.CONSTANT_CURVATURE_START}; far trials by {trials}; max_iterations {options.max_iterations}; "
               f"build {ik.build_time:.1f} s", flush=True)
         print(f"{'target':>6} {'reached':>7} {'conv':>5} {'iters':>5} {'s':>7} {'error mm':>12} {'viol':>8} "
               f"{'method':>13}  message", flush=True)

@@ -103,3 +103,27 @@ def test_line_search_newton_never_returns_a_failed_iterate() -> None:
     # enough iterations: Newton's quadratic convergence from there
     outcome = solver._newton.line_search_newton(guess, params, max_iterations=15, tolerance=1e-12)
     assert outcome.converged and outcome.residual <= 1e-12
+
+
+def test_full_newton_steps_converge_quadratically_to_the_equilibrium_of_the_new_rod_lengths() -> None:
+    # the trial point of an IK search: from a solved state, rod lengths moved by half a millimetre
+    problem = load_problem(PROBLEMS / "paper_robot.toml", ["modules[0].disks=4", "modules[1].disks=4",
+                                                           "friction.enabled=false"])
+    bent = problem.with_rod_lengths(configuration_to_rod_lengths(problem.robot,
+                                                                 np.array([[np.pi / 4, 0.0], [np.pi / 4, np.pi]])))
+    solver = ForwardSolver(bent, SolverOptions(verify=False))
+    start = solver.solve()
+    moved = bent.with_rod_lengths(bent.rod_lengths + 5e-4 * np.array([1.0, -1.0, 0.0, -1.0, 1.0, 0.0]))
+    ipopt = ForwardSolver(moved, SolverOptions(verify=False, cold_newton=False)).solve()
+    assert start.success and ipopt.success
+    params = solver.parameter_values(moved)
+    residuals = [solver._newton.line_search_newton(start.solution, params, max_iterations=k, tolerance=1e-14,
+                                                   line_search=False).residual for k in (1, 2, 3)]
+    # Newton's quadratic convergence (the residual is dimensionless, of order one at a unit error)
+    assert residuals[1] <= 10.0 * residuals[0] ** 2 and residuals[2] <= 10.0 * residuals[1] ** 2, residuals
+    state, solved = solver.converge(moved, start.solution, newton_only=True, max_factorisations=6, full_steps=True)
+    assert solved
+    assert np.abs(state - ipopt.solution).max() <= 1e-8  # scaled state: Ipopt's equilibrium
+    # one full step cannot reach the tolerance from there: not converged, and says so
+    _, solved = solver.converge(moved, start.solution, newton_only=True, max_factorisations=1, full_steps=True)
+    assert not solved

@@ -266,7 +266,7 @@ class ChordNewton:
         return (second, g_second, error_second) if error_second < error else None
 
     def line_search_newton(self, x0: np.ndarray, p: np.ndarray, max_iterations: int = 20,
-                           tolerance: float | None = None) -> NewtonOutcome:
+                           tolerance: float | None = None, line_search: bool = True) -> NewtonOutcome:
         """Newton's method with a fresh factorisation at every iterate and a backtracking line search
         on ``|g|^2 / 2`` (Armijo, sufficient decrease 1e-4), from `x0` towards `tolerance` (max |g|).
 
@@ -277,6 +277,15 @@ class ChordNewton:
         (75 to 130 ms) where chord Newton gave up and Ipopt took 0.5 to 1.6 s, to the same
         equilibrium (1e-13 m). It gives up (not converged) when a step is halved below 1e-4 or the
         Jacobian is singular; the returned state is its last iterate.
+
+        With `line_search` False every step is a full Newton step (it gives up on a non-finite
+        residual or after `max_iterations` factorisations): the trial points of an IK search, whose
+        own trust region bounds the step. Far from the workspace of the paper's robot, from a solved
+        state with rod lengths changed by a tenth of a millimetre, the first full step raises max |g|
+        a hundredfold or more in one row (a moment equation of the backbone next to the first
+        module's end disk) and the next steps converge quadratically, where a chord iteration gives
+        up on two in five such trials and a backtracking search on |g|^2 rescues almost none
+        (docs/optimisation.md).
         """
         tolerance = self.tolerance if tolerance is None else tolerance
         self._p[:] = p
@@ -292,6 +301,12 @@ class ChordNewton:
             if self._lu is None:
                 break
             step = self._back_substitute(g)
+            if not line_search:
+                x = x - step
+                g = self._residual(x)
+                if not np.isfinite(np.abs(g).max(initial=0.0)):
+                    break
+                continue
             fraction = 1.0
             while fraction >= 1e-4:
                 candidate = x - fraction * step

@@ -11,7 +11,10 @@ the curve is traced by continuation with coordinate switching:
 1. the first member is the IK in configuration space from the problem's own
    configuration (:class:`StaticsOptimiser` with ``configuration=True``: the
    configuration is the unknown of the statics NLP), with its bending planes
-   turned off a plane of symmetry;
+   turned off a plane of symmetry; if that fails, from the constant-curvature
+   configuration closest to the target, and if that fails too, from the
+   configuration of the rod lengths that the reduced-space IK
+   (:class:`rodbot.tasks.reduced_space.ReducedSpaceIK`) finds from there;
 2. the curve's tangent at a member is the null vector of the tip's Jacobian
    by the configuration (from the sensitivity of the equilibrium,
    :func:`rodbot.tasks.sensitivity.tip_sensitivity`, times ``dL/dc``);
@@ -85,8 +88,9 @@ from rodbot.results.optimisation import BestConfigurationResult, CapacityResult,
 from rodbot.results.result import StaticsResult
 from rodbot.tasks.capacity import CapacityCriteria, CapacitySolver
 from rodbot.tasks.optimise import Limits, Objective, OptimiserOptions, StaticsOptimiser
+from rodbot.tasks.reduced_space import ReducedSpaceIK
 from rodbot.tasks.sensitivity import compliance_along, tip_sensitivity
-from rodbot.tasks.targets import IKTarget
+from rodbot.tasks.targets import ActuationBounds, IKTarget
 
 BestObjective = Literal["capacity", "compliance"]
 # largest bending angle of a module [rad] (the paper's workspace)
@@ -219,14 +223,38 @@ class BestConfigurationSolver:
             return None  # outside the workspace
         return outcome.statics
 
+    def _workspace_bounds(self, problem: Problem) -> ActuationBounds:
+        """Rod lengths of ``beta <= pi/2`` per module crossed, around the reference lengths [m]."""
+        robot = problem.robot
+        change = length_change_matrix(robot).reshape(robot.rod_count, -1, 2)
+        stroke = BETA_UPPER * np.linalg.norm(change, axis=2).sum(axis=1)  # r pi/2 per module crossed
+        reference = robot.reference_rod_lengths()
+        return ActuationBounds(reference - stroke, reference + stroke)
+
+    def _reduced_space_configuration(self, problem: Problem, target: IKTarget,
+                                     closest: np.ndarray) -> np.ndarray | None:
+        """``[[beta, phi], ...]`` of the rod lengths that the reduced-space IK reaches `target` with from
+        the `closest` configuration (W, 2), within the workspace's strokes; None (and
+        :attr:`last_failure`) if it does not reach it."""
+        robot = problem.robot
+        bounds = self._workspace_bounds(problem)
+        lengths = np.clip(configuration_to_rod_lengths(robot, closest), bounds.length_lower, bounds.length_upper)
+        start = self.forward.solve(problem.with_rod_lengths(lengths))
+        if not start.success:
+            self.last_failure = f"the forward solve at the start failed ({start.message})"
+            return None
+        outcome = ReducedSpaceIK(self.forward, material=False).solve(
+            problem, target, bounds, lengths, start.solution, self.position_tolerance, np.inf)
+        if not (outcome.converged and outcome.message == "target reached"):
+            self.last_failure = f"{outcome.message} after {outcome.iterations} iterations"
+            return None
+        return rod_lengths_to_configuration(robot, outcome.lengths)
+
     def _closest_configuration(self, problem: Problem, target: np.ndarray) -> np.ndarray:
         """``[[beta, phi], ...]`` of the constant-curvature configuration closest to `target` [m] (kinematics,
         rod lengths within ``beta <= pi/2`` per module crossed), shape (W, 2)."""
-        robot = problem.robot
-        reference = robot.reference_rod_lengths()
-        change = length_change_matrix(robot).reshape(robot.rod_count, -1, 2)
-        stroke = BETA_UPPER * np.linalg.norm(change, axis=2).sum(axis=1)  # r pi/2 per module crossed
-        planar, _ = closest_constant_curvature(robot, target, reference - stroke, reference + stroke)
+        bounds = self._workspace_bounds(problem)
+        planar, _ = closest_constant_curvature(problem.robot, target, bounds.length_lower, bounds.length_upper)
         planar = planar.reshape(-1, 2)
         return np.column_stack([np.hypot(planar[:, 0], planar[:, 1]), np.arctan2(planar[:, 1], planar[:, 0])])
 
@@ -277,13 +305,23 @@ class BestConfigurationSolver:
         problem = problem or self.problem
         ik_target = IKTarget(np.asarray(target, dtype=float))
         first, failures = None, []
+        closest = self._closest_configuration(problem, ik_target.position)
         # from the problem's own configuration, else (a start whose IK fails, e.g. the paper file's
         # far C shape for an off-plane target) from the constant-curvature configuration closest
-        # to the target (kinematics, within the workspace's strokes)
-        for guess in (rod_lengths_to_configuration(problem.robot, problem.rod_lengths),
-                      self._closest_configuration(problem, ik_target.position)):
-            guess[:, 1] += SYMMETRY_BREAK * np.array([1.0, -1.0])
+        # to the target (kinematics, within the workspace's strokes), else from the configuration
+        # the reduced space reaches from there (Ipopt in configuration space took 147 to more than
+        # 150 iterations from the closest configuration of a C1 target on the coarse paper robot,
+        # depending on rounding: its steps in the angles overshoot)
+        starts = ((lambda: rod_lengths_to_configuration(problem.robot, problem.rod_lengths)),
+                  (lambda: closest.copy()), (lambda: self._reduced_space_configuration(problem, ik_target, closest)))
+        for k, make_guess in enumerate(starts):
             clock = time.perf_counter()
+            guess = make_guess()
+            if guess is None:
+                failures.append(f"the reduced-space IK from the closest configuration: {self.last_failure}")
+                continue
+            if k < 2:  # the reduced space's configuration reaches the target: Ipopt starts there
+                guess[:, 1] += SYMMETRY_BREAK * np.array([1.0, -1.0])
             first = self._ik(problem, ik_target, guess.ravel(), None, None)
             if first is not None:
                 break

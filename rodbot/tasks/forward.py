@@ -541,7 +541,8 @@ class ForwardSolver:
         return self._newton.factorise(state, params, reuse_within)
 
     def converge(self, problem: Problem, state: np.ndarray, newton_only: bool = False,
-                 max_iterations: int = 30, max_factorisations: int | None = None) -> tuple[np.ndarray, bool]:
+                 max_iterations: int = 30, max_factorisations: int | None = None,
+                 full_steps: bool = False) -> tuple[np.ndarray, bool]:
         """Solve `problem` from the scaled state `state` without building a result (inner loops such as IK).
 
         Chord Newton with the stored factorisation first, then Ipopt; no
@@ -550,14 +551,22 @@ class ForwardSolver:
         and (if given) `max_factorisations` factorisations, which bounds what a failing attempt
         costs; with friction from the law's unknowns made consistent with the slip at `state`, and
         if chord Newton fails, Newton with a line search on |g|^2 / 2 (at most `max_iterations`
-        factorisations: chord steps stall at the friction law's stick/slip kinks).
+        factorisations: chord steps stall at the friction law's stick/slip kinks). With
+        `newton_only` and `full_steps`, full Newton steps with a fresh factorisation each instead of
+        chord Newton, at most `max_factorisations` (default `max_iterations`) of them
+        (:meth:`ChordNewton.line_search_newton` without its line search).
         Returns the scaled solution, shape (nlp.variable_count,), and whether it converged.
         """
         params = self.parameter_values(problem)
         x0 = np.asarray(state, dtype=float)
         if newton_only:
             x0 = friction_start(self.nlp, x0, params)
-            attempt = self._newton_attempt(x0, params, max_iterations, max_factorisations=max_factorisations)
+            if full_steps:
+                outcome = self._newton.line_search_newton(x0, params, max_factorisations or max_iterations,
+                                                          line_search=False)
+                attempt = self._attempt_of(outcome, params, "Newton with full steps")
+            else:
+                attempt = self._newton_attempt(x0, params, max_iterations, max_factorisations=max_factorisations)
             if not attempt.success and self.nlp.friction_crossings:
                 outcome = self._newton.line_search_newton(x0, params, max_iterations)
                 attempt = self._attempt_of(outcome, params, "Newton with a line search")

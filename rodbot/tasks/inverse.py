@@ -83,6 +83,9 @@ FAR_TARGET = 0.05
 # two of bench_ik.py's unreachable targets (--reachable 0) it converged in 74 and 76, with material
 # limits binding; the "nlp" method continues in the NLP after max_iterations instead
 FAR_ITERATIONS = 100
+# that search solves its trial points by full Newton steps (ReducedSpaceIK.solve's `full_steps`);
+# False: by chord Newton, as near targets' searches do (scripts/ik_reach.py's trials=chord)
+FAR_FULL_STEPS = True
 # the cold forward solve at that start gives chord Newton up after this many factorisations (Ipopt
 # finishes): where it converged it needed 2 or 3, where it failed it used up to 19 (0.5 s)
 FAR_START_FACTORISATIONS = 4
@@ -336,8 +339,8 @@ class InverseSolver:
     def _search_from(self, target: IKTarget, bounds: ActuationBounds, problem: Problem, lengths: np.ndarray,
                      max_iterations: int, start: float, newton: bool = False) -> tuple[ReducedOutcome, IKResult] | None:
         """The reduced-space search from the cold equilibrium at `lengths` [m] (a constant-curvature start),
-        with Newton's model (the exact curvature of the reduced objective) if `newton`; None if that
-        equilibrium is not found.
+        with Newton's model (the exact curvature of the reduced objective) and full Newton steps at its
+        trial points if `newton`; None if that equilibrium is not found.
 
         With friction the search runs at looser relaxations of the friction law first
         (:func:`relaxed_problems`), each from where the last ended. At the law's own relaxation
@@ -365,7 +368,8 @@ class InverseSolver:
                              model(level, target, l, x, p, j, self.reuse_within, dx))
             outcome = self.reduced.solve(level, target, bounds, lengths, state, self.position_tolerance,
                                          self.orientation_tolerance, self.regularisation, max_iterations,
-                                         self.reuse_within, INITIAL_TRUST_RADIUS, curvature)
+                                         self.reuse_within, INITIAL_TRUST_RADIUS, curvature,
+                                         full_steps=newton and FAR_FULL_STEPS)
             spent += outcome.iterations
             lengths, state = outcome.lengths, outcome.state
             if len(levels) > 1:

@@ -72,6 +72,9 @@ TRIAL_NEWTON = 8  # chord Newton steps of a trial point: a step that needs more 
 # ... and its factorisations: near a far target's start failing trials refactorised 6 to 18 times
 # (0.4 to 0.6 s each on the paper's robot) before giving up, where converging ones needed at most 3
 TRIAL_FACTORISATIONS = 3
+# full Newton steps of a trial point of a far search (`full_steps`), at most this many: on bench_ik.py's
+# ten far targets 4 left twice as many trials failing as 6, and 8 hardly fewer than 6
+FULL_STEP_FACTORISATIONS = 6
 STATIONARY_STEP = 1e-10  # m: a QP step shorter than this, inside the trust region, is a stationary point
 # first-order optimality: the objective's gradient, less the best non-negative combination of the
 # active limits' gradients, below this fraction of |A| |e| (the size the gradient has away from a
@@ -244,7 +247,7 @@ class ReducedSpaceIK:
               regularisation: float = 1e-8, max_iterations: int = 50, reuse_within: float = 1.0,
               radius: float = INITIAL_TRUST_RADIUS,
               curvature: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
-              | None = None) -> ReducedOutcome:
+              | None = None, full_steps: bool = False) -> ReducedOutcome:
         """Rod lengths minimising the tip error within every limit, from a solved `state` at `lengths`.
 
         Parameters
@@ -278,6 +281,13 @@ class ReducedSpaceIK:
             errors but makes the search crawl towards the closest pose of an unreachable target
             (an error of 100 mm, a tip Jacobian of rank 2 along the workspace's boundary); with it
             the model is Newton's, its Hessian made positive definite by raising its eigenvalues.
+        full_steps : bool
+            Solve each trial point by full Newton steps, a fresh factorisation each (at most
+            ``FULL_STEP_FACTORISATIONS``), instead of chord Newton from the stored factorisation.
+            Far from the workspace a trial's first step there raises the residual a hundredfold and
+            chord Newton gives up on steps of a tenth of a millimetre that Newton solves in four or
+            five steps: on bench_ik.py's ten far targets 39 of 277 trials failed instead of 110 of
+            450, in a median 14 iterations instead of 20 (docs/optimisation.md).
         """
         reference = np.array(lengths, dtype=float)
         lengths = reference.copy()
@@ -335,14 +345,15 @@ class ReducedSpaceIK:
                     continue
                 why, converged = "closest pose found: no step within the limits reduces the error", True
                 break
-            trial = self._trial(problem, target, bounds, lengths, state, step, reference, regularisation, scale)
+            trial = self._trial(problem, target, bounds, lengths, state, step, reference, regularisation, scale,
+                                full_steps)
             if trial is not None and trial[4] + _penalty(trial[3].violation()) > merit - 1e-4 * predicted:
                 # rejected: a second-order correction of the rows (their curvature along the step) first
                 shifted = replace(rows, values=trial[3].values - row_jacobian @ step)
                 corrected, _, _ = self._step(error, jacobian, shifted, row_jacobian, lengths, reference, bounds,
                                              regularisation, scale, radius, extra)
                 second = self._trial(problem, target, bounds, lengths, state, corrected, reference, regularisation,
-                                     scale)
+                                     scale, full_steps)
                 accepted = second is not None and second[4] + _penalty(second[3].violation()) <= (
                     merit - 1e-4 * predicted)
                 trial = second if accepted else None
@@ -375,13 +386,19 @@ class ReducedSpaceIK:
     # ------------------------------------------------------------------ pieces
     def _trial(self, problem: Problem, target: IKTarget, bounds: ActuationBounds, lengths: np.ndarray,
                state: np.ndarray, step: np.ndarray, reference: np.ndarray, regularisation: float,
-               scale: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, _Rows, float] | None:
-        """Rod lengths, state, parameters, rows and phi after `step` [m] (None if chord Newton fails)."""
+               scale: float, full_steps: bool = False
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, _Rows, float] | None:
+        """Rod lengths, state, parameters, rows and phi after `step` [m] (None if its Newton solve fails;
+        `full_steps`: see :meth:`solve`)."""
         lengths = np.clip(lengths + step, bounds.length_lower, bounds.length_upper)
         trial = problem.with_rod_lengths(lengths)
-        # from the linearised state: chord Newton's first step is the IFT predictor
-        solved_state, solved = self.forward.converge(trial, state, newton_only=True, max_iterations=TRIAL_NEWTON,
-                                                     max_factorisations=TRIAL_FACTORISATIONS)
+        # from the linearised state: Newton's first step is the IFT predictor
+        if full_steps:
+            solved_state, solved = self.forward.converge(trial, state, newton_only=True,
+                                                         max_factorisations=FULL_STEP_FACTORISATIONS, full_steps=True)
+        else:
+            solved_state, solved = self.forward.converge(trial, state, newton_only=True, max_iterations=TRIAL_NEWTON,
+                                                         max_factorisations=TRIAL_FACTORISATIONS)
         if not solved:
             return None
         params = self.forward.parameter_values(trial)
