@@ -21,7 +21,7 @@ pseudo-option ``cc=first|retry|off`` sets ``CONSTANT_CURVATURE_START``, ``statio
 reduced space's ``STATIONARY_GRADIENT``, ``trials=full|chord`` how a far search solves its trial
 points, ``FAR_FULL_STEPS``); ``--max-iter`` sets ``OptimiserOptions.max_iterations``.
 
-    python scripts/ik_reach.py --unreachable --method reduced_space --setting "" --setting trials=chord
+    python scripts/ik_reach.py --unreachable --after 0 --method reduced_space --setting "" --setting trials=chord
 """
 
 from __future__ import annotations
