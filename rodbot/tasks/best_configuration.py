@@ -320,7 +320,7 @@ class BestConfigurationSolver:
             if guess is None:
                 failures.append(f"the reduced-space IK from the closest configuration: {self.last_failure}")
                 continue
-            if k < 2:  # the reduced space's configuration reaches the target: Ipopt starts there
+            if k < 2:  # turned off the plane of symmetry; the third already reaches the target, unturned
                 guess[:, 1] += SYMMETRY_BREAK * np.array([1.0, -1.0])
             first = self._ik(problem, ik_target, guess.ravel(), None, None)
             if first is not None:
