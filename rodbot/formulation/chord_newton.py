@@ -284,7 +284,7 @@ class ChordNewton:
         state with rod lengths changed by a tenth of a millimetre, the first full step raises max |g|
         a hundredfold or more in one row (a moment equation of the backbone next to the first
         module's end disk) and the next steps converge quadratically, where a chord iteration gives
-        up on two in five such trials and a backtracking search on |g|^2 rescues almost none
+        up on one in four such trials and a backtracking search on |g|^2 rescues almost none
         (docs/optimisation.md).
         """
         tolerance = self.tolerance if tolerance is None else tolerance

@@ -312,15 +312,18 @@ class BestConfigurationSolver:
         # the reduced space reaches from there (Ipopt in configuration space took 147 to more than
         # 150 iterations from the closest configuration of a C1 target on the coarse paper robot,
         # depending on rounding: its steps in the angles overshoot)
-        starts = ((lambda: rod_lengths_to_configuration(problem.robot, problem.rod_lengths)),
-                  (lambda: closest.copy()), (lambda: self._reduced_space_configuration(problem, ik_target, closest)))
-        for k, make_guess in enumerate(starts):
+        # (the start, whether it is turned off the plane of symmetry): the reduced space's already
+        # reaches the target and is not
+        starts = ((lambda: rod_lengths_to_configuration(problem.robot, problem.rod_lengths), True),
+                  (lambda: closest.copy(), True),
+                  (lambda: self._reduced_space_configuration(problem, ik_target, closest), False))
+        for make_guess, turned in starts:
             clock = time.perf_counter()
             guess = make_guess()
             if guess is None:
                 failures.append(f"the reduced-space IK from the closest configuration: {self.last_failure}")
                 continue
-            if k < 2:  # turned off the plane of symmetry; the third already reaches the target, unturned
+            if turned:
                 guess[:, 1] += SYMMETRY_BREAK * np.array([1.0, -1.0])
             first = self._ik(problem, ik_target, guess.ravel(), None, None)
             if first is not None:
