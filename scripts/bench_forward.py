@@ -14,7 +14,8 @@ rodbot.tasks.shooting) on the same problems, cold and warm, against collocation.
     python scripts/bench_forward.py --no-shooting
     python scripts/bench_forward.py --ipopt-timing 8     # Ipopt's own timing split of one cold solve
     python scripts/bench_forward.py --breakdown 8        # where the time of each kind of solve goes
-    python scripts/bench_forward.py --disks 8 --no-baseline --no-shooting --cold-newton --broyden   # Broyden steps or not
+    python scripts/bench_forward.py --disks 8 --no-baseline --no-shooting --cold-newton --plain-steps   # Broyden steps or not
+    python scripts/bench_forward.py --disks 8 --no-baseline --no-shooting --compiled-solves   # the compiled library's solves
     python scripts/bench_forward.py --compiled 4 -O0     # generated C against CasADi's virtual machine
     python scripts/bench_forward.py --condensed 8 --repeats 21   # condensed factorisation against SuperLU
 """
@@ -55,10 +56,13 @@ def _problems(disks: int, friction: bool = False):
 
 
 def measure(disks: int, repeats: int, tuned: bool, friction: bool = False, cold_newton: bool | None = False,
-            broyden: bool = False) -> dict:
+            broyden: bool | None = None, compiled: bool = False) -> dict:
+    """Build time, cold, warm1 and warm medians of one solver (`broyden` None: the options' default;
+    `compiled`: SolverOptions(compiled=True), the compiled library if it is there)."""
     problem, heavier = _problems(disks, friction)
-    solver = ForwardSolver(problem, SolverOptions(verify=False, tuned=tuned, continuation=False,
-                                                  warm_newton=tuned, cold_newton=cold_newton, broyden=broyden))
+    steps = {} if broyden is None else {"broyden": broyden}
+    solver = ForwardSolver(problem, SolverOptions(verify=False, tuned=tuned, continuation=False, warm_newton=tuned,
+                                                  cold_newton=cold_newton, compiled=compiled, **steps))
     cold, cold_eval, warm_fresh, warm_stored = [], [], [], []
     for _ in range(repeats):
         result = solver.solve(problem)
@@ -75,7 +79,8 @@ def measure(disks: int, repeats: int, tuned: bool, friction: bool = False, cold_
             "build": solver.build_time, "cold": np.median(cold), "cold_it": result.iterations,
             "cold_eval": np.median(cold_eval), "warm_fresh": np.median(warm_fresh),
             "warm": np.median(warm_stored), "warm_it": warmed.iterations, "warm_status": finished_by,
-            "success": result.success and warmed.success, "tip": result.tip_position}
+            "success": result.success and warmed.success, "tip": result.tip_position,
+            "compiled": solver.compiled}
 
 
 def measure_path(disks: int, steps: int, friction: bool) -> dict:
@@ -498,9 +503,12 @@ def main() -> None:
                         help="print Ipopt's timing statistics of one cold solve (tuned, then default) and stop")
     parser.add_argument("--cold-newton", action="store_true",
                         help="add rows whose cold solves try chord Newton before Ipopt (SolverOptions.cold_newton)")
-    parser.add_argument("--broyden", action="store_true",
-                        help="add a row of cold chord Newton whose warm solves take Broyden steps "
-                             "(SolverOptions(broyden=True))")
+    parser.add_argument("--plain-steps", action="store_true",
+                        help="add a row of cold chord Newton whose warm solves take plain chord steps "
+                             "(SolverOptions(broyden=False); Broyden steps are the default)")
+    parser.add_argument("--compiled-solves", action="store_true",
+                        help="add a row solving with the compiled library (SolverOptions(compiled=True)); "
+                             "the first run of a build starts its compile in the background")
     parser.add_argument("--breakdown", type=int, metavar="DISKS",
                         help="print where the time of each kind of solve goes and stop")
     parser.add_argument("--compiled", type=int, metavar="DISKS",
@@ -556,8 +564,11 @@ def main() -> None:
         if args.cold_newton:
             rows.append(("newton", measure(disks, args.repeats, tuned=True, cold_newton=True)))
             frictionless_rows[disks] = rows[-1][1]
-        if args.broyden:
-            rows.append(("broyden", measure(disks, args.repeats, tuned=True, cold_newton=True, broyden=True)))
+        if args.plain_steps:
+            rows.append(("plain", measure(disks, args.repeats, tuned=True, cold_newton=True, broyden=False)))
+        if args.compiled_solves:
+            compiled = measure(disks, args.repeats, tuned=True, cold_newton=None, compiled=True)
+            rows.append(("compiled" if compiled["compiled"] else "no-lib", compiled))
         if not args.no_friction:
             rows.append(("friction", measure(disks, args.repeats, tuned=True, friction=True)))
             friction_rows[disks] = {"friction": rows[-1][1]}
@@ -584,6 +595,11 @@ def main() -> None:
           "Ipopt itself,\nalmost all of it MUMPS (analysis, factorisation, solves). 'default' is Ipopt with its "
           "default options\nand an exact Hessian for every solve, warm ones included. 'friction': tuned, with the "
           "file's friction\n(docs/friction.md; slip from the straight state, the warm solve keeps that history).")
+    if args.cold_newton or args.plain_steps or args.compiled_solves:
+        print("'newton': cold chord Newton first (the frictionless default). 'plain': the same with plain chord "
+              "steps in\nthe warm solves instead of Broyden steps. 'compiled': the default options with the "
+              "compiled residual and\nJacobian (SolverOptions(compiled=True)); 'no-lib' if its library was not "
+              "built yet (a compile starts in\nthe background: run again in a few minutes).")
     if friction_rows:
         against = "the frictionless default, row 'newton'" if frictionless_rows else "row 'tuned'"
         print(f"\n---- friction against frictionless ({against}; medians; path: {args.path_steps} steps of "

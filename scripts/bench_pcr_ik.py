@@ -10,7 +10,7 @@ lengths would pay per point). Medians over the points, in ms per point.
 
     python scripts/bench_pcr_ik.py [--points 50] [--step 1e-3] [--radius 0.02] [--methods reduced_space,nlp]
     python scripts/bench_pcr_ik.py --profile        # where the reduced-space IK's time goes (cProfile)
-    python scripts/bench_pcr_ik.py --broyden        # also Broyden steps (SolverOptions(broyden=True)), in turn
+    python scripts/bench_pcr_ik.py --plain-steps    # also plain chord steps (SolverOptions(broyden=False)), in turn
     python scripts/bench_pcr_ik.py --compiled       # the compiled residual and Jacobian, where compiled already
     python scripts/bench_pcr_ik.py --superlu        # also every row with SuperLU of the whole Jacobian
 
@@ -128,8 +128,9 @@ def main() -> None:
     parser.add_argument("--radius", type=float, default=0.02, help="radius of the circle [m]")
     parser.add_argument("--methods", default="reduced_space,square", help=f"comma-separated, of {', '.join(METHODS)}")
     parser.add_argument("--profile", action="store_true", help="profile the reduced-space trajectory")
-    parser.add_argument("--broyden", action="store_true",
-                        help="add reduced-space rows whose chord Newton takes Broyden steps, in turn")
+    parser.add_argument("--plain-steps", action="store_true",
+                        help="add reduced-space rows whose chord Newton takes plain chord steps instead of the "
+                             "default Broyden steps, in turn")
     parser.add_argument("--compiled", action="store_true",
                         help="evaluate with the compiled library of the build (SolverOptions(compiled=True)); "
                              "its first use starts the compile in the background (minutes), the rows say which")
@@ -147,15 +148,17 @@ def main() -> None:
     print()
     print(f"{'method':>22} {'build s':>8} {'first ms':>9} {'reached':>8} {'iters':>6} {'median ms':>10} "
           f"{'worst ms':>9} {'fwd ms':>7} {'IK/fwd':>7}")
-    runs = [(method, False, True) for method in methods]
+    # (method, Broyden steps or None for the default, condensed factorisation)
+    runs: list[tuple[str, bool | None, bool]] = [(method, None, True) for method in methods]
     lines = []
-    if args.broyden and "reduced_space" in methods:
-        runs += [("reduced_space", True, True), ("reduced_space", False, True), ("reduced_space", True, True)]
+    if args.plain_steps and "reduced_space" in methods:
+        runs += [("reduced_space", False, True), ("reduced_space", None, True), ("reduced_space", False, True)]
     if args.superlu:
         runs += [(method, broyden, False) for method, broyden, _ in runs]
     for method, broyden, condensed in runs:
         start = time.perf_counter()
-        options = SolverOptions(verify=False, broyden=broyden, compiled=args.compiled, condensed_lu=condensed)
+        steps = {} if broyden is None else {"broyden": broyden}
+        options = SolverOptions(verify=False, compiled=args.compiled, condensed_lu=condensed, **steps)
         solver = InverseSolver(problem, method=method, options=options)  # type: ignore[arg-type]
         build = time.perf_counter() - start
         if args.profile and method == "reduced_space":
@@ -166,7 +169,7 @@ def main() -> None:
         if args.profile and method == "reduced_space":
             profiler.disable()
         times = np.array([r.solve_time for r in results])
-        name = (("rs, Broyden" if broyden else method) + (" (compiled)" if solver.forward.compiled else "")
+        name = (("rs, plain steps" if broyden is False else method) + (" (compiled)" if solver.forward.compiled else "")
                 + ("" if condensed else ", SuperLU"))
         lines.append(breakdown(name, newton_timings(solver, targets[0]), results, assembly))
         fallbacks = sum("the square solve" in r.message for r in results)

@@ -9,7 +9,7 @@ import pytest
 from scipy.optimize import brentq
 from scipy.special import ellipk
 
-from rodbot import ForwardSolver
+from rodbot import ForwardSolver, SolverOptions
 from rodbot.tasks.stability import stability
 from tests.factories import PAPER_CONFIGURATIONS, cantilever, configured, paper_solver, with_tip_wrench
 
@@ -63,7 +63,14 @@ def test_buckled_column_is_stable_and_is_the_elastica(column) -> None:
     k = brentq(lambda k: ellipk(k**2) - wavenumber * solver.problem.robot.length, 1e-6, 0.999)
     assert buckled.tip_position[0] == pytest.approx(2 * k / wavenumber, rel=1e-5)
     neutral = stability(solver, buckled, perfect)
-    assert neutral.unstable_modes == 0 and not neutral.stable
+    assert neutral.unstable_modes == 0 and neutral.critical and not neutral.stable, neutral.message
+    # the same state by chord steps instead of Broyden steps (within the tolerance of it): the neutral
+    # mode's flexibility changes sign between the two (about +2e11 against -4e12), and is neutral either way
+    chord = ForwardSolver(solver.problem, SolverOptions(broyden=not solver.options.broyden))
+    again = chord.solve(perfect, warm_start=result)
+    assert again.success and np.abs(again.tip_position - buckled.tip_position).max() < 1e-9  # 1.5e-10 m measured
+    neutral = stability(chord, again, perfect)
+    assert neutral.unstable_modes == 0 and neutral.critical and not neutral.stable, neutral.message
 
 
 # two configurations by default (the paper file's Conf1, and Conf2 bending its modules opposite ways),

@@ -177,6 +177,7 @@ class ChordNewton:
         self._jacobian_buffer.set_res(1, memoryview(self._jac_values))  # type: ignore[call-arg, arg-type]
         self._lu: Factorisation | None = None
         self._factorised_at: np.ndarray | None = None  # the x of the stored factorisation
+        self._factorised_from: np.ndarray | None = None  # the array it was made from (an iterate of solve)
         self.timings = NewtonTimings()
 
     def _back_substitute(self, rhs: np.ndarray) -> np.ndarray:
@@ -193,7 +194,7 @@ class ChordNewton:
 
     def reset(self) -> None:
         """Forget the stored factorisation; the next solve factorises afresh."""
-        self._lu, self._factorised_at = None, None
+        self._lu, self._factorised_at, self._factorised_from = None, None, None
 
     def factorise(self, x: np.ndarray, p: np.ndarray, reuse_within: float = 0.0) -> Factorisation | None:
         """Factorise dg/dx at (`x`, `p`) and keep it for the next :meth:`solve`.
@@ -235,9 +236,9 @@ class ChordNewton:
         evaluated = time.perf_counter()
         try:
             self._lu = self._factoriser.factorise(self._jac_values)
-            self._factorised_at = self._x.copy()
+            self._factorised_at, self._factorised_from = self._x.copy(), x
         except RuntimeError:  # exactly singular Jacobian
-            self._lu, self._factorised_at = None, None
+            self._lu, self._factorised_at, self._factorised_from = None, None, None
         self.timings.add("jacobian", evaluated - start)
         self.timings.add("factorisation", time.perf_counter() - evaluated)
 
@@ -361,7 +362,11 @@ class ChordNewton:
                 return NewtonOutcome(x, True, iteration, factorisations, error, g)
             if self._lu is None or (max_factorisations is not None and factorisations > max_factorisations):
                 break
-            exact = self._factorised_at is not None and np.array_equal(self._factorised_at, x)
+            # at the point of the stored factorisation: the iterates of this solve are new arrays, so
+            # after the first the array itself tells (comparing 4298 values twice a step cost 5 % of a
+            # warm solve on the paper's robot)
+            exact = self._factorised_at is not None and (
+                x is self._factorised_from or (iteration == 0 and np.array_equal(self._factorised_at, x)))
             if exact or not use_broyden or factorisations != secant_base:
                 secant.clear()  # Broyden's steps belong to one factorisation
                 secant_base = factorisations
@@ -377,9 +382,11 @@ class ChordNewton:
                     continue
                 self._factorise(x)  # back to the exact Jacobian at x for a damped step
                 factorisations += 1
+            full_step = True
             if exact and not error_candidate <= error:
                 # an exact Newton step that overshoots (a friction sign flipping, say): damp it
                 candidate, g_candidate, error_candidate = self._damped(x, step, error)
+                full_step = False
             if not np.isfinite(error_candidate) or (error_candidate > error and not exact):
                 if exact:
                     break  # an exact Newton step that does not descend: leave it to Ipopt
@@ -392,7 +399,7 @@ class ChordNewton:
             if error_candidate > self.contraction * error:
                 self._factorise(candidate)
                 factorisations += 1
-            elif np.array_equal(candidate, x - step):  # a full step on this factorisation
+            elif full_step:  # a full step on this factorisation
                 secant.taken(-step)
             x, g, error = candidate, g_candidate, error_candidate
         return NewtonOutcome(x, error <= tolerance, iteration, factorisations, error, g)

@@ -125,12 +125,12 @@ class SolverOptions:
         by Broyden's rank-one updates
         (:class:`rodbot.formulation.chord_newton.BroydenSteps`): a warm solve
         after a 10 g load change on the paper's robot takes 5 iterations
-        instead of 6 to the same tolerance (0.85 times the time with the kept
-        factorisation). Off by default: the converged state then moves within
-        the tolerance along nearly neutral directions, which flips the sign of
-        the stability check on an exactly neutral mode (the perfect buckled
-        column of ``tests/test_stability.py``; docs/benchmarks.md). Cold chord
-        Newton attempts (with or without friction) always take plain steps.
+        instead of 6 to the same tolerance (docs/benchmarks.md). On by default.
+        The converged state can differ from plain chord steps' within the
+        tolerance along nearly neutral directions (the tip by 3e-10 of the length on the
+        perfect buckled column of ``tests/test_stability.py``), which the
+        stability check reports as neutral either way. Cold chord Newton
+        attempts (with or without friction) always take plain steps.
     cache : bool
         Read and write built NLPs in the on-disk build cache
         (:mod:`rodbot.formulation.build_cache`; tuned settings only): a robot
@@ -167,7 +167,7 @@ class SolverOptions:
     cold_newton: bool | None = None
     cold_newton_iterations: int = 10
     cold_line_search: bool = True
-    broyden: bool = False
+    broyden: bool = True
     cache: bool = True
     compiled: bool = False
     condensed_lu: bool = True

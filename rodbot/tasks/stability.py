@@ -216,8 +216,10 @@ def stability(solver: ForwardSolver, result: StaticsResult, problem: Problem | N
         the supports), and its symmetric part is only as certain as the
         discrete system is conservative (the spectral norm of its skew part).
     neutral_flexibility : float
-        A dimensionless flexibility eigenvalue above this (a stiffness below
-        its inverse, in units of F/L) is a critical or neutral mode.
+        A dimensionless flexibility eigenvalue larger than this in magnitude (a
+        stiffness below its inverse, in units of F/L, of either sign) is a
+        critical or neutral mode, not an unstable one: the sign of a stiffness
+        that small is not determined at the solver's tolerance.
 
     Returns
     -------
@@ -238,17 +240,22 @@ def stability(solver: ForwardSolver, result: StaticsResult, problem: Problem | N
     # the symmetric part is as uncertain as the discrete system is non-conservative:
     # eigenvalues within the skew part's norm of zero are not counted
     noise = max(tolerance * scale, _spectral_norm(skew))
-    negative = int(np.sum(eigenvalues < -noise))
+    # a (near-)zero stiffness: a critical point, or a continuous family of equilibria (a perfectly
+    # round buckled rod may turn about its load axis). Its flexibility eigenvalue is huge and of
+    # either sign: a state that moved within the solver's tolerance along the neutral direction flips
+    # it (+1.9e11 by chord steps, -3.6e12 by Broyden steps on the buckled column), so it is not counted as
+    # an unstable mode
+    neutral = np.abs(eigenvalues) > neutral_flexibility
+    negative = int(np.sum((eigenvalues < -noise) & ~neutral))
     smallest, largest = float(eigenvalues[0]), float(eigenvalues[-1])
-    # a (near-)zero stiffness: a critical point, or a continuous family of equilibria
-    # (a perfectly round buckled rod may turn about its load axis)
-    critical = largest > neutral_flexibility
+    critical = bool(neutral.any())
     stable = negative == 0 and not critical
     if negative:
         message = (f"UNSTABLE: {negative} unstable mode{'s' if negative > 1 else ''} "
                    f"(smallest flexibility eigenvalue {smallest:.3g}; asymmetry {asymmetry:.1e})")
     elif critical:
-        message = (f"critical or neutral: a near-zero stiffness mode (flexibility {largest:.3g}); "
+        softest = float(eigenvalues[np.argmax(np.abs(eigenvalues))])
+        message = (f"critical or neutral: a near-zero stiffness mode (flexibility {softest:.3g}); "
                    "no negative mode")
     else:
         message = (f"stable (softest stiffness ~ {1.0 / largest:.3g} in units of F/L; asymmetry {asymmetry:.1e})")
