@@ -18,6 +18,8 @@ rodbot.tasks.shooting) on the same problems, cold and warm, against collocation.
     python scripts/bench_forward.py --disks 8 --no-baseline --no-shooting --compiled-solves   # the compiled library's solves
     python scripts/bench_forward.py --compiled 4 -O0     # generated C against CasADi's virtual machine
     python scripts/bench_forward.py --condensed 8 --repeats 21   # condensed factorisation against SuperLU
+    python scripts/bench_forward.py --steps 8 --repeats 21       # Broyden steps against plain chord steps
+    python scripts/bench_forward.py --evaluation 8 --repeats 21  # the compiled library (both, residual) against the VM
 """
 
 from __future__ import annotations
@@ -382,13 +384,24 @@ def compiled_evaluation(disks: int, flags: list[str], repeats: int) -> None:
                   f"{1e3 * times['compiled']:>12.2f} {times['compiled'] / times['vm']:>6.2f} {difference:>9.1e}")
 
 
-# ---------------------------------------------------------------------------- condensed against plain LU
-def condensed_comparison(disks: int, repeats: int) -> None:
-    """Chord Newton with the condensed factorisation (SolverOptions.condensed_lu) against SuperLU of the whole
-    Jacobian: both solvers in this process, their repeats interleaved; medians [ms]."""
+# ---------------------------------------------------------------------------- interleaved comparisons
+# variants of SolverOptions compared side by side (name -> options): the first is the reference of the ratios
+COMPARISONS = {
+    "condensed": {"condensed": {"condensed_lu": True}, "SuperLU": {"condensed_lu": False}},
+    "steps": {"Broyden": {"broyden": True}, "plain": {"broyden": False}},
+    "evaluation": {"VM": {"compiled": False}, "compiled": {"compiled": True}, "residual": {"compiled": "residual"}},
+}
+
+
+# warm solves with the kept factorisation timed back to back in each repeat (the "loop" column)
+LOOP = 5
+
+
+def interleaved_comparison(disks: int, repeats: int, variants: dict[str, dict]) -> None:
+    """Chord Newton solves of solvers that differ in their options (`variants`: name -> SolverOptions
+    fields), all in this process, their repeats interleaved; medians [ms] and ratios to the first."""
     problem, heavier = _problems(disks)
-    solvers = {name: ForwardSolver(problem, SolverOptions(verify=False, condensed_lu=condensed))
-               for name, condensed in (("condensed", True), ("SuperLU", False))}
+    solvers = {name: ForwardSolver(problem, SolverOptions(verify=False, **fields)) for name, fields in variants.items()}
     samples: dict[str, dict[str, list[float]]] = {name: {} for name in solvers}
     results: dict[str, list] = {}
     rhs = np.random.default_rng(0).normal(size=next(iter(solvers.values())).nlp.variable_count)
@@ -402,6 +415,8 @@ def condensed_comparison(disks: int, repeats: int) -> None:
             solver.discard_factorisation()
             fresh = solver.solve(heavier, warm_start=cold)
             kept = solver.solve(heavier, warm_start=cold)
+            # a control loop: the same warm solve again and again, nothing else in between (caches warm)
+            loop = float(np.median([solver.solve(heavier, warm_start=cold).solve_time for _ in range(LOOP)]))
             results[name] = [cold, fresh, kept]
             p = solver.parameter_values(heavier)
             start = time.perf_counter()
@@ -410,38 +425,46 @@ def condensed_comparison(disks: int, repeats: int) -> None:
             lu.solve(rhs)
             solved = time.perf_counter()
             for key, value in (("cold", cold.solve_time), ("warm1", fresh.solve_time), ("warm", kept.solve_time),
-                               ("factorise", factorised - start), ("solve", solved - factorised)):
+                               ("loop", loop), ("factorise", factorised - start), ("solve", solved - factorised)):
                 times.setdefault(key, []).append(value)
             for key, result in (("cold_it", cold), ("warm1_it", fresh), ("warm_it", kept)):
                 times.setdefault(key, []).append(result.iterations)
             ok = all(r.success and "chord Newton" in r.message for r in (fresh, kept)) and cold.success
             times.setdefault("ok", []).append(float(ok))
-    length = max(float(rod.arc_length[-1]) for rod in results["SuperLU"][0].rods)
-    difference = max(float(np.abs(ra.position - rb.position).max()) / length
-                     for a, b in zip(results["condensed"], results["SuperLU"]) for ra, rb in zip(a.rods, b.rods))
-    solver = solvers["condensed"]
+    names = list(solvers)
+    reference = names[0]
+    length = max(float(rod.arc_length[-1]) for rod in results[reference][0].rods)
+    difference = max(float(np.abs(ra.position - rb.position).max()) / length for name in names[1:]
+                     for a, b in zip(results[name], results[reference]) for ra, rb in zip(a.rods, b.rods))
+    solver = solvers[reference]
     factoriser = solver._newton._factoriser
     interior = solver.nlp.variable_count - getattr(factoriser, "boundary", solver.nlp.variable_count)
     print(f"{disks} disks per module: {solver.nlp.variable_count} unknowns, {interior} of them interior "
           f"(condensed), Schur complement {getattr(factoriser, 'boundary', 0)} x "
           f"{getattr(factoriser, 'boundary', 0)}; medians of {repeats} interleaved repeats; load average at the "
-          f"start {' '.join(f'{v:.2f}' for v in os.getloadavg())}\n")
-    header = (f"{'factorisation':>13} {'cold ms':>8} {'it':>3} {'warm1 ms':>9} {'it':>3} {'warm ms':>8} {'it':>3} "
-              f"{'factorise ms':>13} {'solve ms':>9} {'ok':>3}")
+          f"start {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    for name, fields in variants.items():
+        if fields.get("compiled") and not solvers[name].compiled:
+            print(f"{name}: the compiled library is not there yet (its compile started in the background), so this "
+                  f"row measures the virtual machine")
+    header = (f"\n{'options':>13} {'cold ms':>8} {'it':>3} {'warm1 ms':>9} {'it':>3} {'warm ms':>8} {'it':>3} "
+              f"{'loop ms':>8} {'factorise ms':>13} {'solve ms':>9} {'ok':>3}")
     print(header)
-    print("-" * len(header))
+    print("-" * (len(header) - 1))
     for name, times in samples.items():
         m = {key: float(np.median(values)) for key, values in times.items()}
         print(f"{name:>13} {1e3 * m['cold']:>8.1f} {m['cold_it']:>3.0f} {1e3 * m['warm1']:>9.1f} "
-              f"{m['warm1_it']:>3.0f} {1e3 * m['warm']:>8.1f} {m['warm_it']:>3.0f} {1e3 * m['factorise']:>13.2f} "
-              f"{1e3 * m['solve']:>9.3f} {'yes' if min(times['ok']) else 'NO':>3}")
-    ratio = {key: float(np.median(samples["SuperLU"][key]) / np.median(samples["condensed"][key]))
-             for key in ("cold", "warm1", "warm", "factorise", "solve")}
-    print(f"{'ratio':>13} {ratio['cold']:>8.2f} {'':>3} {ratio['warm1']:>9.2f} {'':>3} {ratio['warm']:>8.2f} {'':>3} "
-          f"{ratio['factorise']:>13.2f} {ratio['solve']:>9.2f}     SuperLU / condensed")
-    print(f"\nlargest centreline difference, condensed against SuperLU (cold, warm1, warm): {difference:.1e} of "
+              f"{m['warm1_it']:>3.0f} {1e3 * m['warm']:>8.1f} {m['warm_it']:>3.0f} {1e3 * m['loop']:>8.2f} "
+              f"{1e3 * m['factorise']:>13.2f} {1e3 * m['solve']:>9.3f} {'yes' if min(times['ok']) else 'NO':>3}")
+    for name in names[1:]:
+        ratio = {key: float(np.median(samples[name][key]) / np.median(samples[reference][key]))
+                 for key in ("cold", "warm1", "warm", "loop", "factorise", "solve")}
+        print(f"{'ratio':>13} {ratio['cold']:>8.2f} {'':>3} {ratio['warm1']:>9.2f} {'':>3} {ratio['warm']:>8.2f} "
+              f"{'':>3} {ratio['loop']:>8.2f} {ratio['factorise']:>13.2f} {ratio['solve']:>9.2f}     "
+              f"{name} / {reference}")
+    print(f"\nlargest centreline difference against {reference} (cold, warm1, warm): {difference:.1e} of "
           f"the robot length.\ncold: chord Newton from the constant-curvature guess; warm1: after a 10 g load "
-          f"change, factorising once;\nwarm: the same with the factorisation kept. factorise: ForwardSolver.factorise "
+          f"change, factorising once;\nwarm: the same with the factorisation kept; loop: the median of {LOOP} such warm solves one after the other\n(a control loop, caches warm). factorise: ForwardSolver.factorise "
           f"at a solution (evaluating dg/dx,\nassembly, condensation, SuperLU; column orders kept); solve: one "
           f"back-substitution (one right-hand side).")
 
@@ -517,6 +540,12 @@ def main() -> None:
     parser.add_argument("--condensed", type=int, metavar="DISKS",
                         help="time chord Newton with the condensed factorisation against SuperLU of the whole "
                              "Jacobian (SolverOptions.condensed_lu) and stop")
+    parser.add_argument("--steps", type=int, metavar="DISKS",
+                        help="time warm solves by Broyden steps against plain chord steps (SolverOptions.broyden) "
+                             "and stop")
+    parser.add_argument("--evaluation", type=int, metavar="DISKS",
+                        help="time solves with CasADi's virtual machine, the compiled library, and its residual "
+                             "alone (SolverOptions.compiled False, True, 'residual') and stop")
     parser.add_argument("--stability", type=int, metavar="DISKS",
                         help="time the stability check's flexibility: the condensed factorisation block by block, "
                              "solving whole columns, and SuperLU of the whole Jacobian, and stop")
@@ -529,9 +558,10 @@ def main() -> None:
     if args.breakdown:
         breakdown(args.breakdown, args.repeats)
         return
-    if args.condensed:
-        condensed_comparison(args.condensed, args.repeats)
-        return
+    for comparison in COMPARISONS:
+        if getattr(args, comparison):
+            interleaved_comparison(getattr(args, comparison), args.repeats, COMPARISONS[comparison])
+            return
     if args.stability:
         stability_comparison(args.stability, args.repeats)
         return

@@ -199,6 +199,17 @@ def test_a_compiled_jacobian_solves_like_the_virtual_machine(cache: Path, monkey
         assert np.abs(np.asarray(a.nonzeros()) - np.asarray(b.nonzeros())).max() <= 1e-14 * np.abs(a.nonzeros()).max()
     assert stability(compiled, result, problem).smallest_eigenvalue == pytest.approx(
         stability(vm, expected, problem).smallest_eigenvalue, rel=1e-10)
+    # the compiled residual alone, with the entry's Jacobian (the virtual machine's): the same solve
+    residual_only = ForwardSolver(problem, SolverOptions(compiled="residual"))
+    assert residual_only.compiled
+    assert residual_only.residual_function().class_name() == compiled.residual_function().class_name()
+    assert residual_only.residual_function().class_name() != vm.residual_function().class_name()
+    assert residual_only.constraint_jacobian().class_name() == vm.constraint_jacobian().class_name()
+    again = residual_only.solve(problem)
+    assert again.iterations == expected.iterations
+    assert np.abs(again.solution - expected.solution).max() <= 1e-12
+    with pytest.raises(ValueError, match="compiled"):
+        SolverOptions(compiled="jacobian")  # type: ignore[arg-type]
 
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from typing import Literal
 
 import casadi as ca
 import numpy as np
@@ -136,15 +137,21 @@ class SolverOptions:
         (:mod:`rodbot.formulation.build_cache`; tuned settings only): a robot
         built once starts solving at once in the next process. False builds
         afresh and stores nothing (so does ``RODBOT_NO_CACHE=1``).
-    compiled : bool
+    compiled : bool or "residual"
         Evaluate the constraint Jacobian and the residual with the compiled
         library kept beside the cache entry when there is one (:mod:`rodbot.formulation.compiled`:
         it loads in milliseconds where CasADi deserialises its function in
-        about half a second, gives the same numbers and evaluates about 1.5
-        times faster), and start compiling it in the background when there is
-        none (minutes of CPU at the lowest priority, once per build). On in
-        the command line's ``rodbot solve``; the default False keeps CasADi's
-        virtual machine, so that timings do not depend on whether a compile
+        about half a second and gives the same numbers), and start compiling it
+        in the background when there is none (minutes of CPU at the lowest
+        priority, once per build). On in the command line's ``rodbot solve``,
+        where loading is most of the time. ``"residual"`` takes only the
+        compiled residual (about 4 times faster than the virtual machine's)
+        and keeps the entry's Jacobian: for a process that solves many times,
+        since the compiled Jacobian, 11 MB of straight-line code on the paper's
+        robot, runs at 0.45 ms only while it stays in the processor's cache
+        and at 3-5 ms after other work, against 1.3-2.3 ms for the virtual
+        machine (docs/benchmarks.md). The default False keeps CasADi's virtual
+        machine for both, so that timings do not depend on whether a compile
         has finished.
     condensed_lu : bool
         Factorise dg/dx (chord Newton, and through :meth:`ForwardSolver.factorise`
@@ -169,8 +176,12 @@ class SolverOptions:
     cold_line_search: bool = True
     broyden: bool = True
     cache: bool = True
-    compiled: bool = False
+    compiled: bool | Literal["residual"] = False
     condensed_lu: bool = True
+
+    def __post_init__(self) -> None:
+        if self.compiled not in (True, False, "residual"):
+            raise ValueError(f"compiled: True, False or 'residual', not {self.compiled!r}")
 
 
 # the cold chord Newton iterates towards this fraction of the tolerance (ForwardSolver._cold_newton)
@@ -263,7 +274,8 @@ class ForwardSolver:
     from_cache : bool
         Whether the build came from the build cache.
     compiled : bool
-        Whether the constraint Jacobian and the residual are the compiled library's (``options.compiled``).
+        Whether the residual is the compiled library's (``options.compiled``), and with
+        ``options.compiled=True`` the constraint Jacobian too.
 
     Examples
     --------
@@ -311,7 +323,7 @@ class ForwardSolver:
             library = load_compiled(key, self.nlp.variable_count, self.nlp.p.numel()) if self.from_cache else None
             if library is not None:
                 self.compiled = True
-                return library[1], library[0]
+                return library[1], (jacobian.function() if self.options.compiled == "residual" else library[0])
             start_compiling(key)
         return residual.function(), jacobian.function()
 
