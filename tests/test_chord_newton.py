@@ -66,8 +66,9 @@ def _largest_difference(a, b) -> float:
 @pytest.mark.slow  # warm solves in two orderings on the paper's robot (about 7 s)
 def test_warm_solves_in_the_kept_order_agree_with_a_colamd_factorisation() -> None:
     problem = paper_problem(4)
-    # plain chord steps (the default), SuperLU of the whole Jacobian (tests/test_condensed_lu.py: condensed)
-    solver = ForwardSolver(problem, SolverOptions(condensed_lu=False))
+    # plain chord steps (Broyden steps are the default), SuperLU of the whole Jacobian
+    # (tests/test_condensed_lu.py: condensed)
+    solver = ForwardSolver(problem, SolverOptions(condensed_lu=False, broyden=False))
     start = solver.solve(problem)
     heavier = _heavier(problem)
     solver.discard_factorisation()
@@ -112,7 +113,8 @@ def test_broyden_warm_solve_gives_the_ipopt_equilibrium_in_fewer_iterations() ->
     heavier = _heavier(problem)
     results = {}
     for broyden in (True, False):  # the second loads the first's build from the cache
-        solver = ForwardSolver(problem, SolverOptions(verify=False, broyden=True)) if broyden else paper_solver(4)
+        solver = paper_solver(4) if broyden else ForwardSolver(problem, SolverOptions(verify=False, broyden=False))
+        assert solver.options.broyden is broyden
         start = solver.solve(problem)
         solver.discard_factorisation()
         results[broyden] = solver.solve(heavier, warm_start=start)

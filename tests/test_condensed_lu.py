@@ -131,13 +131,11 @@ def test_condensed_solves_agree_with_dense_and_superlu_on_the_real_jacobian(whic
 
 
 def _block_matrix(sizes: list[int], boundary: int, seed: int, singular_block: int | None = None,
-                  closed: int = 0) -> tuple[sp.csc_matrix, BlockStructure]:
+                  ) -> tuple[sp.csc_matrix, BlockStructure]:
     """A random sparse J = [[A, E], [C, D]] (shuffled rows and columns) with square blocks A_s of `sizes`.
 
     Each block's equations see their own unknowns and a few boundary unknowns; the boundary equations see
     a few unknowns of some blocks. With `singular_block`, that block's A_s is of rank one (J stays regular).
-    With `closed` > 0, the first `closed` equations of every block see only its first `closed` unknowns
-    (a block triangular A_s, as a rod's positions make the collocation blocks).
     """
     generator = np.random.default_rng(seed)
     interior = sum(sizes)
@@ -148,7 +146,6 @@ def _block_matrix(sizes: list[int], boundary: int, seed: int, singular_block: in
         block = generator.normal(size=(m, m)) + 3 * m * np.eye(m)
         if b == singular_block:
             block = np.outer(generator.normal(size=m), generator.normal(size=m))
-        block[:closed, closed:] = 0.0
         dense[start:start + m, start:start + m] = block
         for i in range(start, start + m):  # E: two boundary unknowns per equation
             dense[i, interior + generator.choice(boundary, 2, replace=False)] = generator.normal(size=2)
@@ -176,36 +173,6 @@ def test_blocks_of_several_sizes_solve_as_dense() -> None:
         lu = factoriser.factorise(scale * matrix.data)
         assert isinstance(lu, CondensedLU)
         _check_solves(lu, sp.csc_matrix((scale * matrix.data, rows, colind), shape=matrix.shape))
-
-
-def test_block_triangular_blocks_are_split_and_solve_as_dense() -> None:
-    # blocks of 7 and 5 whose first 4 equations see only their first 4 unknowns, rows and columns shuffled:
-    # the factoriser must find the 4 x 4 diagonal block (inverting only the diagonal blocks), and solve as
-    # a dense solve does; in the 6-blocks it is the 2 x 2 block the other four unknowns depend on
-    for sizes, closed, split in (([7, 7, 5], 4, {7: 4, 5: 4}), ([6, 6], 2, {6: 2})):
-        matrix, structure = _block_matrix(sizes, boundary=8, seed=9, closed=closed)
-        rows, colind = _pattern(matrix)
-        factoriser = condensing_factoriser(rows, colind, matrix.shape[0], structure)
-        assert isinstance(factoriser, CondensingFactoriser)
-        assert {group.columns.shape[1]: group.split for group in factoriser.groups} == split
-        for scale in (1.0, -3.0):
-            lu = factoriser.factorise(scale * matrix.data)
-            assert isinstance(lu, CondensedLU)
-            _check_solves(lu, sp.csc_matrix((scale * matrix.data, rows, colind), shape=matrix.shape))
-
-
-def test_the_collocation_blocks_split_off_the_positions() -> None:
-    # a rod's positions at the collocation points enter no equation of the element but their own
-    # (p' = R e3 does not depend on p): every element's 40 x 40 block splits into the 28 orientations and
-    # moments and, depending on them, the 12 positions
-    solver = ForwardSolver(cantilever(), SolverOptions(verify=False))
-    groups = solver._newton._factoriser.groups
-    assert [(group.columns.shape[1], group.split) for group in groups] == [(40, 28)]
-    nlp = solver.nlp
-    position_unknowns = np.concatenate([np.arange(nlp.variables.index(("node", e.rod, e.segment, e.element, j)).start,
-                                                  nlp.variables.index(("node", e.rod, e.segment, e.element, j)).start + 3)
-                                        for e in nlp.elements for j in range(1, nlp.scheme.degree + 1)])
-    assert np.array_equal(np.sort(groups[0].columns[:, 28:].ravel()), np.sort(position_unknowns))
 
 
 def test_a_singular_block_falls_back_to_superlu_of_the_whole_matrix() -> None:

@@ -20,14 +20,6 @@ paper's robot, 88 of them) are inverted together (numpy's stacked
 COLAMD's order kept after its first factorisation
 (:class:`~rodbot.formulation.sparse_lu.KeptOrderLU`).
 
-Where the blocks' common sparsity is block triangular, A_s = [[A_qq, 0], [A_pq, A_pp]]
-in a suitable order of its rows and columns, only the two diagonal blocks are
-inverted (:func:`triangular_split`): a rod's positions at the collocation points
-enter no other equation of the element than their own (p' = R e3 does not depend
-on p), so on the paper's robot A_pp is their 12 x 12 block and A_qq the 28 x 28
-block of the orientations and moments, and the stacked inverses take about two
-thirds of the time of the whole blocks' (docs/benchmarks.md).
-
 The structure is given as index arrays (:class:`BlockStructure`), so any
 square system whose interior blocks are those of the statics NLP, augmented
 with more rows and columns (they count as boundary), can use it.
@@ -45,7 +37,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.csgraph import breadth_first_order, connected_components, maximum_bipartite_matching
 
 from rodbot.formulation.sparse_lu import Factorisation, KeptOrderLU, OrderedLU
 
@@ -106,79 +97,17 @@ def collocation_blocks(nlp: StaticsNLP) -> BlockStructure:
     return BlockStructure(tuple(columns), tuple(rows))
 
 
-def triangular_split(pattern: np.ndarray) -> tuple[np.ndarray, np.ndarray, int] | None:
-    """A block triangular form of a structurally regular square `pattern` (m, m) of bools, or None.
-
-    Returns ``(row_order, column_order, q)`` such that, with the rows and
-    columns in those orders, the pattern is ``[[A_qq, 0], [A_pq, A_pp]]`` with
-    A_qq of size q x q, 0 < q < m: the first q equations see only the first q
-    unknowns. Through a matching of rows to columns (each unknown's equation), an
-    unknown depends on the unknowns its equation sees; A_qq's unknowns are a
-    strongly connected set of them and all they depend on, chosen to make
-    q^3 + (m - q)^3 (the inverses' work) smallest; the rest, A_pp, depends on
-    A_qq's unknowns without feeding back. None if there is no such split (the
-    whole block is coupled) or no matching.
-    """
-    m = pattern.shape[0]
-    match = maximum_bipartite_matching(sp.csr_matrix(pattern.astype(np.int8)), perm_type="column")
-    if np.any(match < 0):  # structurally singular: left to the factorisation to find out
-        return None
-    rows, columns = np.nonzero(pattern)
-    # an edge from the unknown matched to an equation to every unknown that equation sees
-    depends = sp.csr_matrix((np.ones(rows.size), (match[rows], columns)), shape=(m, m))
-    count, label = connected_components(depends, directed=True, connection="strong")
-    cores = [breadth_first_order(depends, int(np.flatnonzero(label == c)[0]), directed=True,
-                                 return_predecessors=False) for c in range(count)]
-    cores = [core for core in cores if core.size < m]
-    if not cores:
-        return None
-    core = min(cores, key=lambda c: c.size ** 3 + (m - c.size) ** 3)
-    q_columns = np.sort(core)
-    p_columns = np.setdiff1d(np.arange(m), q_columns)
-    row_of = np.empty(m, dtype=np.int64)
-    row_of[match] = np.arange(m)
-    q_rows, p_rows = np.sort(row_of[q_columns]), np.sort(row_of[p_columns])
-    assert not pattern[np.ix_(q_rows, p_columns)].any()  # A_qq's equations see none of the other unknowns
-    return np.concatenate([q_rows, p_rows]), np.concatenate([q_columns, p_columns]), int(q_columns.size)
-
-
-def _stacked_inverse(a: np.ndarray, split: int) -> np.ndarray:
-    """The inverses of the stacked blocks `a` (b, m, m); with `split` q > 0 they are block lower triangular,
-    ``[[A_qq, 0], [A_pq, A_pp]]``, and their inverse is ``[[A_qq^-1, 0], [-A_pp^-1 A_pq A_qq^-1, A_pp^-1]]``.
-
-    Raises numpy.linalg.LinAlgError if a block is singular.
-    """
-    if not split:
-        return np.linalg.inv(a)
-    q = split
-    inverse = np.zeros_like(a)
-    inverse[:, :q, :q] = np.linalg.inv(a[:, :q, :q])
-    inverse[:, q:, q:] = np.linalg.inv(a[:, q:, q:])
-    inverse[:, q:, :q] = -(inverse[:, q:, q:] @ (a[:, q:, :q] @ inverse[:, :q, :q]))
-    return inverse
-
-
 class _BlockGroup:
     """Index maps of the interior blocks of one size m (stacked, so that numpy handles them at once).
 
     Maps into the Jacobian's values point at ``nnz`` (a zero appended to the
     values) where the block has no entry; boundary row and column lists are
     padded with the index of a zero row appended to the boundary vectors.
-    Where the blocks' common pattern has a block triangular form
-    (:func:`triangular_split`), their rows and columns are kept in its order and
-    `split` is the size of its first diagonal block (0: none).
     """
 
     def __init__(self, columns: np.ndarray, rows: np.ndarray, a_map: np.ndarray, e_map: np.ndarray,
                  e_columns: np.ndarray, c_map: np.ndarray, c_rows: np.ndarray, schur_positions: np.ndarray,
-                 boundary: int, absent: int) -> None:
-        self.split = 0
-        found = triangular_split((a_map != absent).any(axis=0))
-        if found is not None:
-            row_order, column_order, self.split = found
-            columns, rows = columns[:, column_order], rows[:, row_order]
-            a_map = a_map[:, row_order][:, :, column_order]
-            e_map, c_map = e_map[:, row_order], c_map[:, :, column_order]
+                 boundary: int) -> None:
         self.columns, self.rows = columns, rows  # (b, m) each
         self.a_map, self.e_map, self.c_map = a_map, e_map, c_map  # (b, m, m), (b, m, we), (b, wc, m)
         self.e_columns, self.c_rows = e_columns, c_rows  # boundary indices (b, we), (b, wc)
@@ -281,7 +210,7 @@ class CondensingFactoriser:
             c_map[blocks_c, c_slot[blocks_c, boundary_row[rows[mine]]], local_column[columns[mine]]] = entries[mine]
             self.groups.append(_BlockGroup(np.stack([structure.columns[b] for b in members]),
                                            np.stack([structure.rows[b] for b in members]), a_map, e_map,
-                                           e_columns, c_map, c_rows, positions, nb, rows.size))
+                                           e_columns, c_map, c_rows, positions, nb))
 
     def factorise(self, values: np.ndarray) -> Factorisation:
         """Factorise the matrix with stored entries `values` (nnz,), in the pattern's order.
@@ -300,7 +229,7 @@ class CondensingFactoriser:
         for group in self.groups:
             a = padded[group.a_map]
             try:
-                inverse = _stacked_inverse(a, group.split)
+                inverse = np.linalg.inv(a)
             except np.linalg.LinAlgError:
                 return self._whole.factorise(values)
             condition = np.abs(a).sum(axis=1).max(axis=1) * np.abs(inverse).sum(axis=1).max(axis=1)
