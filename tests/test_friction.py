@@ -165,9 +165,10 @@ def test_friction_never_does_positive_work_along_a_path() -> None:
                 assert friction[k] * slip[k] <= 1e-12  # [N m]: never along the slip
                 if abs(slip[k]) > 100 * relaxation:
                     slipping += 1
-                    # on the bound, up to the relaxed law's shortfall of about relaxation / slip
+                    # on the bound, up to the relaxed law's shortfall of about relaxation / slip, and to
+                    # the solver's tolerance in newtons as above (a zero bound: -1.7e-12 N measured)
                     shortfall = 2 * relaxation / abs(slip[k]) + 1e-6
-                    assert friction[k] == pytest.approx(-np.sign(slip[k]) * bound, rel=shortfall)
+                    assert friction[k] == pytest.approx(-np.sign(slip[k]) * bound, rel=shortfall, abs=1e-9)
                 checked += 1
         previous = step
     assert slipping > 0 and checked > slipping  # the path has both regimes
