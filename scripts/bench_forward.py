@@ -391,6 +391,13 @@ COMPARISONS = {
     "steps": {"Broyden": {"broyden": True}, "plain": {"broyden": False}},
     "evaluation": {"VM": {"compiled": False}, "compiled": {"compiled": True}, "residual": {"compiled": "residual"}},
 }
+COMPARED = {  # what each comparison's option times
+    "condensed": "chord Newton with the condensed factorisation against SuperLU of the whole Jacobian "
+                 "(SolverOptions.condensed_lu)",
+    "steps": "warm solves by Broyden steps against plain chord steps (SolverOptions.broyden)",
+    "evaluation": "solves with CasADi's virtual machine, the compiled library, and its residual alone "
+                  "(SolverOptions.compiled False, True, 'residual')",
+}
 
 
 # warm solves with the kept factorisation timed back to back in each repeat (the "loop" column)
@@ -537,15 +544,8 @@ def main() -> None:
     parser.add_argument("--compiled", type=int, metavar="DISKS",
                         help="time generated, compiled C against CasADi's virtual machine and stop "
                              "(compiler flags follow, e.g. --compiled 4 -O0)")
-    parser.add_argument("--condensed", type=int, metavar="DISKS",
-                        help="time chord Newton with the condensed factorisation against SuperLU of the whole "
-                             "Jacobian (SolverOptions.condensed_lu) and stop")
-    parser.add_argument("--steps", type=int, metavar="DISKS",
-                        help="time warm solves by Broyden steps against plain chord steps (SolverOptions.broyden) "
-                             "and stop")
-    parser.add_argument("--evaluation", type=int, metavar="DISKS",
-                        help="time solves with CasADi's virtual machine, the compiled library, and its residual "
-                             "alone (SolverOptions.compiled False, True, 'residual') and stop")
+    for comparison, what in COMPARED.items():
+        parser.add_argument(f"--{comparison}", type=int, metavar="DISKS", help=f"time {what} and stop")
     parser.add_argument("--stability", type=int, metavar="DISKS",
                         help="time the stability check's flexibility: the condensed factorisation block by block, "
                              "solving whole columns, and SuperLU of the whole Jacobian, and stop")
