@@ -385,18 +385,17 @@ def compiled_evaluation(disks: int, flags: list[str], repeats: int) -> None:
 
 
 # ---------------------------------------------------------------------------- interleaved comparisons
-# variants of SolverOptions compared side by side (name -> options): the first is the reference of the ratios
-COMPARISONS = {
-    "condensed": {"condensed": {"condensed_lu": True}, "SuperLU": {"condensed_lu": False}},
-    "steps": {"Broyden": {"broyden": True}, "plain": {"broyden": False}},
-    "evaluation": {"VM": {"compiled": False}, "compiled": {"compiled": True}, "residual": {"compiled": "residual"}},
-}
-COMPARED = {  # what each comparison's option times
-    "condensed": "chord Newton with the condensed factorisation against SuperLU of the whole Jacobian "
-                 "(SolverOptions.condensed_lu)",
-    "steps": "warm solves by Broyden steps against plain chord steps (SolverOptions.broyden)",
-    "evaluation": "solves with CasADi's virtual machine, the compiled library, and its residual alone "
-                  "(SolverOptions.compiled False, True, 'residual')",
+# comparisons of SolverOptions side by side: option -> (what it times, variants: name -> options);
+# the first variant is the reference of the ratios
+COMPARISONS: dict[str, tuple[str, dict[str, dict]]] = {
+    "condensed": ("chord Newton with the condensed factorisation against SuperLU of the whole Jacobian "
+                  "(SolverOptions.condensed_lu)",
+                  {"condensed": {"condensed_lu": True}, "SuperLU": {"condensed_lu": False}}),
+    "steps": ("warm solves by Broyden steps against plain chord steps (SolverOptions.broyden)",
+              {"Broyden": {"broyden": True}, "plain": {"broyden": False}}),
+    "evaluation": ("solves with CasADi's virtual machine, the compiled library, and its residual alone "
+                   "(SolverOptions.compiled False, True, 'residual')",
+                   {"VM": {"compiled": False}, "compiled": {"compiled": True}, "residual": {"compiled": "residual"}}),
 }
 
 
@@ -544,7 +543,7 @@ def main() -> None:
     parser.add_argument("--compiled", type=int, metavar="DISKS",
                         help="time generated, compiled C against CasADi's virtual machine and stop "
                              "(compiler flags follow, e.g. --compiled 4 -O0)")
-    for comparison, what in COMPARED.items():
+    for comparison, (what, _) in COMPARISONS.items():
         parser.add_argument(f"--{comparison}", type=int, metavar="DISKS", help=f"time {what} and stop")
     parser.add_argument("--stability", type=int, metavar="DISKS",
                         help="time the stability check's flexibility: the condensed factorisation block by block, "
@@ -558,9 +557,9 @@ def main() -> None:
     if args.breakdown:
         breakdown(args.breakdown, args.repeats)
         return
-    for comparison in COMPARISONS:
+    for comparison, (_, variants) in COMPARISONS.items():
         if getattr(args, comparison):
-            interleaved_comparison(getattr(args, comparison), args.repeats, COMPARISONS[comparison])
+            interleaved_comparison(getattr(args, comparison), args.repeats, variants)
             return
     if args.stability:
         stability_comparison(args.stability, args.repeats)

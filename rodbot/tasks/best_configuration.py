@@ -311,9 +311,8 @@ class BestConfigurationSolver:
         # to the target (kinematics, within the workspace's strokes), else from the configuration
         # the reduced space reaches from there (Ipopt in configuration space took 147 to more than
         # 150 iterations from the closest configuration of a C1 target on the coarse paper robot,
-        # depending on rounding: its steps in the angles overshoot)
-        # (the start, whether it is turned off the plane of symmetry): the reduced space's already
-        # reaches the target and is not
+        # depending on rounding: its steps in the angles overshoot). Each start comes with whether it
+        # is turned off the plane of symmetry: the reduced space's already reaches the target, so not
         starts = ((lambda: rod_lengths_to_configuration(problem.robot, problem.rod_lengths), True),
                   (lambda: closest.copy(), True),
                   (lambda: self._reduced_space_configuration(problem, ik_target, closest), False))
